@@ -79,15 +79,16 @@ def main(argv=None) -> int:
                         help="also one table per sensor/scene/aerosol combination")
     args = parser.parse_args(argv)
 
+    from smokeclean.analysis.evaluation import Score, markdown_table
+    from smokeclean.analysis.metrics import pooled
     from smokeclean.cli.eval_cmd import resolve_methods
-    from smokeclean.evaluation import Score, markdown_table, pooled
 
     methods = resolve_methods(args.methods)
     if args.cache:
         args.cache.mkdir(parents=True, exist_ok=True)
     splits = ("tuning", "held-out") if args.split == "both" else (args.split,)
     started_all = time.perf_counter()
-    from smokeclean.evaluation import evaluate
+    from smokeclean.analysis.evaluation import evaluate
 
     for split in splits:
         started = time.perf_counter()

@@ -49,18 +49,18 @@ def bench_pipeline(cloud, preset: str, repeats: int):
     from smokeclean.config import resolve
     from smokeclean.pipeline import run
 
-    name, config = resolve(preset)
-    run(cloud, config, name)  # warm-up
+    _, config = resolve(preset)
+    run(cloud, config)  # warm-up
     totals, stages = [], {}
     result = None
     for _ in range(repeats):
         started = time.perf_counter()
-        result = run(cloud, config, name)
+        result = run(cloud, config)
         totals.append((time.perf_counter() - started) * 1e3)
-        for stat in result.stats:
+        for stat in result.stages:
             stages.setdefault((stat.name, stat.band), []).append(stat.milliseconds)
     per_stage = [(stage, band, float(np.median(ms)),
-                  next(s for s in result.stats if (s.name, s.band) == (stage, band)))
+                  next(s for s in result.stages if (s.name, s.band) == (stage, band)))
                  for (stage, band), ms in stages.items()]
     return float(np.median(totals)), per_stage, result
 
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
 
     import smokeclean
     from smokeclean._open3d import open3d
-    from smokeclean.tables import markdown_table
+    from smokeclean.outputs.tables import markdown_table
 
     o3d = open3d()
     from smokeclean.sim import simulate_scan
@@ -130,10 +130,10 @@ def main(argv=None) -> int:
                                   for stage, band, ms_stage, stat in per_stage]
                     stage_blocks.append((sensor, n, ms, stage_rows))
             ms, (_, kept) = median_ms(
-                lambda: pcd.remove_radius_outlier(nb_points=6, radius=0.15), args.repeats)
+                lambda pcd=pcd: pcd.remove_radius_outlier(nb_points=6, radius=0.15), args.repeats)
             rows["open3d ror(6, 0.15)"] = (ms, n - len(kept))
             ms, (_, kept) = median_ms(
-                lambda: pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0),
+                lambda pcd=pcd: pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0),
                 args.repeats)
             rows["open3d sor(20, 2.0)"] = (ms, n - len(kept))
             if pcl_available:

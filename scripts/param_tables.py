@@ -1,46 +1,48 @@
-"""Print the README's parameter tables from the option declarations in smokeclean/config.py.
+"""Print the README's parameter tables from the option declarations of every stage.
 
     python scripts/param_tables.py > /tmp/params.md
+
+The README holds this output between the markers ``<!-- param-tables -->`` and
+``<!-- /param-tables -->``; a test checks that they agree.
 """
 
 from dataclasses import fields
 
 from smokeclean.config import PRESETS, SECTIONS, Config
+from smokeclean.stages import BY_NAME
 
-TITLES = {
-    "range": "Stage 1, range split (paper Sec. III-A)",
-    "intensity": "Stage 2, Weibull intensity threshold (Sec. III-B)",
-    "doscor": "Stage 3, DoSCOR (Sec. III-C)",
-    "sg": "Stage 4, Savitzky-Golay along scan lines (Sec. III-D)",
-    "ror2d": "Stage 5, 2D radius outlier removal (Sec. III-E)",
-    "ror": "Classic: ROR", "sor": "Classic: SOR", "dror": "Classic: DROR",
-    "dsor": "Classic: DSOR", "lior": "Classic: LIOR", "lidror": "Classic: LIDROR",
-}
+RANGE_TITLE = "Stage 1, range split (paper Sec. III-A)"
 
 
-def main() -> None:
+def _value(value) -> str:
+    if value is None:
+        return "null"
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
+def tables() -> str:
     paper = Config()
+    lines = []
     for section, cls in SECTIONS.items():
-        print(f"#### {TITLES[section]}: `{section}`\n")
-        print("| option | default (paper) | unit | eq. | meaning |")
-        print("|---|---|---|---|---|")
+        title = BY_NAME[section].title if section in BY_NAME else RANGE_TITLE
+        code = f", stage code {BY_NAME[section].code}" if section in BY_NAME else ""
+        lines += [f"#### {title}: `{section}`{code}", "",
+                  "| option | default (paper) | unit | eq. | meaning |", "|---|---|---|---|---|"]
         for f in fields(cls):
             meta = f.metadata
-            value = getattr(getattr(paper, section), f.name)
-            default = "null" if value is None else str(value).lower() if isinstance(value, bool) \
-                else str(value)
+            value = _value(getattr(getattr(paper, section), f.name))
             choices = f" ({' / '.join(meta['choices'])})" if meta["choices"] else ""
-            print(f"| `{section}.{f.name}` | {default} | {meta['unit']} | {meta['eq']} | "
-                  f"{meta['doc']}{choices} |")
-        print()
-    print("#### Presets\n")
-    print("| preset | what it changes from the paper's defaults |")
-    print("|---|---|")
+            lines.append(f"| `{section}.{f.name}` | {value} | {meta['unit']} | {meta['eq']} | "
+                         f"{meta['doc']}{choices} |")
+        lines.append("")
+    lines += ["#### Presets", "", "| preset | what it changes from the paper's defaults |",
+              "|---|---|"]
     for name, (summary, overrides) in PRESETS.items():
-        changes = "; ".join(f"`{s}.{k}: {str(v).lower() if isinstance(v, bool) else v}`"
-                            for s, opts in overrides.items() for k, v in opts.items()) or "nothing"
-        print(f"| `{name}` | {summary}: {changes} |")
+        changes = "; ".join(f"`{s}.{k}: {_value(v)}`" for s, opts in overrides.items()
+                            for k, v in opts.items()) or "nothing"
+        lines.append(f"| `{name}` | {summary}: {changes} |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
-    main()
+    print(tables(), end="")

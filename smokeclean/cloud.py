@@ -1,8 +1,8 @@
 """The one point-cloud type: named per-point fields, nothing else.
 
-``fields`` maps a name to an array whose first axis is the point index: shape (N,) for scalar fields,
-(N, k) for fields with PCD ``COUNT`` k. ``x``, ``y`` and ``z`` are required and keep the dtype they
-were read with, so a cloud written back is byte-identical field by field.
+``fields`` maps a name to an array whose first axis is the point index: shape (N,) for scalar
+fields, (N, k) for fields with PCD ``COUNT`` k. ``x``, ``y`` and ``z`` are required and keep the
+dtype they were read with, so a cloud written back is byte-identical field by field.
 """
 
 from __future__ import annotations
@@ -52,7 +52,13 @@ class Cloud:
             raise MissingFieldError(name, self.field_names, hint)
         return self.fields[name]
 
-    def select(self, mask: np.ndarray) -> "Cloud":
+    def column(self, name: str, hint: str = "") -> np.ndarray:
+        """The first component of field ``name`` as an (N,) array (a MissingFieldError if absent).
+        """
+        values = np.asarray(self.field(name, hint))
+        return values.reshape(len(self), -1)[:, 0]
+
+    def select(self, mask: np.ndarray) -> Cloud:
         """The points where ``mask`` is True (a bool array of length N), every field kept."""
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (len(self),):
@@ -60,13 +66,13 @@ class Cloud:
         return Cloud({name: values[mask] for name, values in self.fields.items()},
                      viewpoint=self.viewpoint)
 
-    def with_field(self, name: str, values: np.ndarray) -> "Cloud":
+    def with_field(self, name: str, values: np.ndarray) -> Cloud:
         """A copy with field ``name`` added or replaced."""
         return Cloud({**self.fields, name: np.asarray(values)}, self.width, self.height,
                      self.viewpoint)
 
     @classmethod
-    def from_arrays(cls, positions: np.ndarray, **fields: np.ndarray) -> "Cloud":
+    def from_arrays(cls, positions: np.ndarray, **fields: np.ndarray) -> Cloud:
         """Build a cloud from an (N, 3) array and named per-point arrays."""
         positions = np.asarray(positions)
         xyz = {a: np.ascontiguousarray(positions[:, i]) for i, a in enumerate("xyz")}

@@ -1,4 +1,4 @@
-"""The APF repulsive force on crafted point sets, pose parsing, and the apf command."""
+"""The APF repulsive force on crafted point sets, and the apf command."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import pytest
 from click.testing import CliRunner
 
 import smokeclean
-from smokeclean.apf import component_stats, force_error, parse_poses, repulsive_force
+from smokeclean.analysis.apf import component_stats, force_error, repulsive_force
+from smokeclean.cli.apf_cmd import apf_command
 from smokeclean.cloud import Cloud
-from smokeclean.cli.eval_cmd import apf_command
-from smokeclean.errors import ConfigError, InputError
+from smokeclean.errors import ConfigError
 
 
 def test_single_point_known_force():
@@ -62,17 +62,6 @@ def test_stats_and_error():
     assert stats["x"] == {"mean": 2.0, "var": 1.0}
     err = force_error(forces, np.zeros_like(forces))
     assert err["rmse_x"] == pytest.approx(np.sqrt(5)) and err["rmse_y"] == 0
-
-
-def test_parse_poses():
-    times, rot = parse_poses("# t x y z qx qy qz qw\n0.0 1 2 3 0 0 0 1\n"
-                             "0.1 1 2 3 0 0 0.7071068 0.7071068\n")
-    np.testing.assert_allclose(times, [0.0, 0.1])
-    np.testing.assert_allclose(rot[1] @ [1, 0, 0], [0, 1, 0], atol=1e-6)
-    times, rot = parse_poses("1 0 0 5 0 1 0 6 0 0 1 7\n")
-    assert times is None and rot.shape == (1, 3, 3)
-    with pytest.raises(InputError, match="TUM"):
-        parse_poses("1 2 3\n")
 
 
 def _scan(path, seed):

@@ -12,9 +12,10 @@ import pytest
 from click.testing import CliRunner
 
 import smokeclean
-from smokeclean.cloud import Cloud
+from smokeclean.analysis.evaluation import to_json
+from smokeclean.analysis.metrics import Counts, count, pooled
 from smokeclean.cli.eval_cmd import eval_command
-from smokeclean.evaluation import Counts, count, pooled, to_json
+from smokeclean.cloud import Cloud
 
 
 def test_known_precision_recall_f1():
@@ -73,7 +74,7 @@ def test_near_field_accounting():
 
 def test_json_has_no_nan():
     c = count(np.array([1, 0]), np.zeros(2, bool))
-    from smokeclean.evaluation import Evaluation, Score
+    from smokeclean.analysis.evaluation import Evaluation, Score
 
     ev = Evaluation(["x"], ["f"], [Score("x", "f", c, [1.0])], [Score("x", "pooled", c, [1.0])])
     data = json.loads(to_json(ev))

@@ -6,14 +6,21 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from smokeclean.filters.intensity import (fit_weibull, intensity_threshold, lowest_mode_split,
-                                          weibull_quantile)
+from smokeclean.filters.intensity import (
+    fit_weibull,
+    intensity_threshold,
+    lowest_mode_split,
+    weibull_quantile,
+)
 from smokeclean.filters.radius import dror_keep, ror_keep, sparse_candidates
-from smokeclean.filters.range import (adaptive_min_range_m, max_range_m, rss_safe_distance_m,
-                                      spherical)
+from smokeclean.filters.range import (
+    adaptive_min_range_m,
+    max_range_m,
+    rss_safe_distance_m,
+    spherical,
+)
 from smokeclean.filters.smoothing import rings_from_elevation, savgol_outliers
 from smokeclean.filters.statistical import doscor_keep, dsor_keep, sor_keep
-
 
 # --- range split -----------------------------------------------------------------------------
 

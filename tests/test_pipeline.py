@@ -10,15 +10,15 @@ from smokeclean._open3d import open3d
 from smokeclean.cloud import Cloud
 from smokeclean.config import PRESETS
 from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError
-from smokeclean.pipeline import STAGE_NAMES
+from smokeclean.stages import BEYOND_R_MAX, STAGE_NAMES
 
 from conftest import box_tunnel_scan
 
 
 def _rows(cloud: Cloud) -> np.ndarray:
     """Each point's bytes over every field, as sortable rows (a multiset fingerprint)."""
-    columns = [np.ascontiguousarray(v).reshape(len(cloud), -1).view(np.uint8).reshape(len(cloud), -1)
-               for v in cloud.fields.values()]
+    columns = [np.ascontiguousarray(v).reshape(len(cloud), -1).view(np.uint8)
+               .reshape(len(cloud), -1) for v in cloud.fields.values()]
     rows = np.hstack(columns)
     return rows[np.lexsort(rows.T[::-1])]
 
@@ -62,11 +62,11 @@ def test_stage_record_names_the_stage_that_removed_each_point(tunnel):
     result = smokeclean.clean(tunnel, preset="paper")
     removed = result.removed_by()
     assert sum(removed.values()) == result.smoke_mask.sum()
-    stats = {s.name: s for s in result.stats}
     for name, count in removed.items():
         if count:
-            assert stats[name].removed == count
-    assert set(np.unique(result.stage)) <= set(range(len(STAGE_NAMES)))
+            assert result.report(name).removed == count
+            assert (result.stage == result.report(name).code).sum() == count
+    assert set(np.unique(result.stage)) <= set(STAGE_NAMES)
 
 
 def test_default_removes_diffuse_weak_returns_and_keeps_the_walls():
@@ -81,7 +81,7 @@ def test_default_removes_diffuse_weak_returns_and_keeps_the_walls():
 def test_range_split_bands_and_rss_range(tunnel):
     result = smokeclean.clean(tunnel, preset="paper")
     assert result.r_max_m == pytest.approx(31.44)
-    split = result.stats[0].details
+    split = result.report("range_split").details
     assert split["close_points"] <= 30000
     assert 2.0 <= result.r_min_m <= 10.0
     faster = smokeclean.clean(tunnel, preset="paper", range_velocity_mps=3.0)
@@ -94,7 +94,7 @@ def test_points_beyond_r_max_pass_through_unless_asked(tunnel):
     assert not kept.smoke_mask[ranges > 10.0].any()
     dropped = smokeclean.clean(tunnel, preset="default", range_max_range_m=10.0,
                                range_beyond_max_range="remove")
-    assert (dropped.stage[ranges > 10.0] == STAGE_NAMES.index("beyond_r_max")).all()
+    assert (dropped.stage[ranges > 10.0] == BEYOND_R_MAX).all()
 
 
 def test_no_return_points_pass_through(tunnel):
@@ -108,20 +108,38 @@ def test_no_return_points_pass_through(tunnel):
     assert_partition(cloud, result.clean, result.smoke)
 
 
-@pytest.mark.parametrize("intensity", [np.full(0, 1.0), "constant", "zeros"])
+@pytest.mark.parametrize("intensity", ["constant", "zeros"])
 def test_degenerate_intensity_is_reported_not_fatal(tunnel, intensity):
     n = len(tunnel)
     values = {"constant": np.full(n, 17.0, np.float32), "zeros": np.zeros(n, np.float32)}
-    if isinstance(intensity, str):
-        cloud = tunnel.with_field("intensity", values[intensity])
-        result = smokeclean.clean(cloud, preset="paper")
-        assert result.weibull is None and result.intensity_threshold is None
-        assert any(note.startswith("intensity:") for note in result.notes)
-        assert result.stats[1].removed == 0
-    else:
-        few = tunnel.select(np.linalg.norm(tunnel.positions, axis=1) > 12)  # empty close band
-        result = smokeclean.clean(few, preset="paper", range_min_range_m=0.5)
-        assert result.weibull is None
+    cloud = tunnel.with_field("intensity", values[intensity])
+    result = smokeclean.clean(cloud, preset="paper")
+    stage = result.report("intensity")
+    assert stage.details.threshold is None and stage.details.branch == "no fit"
+    assert stage.removed == 0 and stage.points_in > 0
+    assert any(w.startswith("intensity:") for w in result.warnings)
+
+
+def test_a_stage_with_an_empty_band_says_so(tunnel):
+    few = tunnel.select(np.linalg.norm(tunnel.positions, axis=1) > 12)
+    result = smokeclean.clean(few, preset="paper", range_min_range_m=0.5)
+    stage = result.report("intensity")
+    assert stage.points_in == 0 and stage.details is None
+    assert any("intensity: no points left in the close band" in w for w in result.warnings)
+
+
+def test_intensity_min_points_guard(tunnel):
+    # a close band of 40 points is below intensity.min_points (50): no fit, a warning
+    close = np.argsort(np.linalg.norm(tunnel.positions, axis=1))
+    cloud = tunnel.select(np.isin(np.arange(len(tunnel)), close[:40]) |
+                          (np.linalg.norm(tunnel.positions, axis=1) > 12))
+    result = smokeclean.clean(cloud, preset="paper", range_min_range_m=4.0)
+    stage = result.report("intensity")
+    assert stage.points_in == 40 and stage.removed == 0
+    assert "min_points" in stage.skipped
+    lowered = smokeclean.clean(cloud, preset="paper", range_min_range_m=4.0,
+                               intensity_min_points=10)
+    assert lowered.report("intensity").skipped is None
 
 
 def test_missing_intensity_is_a_clear_error_for_intensity_presets(tunnel):
@@ -151,7 +169,7 @@ def test_stage_that_would_remove_everything_passes_through():
     sparse = Cloud.from_arrays(rng.uniform(-20, 20, (300, 3)), intensity=rng.uniform(0, 50, 300))
     result = smokeclean.clean(sparse, preset="ror")
     assert not result.smoke_mask.any()
-    assert any("would remove all" in note for note in result.notes)
+    assert any("would remove all" in w for w in result.warnings)
 
 
 # --- agreement with Open3D ----------------------------------------------------------------------
@@ -186,13 +204,15 @@ def test_default_without_an_aerosol_mode_falls_back_to_the_papers_fit():
     cloud = box_tunnel_scan(smoke_points=0)
     result = smokeclean.clean(cloud, preset="default")
     assert any("no separate low-intensity mode" in note for note in result.notes)
-    assert result.intensity_threshold is not None
+    details = result.report("intensity").details
+    assert details.threshold is not None and details.branch == "whole-band fit"
     assert result.smoke_mask.mean() < 0.005  # dark wall points are dense: kept
 
 
 def test_truncated_fit_of_the_aerosol_mode_reaches_past_the_valley():
     cloud = box_tunnel_scan(smoke_radius_m=1.5, smoke_points=300)
     result = smokeclean.clean(cloud, preset="default")
-    split = result.stats[1].details["lowest_mode_upper"]
-    assert split is not None and result.intensity_threshold > 0
-    assert result.weibull.scale == pytest.approx(2.0, rel=0.35)  # the smoke's Weibull(2, 2)
+    details = result.report("intensity").details
+    assert details.lowest_mode_upper is not None and details.threshold > 0
+    assert details.branch == "aerosol mode"
+    assert details.fit.scale == pytest.approx(2.0, rel=0.35)  # the smoke's Weibull(2, 2)

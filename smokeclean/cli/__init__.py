@@ -25,9 +25,17 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from smokeclean.cli import config_cmd, demo_cmd, eval_cmd, filter_cmd, sim_cmd, view_cmd
+    from smokeclean.cli import (
+        apf_cmd,
+        config_cmd,
+        demo_cmd,
+        eval_cmd,
+        filter_cmd,
+        sim_cmd,
+        view_cmd,
+    )
 
-    for module in (demo_cmd, filter_cmd, config_cmd, eval_cmd, sim_cmd, view_cmd):
+    for module in (demo_cmd, filter_cmd, config_cmd, eval_cmd, apf_cmd, sim_cmd, view_cmd):
         for command in module.COMMANDS:
             cli.add_command(command)
 

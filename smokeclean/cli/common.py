@@ -1,10 +1,12 @@
-"""Helpers shared by every command: error reporting and the one-line failure format."""
+"""Helpers shared by every command: printing lines, progress, errors, and the config options."""
 
 from __future__ import annotations
 
 import functools
 import sys
+from pathlib import Path
 
+import click
 
 from smokeclean.errors import SmokecleanError
 
@@ -16,6 +18,13 @@ def error_line(message: str) -> None:
     tqdm.write(f"smokeclean: error: {message}", file=sys.stderr)
 
 
+def warning_line(message: str) -> None:
+    """Print one warning line on stderr (above a progress bar, if one is showing)."""
+    from tqdm import tqdm
+
+    tqdm.write(f"smokeclean: warning: {message}", file=sys.stderr)
+
+
 def info_line(message: str) -> None:
     """Print one line on stdout (above a progress bar, if one is showing)."""
     from tqdm import tqdm
@@ -23,13 +32,25 @@ def info_line(message: str) -> None:
     tqdm.write(message, file=sys.stdout)
 
 
-def progress(items, unit: str):
+def progress(items, unit: str, total: int | None = None):
     """A progress bar on stderr over ``items``: shown for more than one item on a terminal."""
     from tqdm import tqdm
 
-    items = list(items)
-    return tqdm(items, unit=unit, file=sys.stderr, leave=False,
-                disable=True if len(items) < 2 else None)
+    if total is None:
+        items = list(items)
+        total = len(items)
+    return tqdm(items, unit=unit, file=sys.stderr, leave=False, total=total,
+                disable=True if total < 2 else None)
+
+
+def report_failures(outcomes, total: int, what: str = "inputs") -> None:
+    """After a loop: one error line per failed outcome was printed; fail the command (exit 1)
+    when any failed, with the count when there were several inputs."""
+    failures = sum(1 for o in outcomes if not o.ok)
+    if failures and total > 1:
+        raise SmokecleanError(f"{failures} of {total} {what} failed")
+    if failures:
+        raise SystemExit(1)
 
 
 def guarded(command):
@@ -47,3 +68,49 @@ def guarded(command):
             sys.exit(130)
 
     return wrapper
+
+
+def parse_sets(values: tuple[str, ...]) -> dict:
+    """``--set doscor.radius_m=0.1`` (YAML values) -> {"doscor.radius_m": 0.1}."""
+    import yaml
+
+    from smokeclean.errors import ConfigError
+
+    overrides = {}
+    for item in values:
+        key, sep, raw = item.partition("=")
+        if not sep or "." not in key:
+            raise ConfigError(f"--set {item!r} must look like section.option=value, e.g. "
+                              "doscor.radius_m=0.1")
+        try:
+            overrides[key.strip()] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+    return overrides
+
+
+def config_options(command):
+    """--preset, --config, --velocity and --set, shared by every command that filters."""
+    command = click.option("--set", "sets", multiple=True, metavar="SECTION.OPTION=VALUE",
+                           help="Override one option, e.g. --set doscor.radius_m=0.1 "
+                                "(repeatable).")(command)
+    command = click.option("--velocity", "velocity_mps", type=float, metavar="MPS",
+                           help="Robot velocity for the RSS range r_max (range.velocity_mps).")(
+        command)
+    command = click.option("--config", "config_path",
+                           type=click.Path(dir_okay=False, path_type=Path),
+                           help="YAML config (as printed by `smokeclean config`).")(command)
+    command = click.option("--preset", default=None, metavar="NAME",
+                           help="Preset: default, paper, ror, sor, dror, dsor, lior, lidror "
+                                "(see `smokeclean presets`). [default: default]")(command)
+    return command
+
+
+def resolve_config(preset, config_path, velocity_mps, sets):
+    """(base preset, Config) from the shared options."""
+    from smokeclean.config import resolve
+
+    overrides = parse_sets(sets)
+    if velocity_mps is not None:
+        overrides["range.velocity_mps"] = velocity_mps
+    return resolve(preset, config_path, overrides)

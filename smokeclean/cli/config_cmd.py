@@ -6,8 +6,7 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded
-from smokeclean.cli.filter_cmd import config_options, resolve_config
+from smokeclean.cli.common import config_options, guarded, resolve_config
 
 
 @click.command("presets")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded
+from smokeclean.cli.common import guarded, report_failures, warning_line
 
 SAMPLE = "demo_os1-64_tunnel_smoke.pcd"
 
@@ -35,28 +35,31 @@ def demo_command(out_dir: Path, preset: str):
       smokeclean demo -o /tmp/demo --preset paper
     """
     from smokeclean.config import resolve
-    from smokeclean.evaluation import count
-    from smokeclean.io import load
-    from smokeclean.outputs import check_outputs, write_outputs
-    from smokeclean.pipeline import run
+    from smokeclean.outputs.files import check_outputs
     from smokeclean.render import rendering_status
+    from smokeclean.sessions.runner import run_each
+    from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
     sample = sample_path()
     name, config = resolve(preset)
     check_outputs([sample], out_dir)
-    cloud = load(sample)
-    result = run(cloud, config, name)
     can_render, why_not = rendering_status()
-    paths = write_outputs(result, sample, out_dir, screenshot=can_render)
-    scores = count(cloud.fields["label"], result.smoke_mask, cloud.positions)
-    removed = int(result.smoke_mask.sum())
-    click.echo(f"sample: {sample.name}, {len(cloud)} points, {scores.aerosol} labelled aerosol")
-    click.echo(f"preset {name}: removed {removed} points in {result.milliseconds:.0f} ms")
+    outcomes = list(run_each([ScanJob(sample, out_dir, config, screenshot=can_render)],
+                             clean_scan_file))
+    report_failures(outcomes, 1)
+    summary = outcomes[0].value
+    scores = summary.scores
+    click.echo(f"sample: {sample.name}, {summary.points} points, {scores.aerosol} labelled "
+               "aerosol")
+    for warning in summary.warnings:
+        warning_line(warning)
+    click.echo(f"preset {name}: removed {summary.removed} points in "
+               f"{summary.milliseconds:.0f} ms")
     click.echo(f"aerosol precision {scores.precision:.3f}  recall {scores.recall:.3f}  "
                f"F1 {scores.f1:.3f}")
     click.echo(f"environment kept {scores.env_kept:.2%} (within 5 m: "
                f"{scores.env_kept_near:.2%}), small objects kept {scores.objects_kept_frac:.2%}")
-    for kind, path in paths.items():
+    for kind, path in summary.outputs.items():
         click.echo(f"  {kind:<10} {path}")
     if not can_render:
         click.echo(f"  no picture: {why_not}")

@@ -2,64 +2,46 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import error_line, guarded, info_line, progress
+from smokeclean.cli.common import (
+    config_options,
+    error_line,
+    guarded,
+    info_line,
+    progress,
+    report_failures,
+    resolve_config,
+    warning_line,
+)
 from smokeclean.errors import SmokecleanError
 
 FORMAT_CHOICES = ("pcd", "ply", "bin")
 
 
-def parse_sets(values: tuple[str, ...]) -> dict:
-    """``--set doscor.radius_m=0.1`` (YAML values) -> {"doscor.radius_m": 0.1}."""
-    import yaml
-
-    from smokeclean.errors import ConfigError
-
-    overrides = {}
-    for item in values:
-        key, sep, raw = item.partition("=")
-        if not sep or "." not in key:
-            raise ConfigError(f"--set {item!r} must look like section.option=value, e.g. "
-                              "doscor.radius_m=0.1")
-        overrides[key.strip()] = yaml.safe_load(raw)
-    return overrides
+def summary_line(summary) -> str:
+    """``name: N points, removed M (p %: stage k, ...) in T ms -> clean file``."""
+    by_stage = ", ".join(f"{k} {v}" for k, v in summary.removed_by.items()) or "none"
+    share = 100 * summary.removed / summary.points if summary.points else 0.0
+    return (f"{summary.name}: {summary.points} points, removed {summary.removed} "
+            f"({share:.2f} %: {by_stage}) in {summary.milliseconds:.0f} ms -> "
+            f"{summary.outputs['clean']}")
 
 
-def config_options(command):
-    """--preset, --config, --velocity and --set, shared by every command that filters."""
-    command = click.option("--set", "sets", multiple=True, metavar="SECTION.OPTION=VALUE",
-                           help="Override one option, e.g. --set doscor.radius_m=0.1 "
-                                "(repeatable).")(command)
-    command = click.option("--velocity", "velocity_mps", type=float, metavar="MPS",
-                           help="Robot velocity for the RSS range r_max (range.velocity_mps).")(
-        command)
-    command = click.option("--config", "config_path",
-                           type=click.Path(dir_okay=False, path_type=Path),
-                           help="YAML config (as printed by `smokeclean config`).")(command)
-    command = click.option("--preset", default=None, metavar="NAME",
-                           help="Preset: default, paper, ror, sor, dror, dsor, lior, lidror "
-                                "(see `smokeclean presets`). [default: default]")(command)
-    return command
-
-
-def resolve_config(preset, config_path, velocity_mps, sets):
-    from smokeclean.config import resolve
-
-    overrides = parse_sets(sets)
-    if velocity_mps is not None:
-        overrides["range.velocity_mps"] = velocity_mps
-    return resolve(preset, config_path, overrides)
-
-
-def summary_line(name: str, result, out_path: Path) -> str:
-    removed = int(result.smoke_mask.sum())
-    by_stage = ", ".join(f"{k} {v}" for k, v in result.removed_by().items() if v) or "none"
-    return (f"{name}: {len(result.cloud)} points, removed {removed} "
-            f"({100 * removed / len(result.cloud):.2f} %: {by_stage}) in "
-            f"{result.milliseconds:.0f} ms -> {out_path}")
+def print_outcome(outcome) -> None:
+    """One line per scan (an error line for a failed one), then its notes and warnings."""
+    if not outcome.ok:
+        error_line(outcome.error)
+        return
+    summary = outcome.value
+    info_line(summary_line(summary))
+    for note in summary.notes:
+        info_line(f"  note: {note}")
+    for warning in summary.warnings:
+        warning_line(f"{summary.name}: {warning}")
 
 
 @click.command("filter")
@@ -89,11 +71,11 @@ def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, inp
       smokeclean filter scans/*.pcd -o out/ --preset paper --velocity 2.0
       smokeclean filter scan.bin -o out/ --set doscor.radius_m=0.1 --screenshots
     """
-    from smokeclean.io import load
-    from smokeclean.outputs import check_outputs, write_outputs
-    from smokeclean.pipeline import run
+    from smokeclean.outputs.files import check_outputs
+    from smokeclean.sessions.runner import run_each
+    from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
-    preset, config = resolve_config(preset, config_path, velocity_mps, sets)
+    _, config = resolve_config(preset, config_path, velocity_mps, sets)
     check_outputs(list(inputs), out_dir)
     if screenshots:
         from smokeclean.render import rendering_status
@@ -101,22 +83,14 @@ def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, inp
         ok, message = rendering_status()
         if not ok:
             raise SmokecleanError(f"--screenshots: {message}")
-    failures = 0
-    for path in progress(inputs, unit=" scans"):
-        try:
-            result = run(load(path, format=input_format), config, preset)
-            paths = write_outputs(result, path, out_dir, marked=marked, screenshot=screenshots)
-        except SmokecleanError as error:
-            failures += 1
-            error_line(f"{path}: {error}" if str(path) not in str(error) else str(error))
-            continue
-        info_line(summary_line(path.name, result, paths["clean"]))
-        for note in result.notes:
-            info_line(f"  note: {note}")
-    if failures and len(inputs) > 1:
-        raise SmokecleanError(f"{failures} of {len(inputs)} inputs failed")
-    if failures:
-        raise SystemExit(1)
+    job = partial(ScanJob, out_dir=out_dir, config=config, input_format=input_format,
+                  marked=marked, screenshot=screenshots)
+    outcomes = []
+    for outcome in progress(run_each([job(path) for path in inputs], clean_scan_file),
+                            unit=" scans", total=len(inputs)):
+        print_outcome(outcome)
+        outcomes.append(outcome)
+    report_failures(outcomes, len(inputs))
 
 
 COMMANDS = [filter_command]

@@ -12,7 +12,6 @@ from smokeclean.cli.common import guarded
 from smokeclean.errors import ConfigError, InputError
 
 COLOR_MODES = ("stage", "label", "intensity")
-# Stage names when the cloud does not say (code 0 is always "kept").
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -31,17 +30,23 @@ def is_smoke_file(path: Path) -> bool:
     return ".smoke." in path.name
 
 
-def _stage_names(names: str | None, stage) -> list[str]:
+def _stage_names(names: str | None, stage) -> dict[int, str]:
+    """Code -> name: the pipeline's stable codes, or ``--stage-names`` for codes 0, 1, ...;
+    codes present in the cloud but not named are called "stage k"."""
     import numpy as np
 
-    from smokeclean.pipeline import STAGE_NAMES
+    from smokeclean.stages import STAGE_NAMES
 
-    listed = [n.strip() for n in names.split(",")] if names else list(STAGE_NAMES)
-    if not listed or listed[0] != "kept":
-        listed = ["kept", *listed]
-    highest = int(np.max(stage)) if len(stage) else 0
-    listed += [f"stage {k}" for k in range(len(listed), highest + 1)]
-    return listed
+    if names:
+        listed = [n.strip() for n in names.split(",")]
+        if listed[0] != "kept":
+            listed = ["kept", *listed]
+        named = dict(enumerate(listed))
+    else:
+        named = dict(STAGE_NAMES)
+    for code in np.unique(np.asarray(stage).astype(np.int64)):
+        named.setdefault(int(code), f"stage {int(code)}")
+    return named
 
 
 def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
@@ -73,7 +78,7 @@ def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
             entries = [("environment", palette.ENVIRONMENT)] if smoke_clouds else []
         layers.append((cloud.positions, colours))
         legend.update(dict(entries))
-    for path, cloud in smoke_clouds:
+    for _, cloud in smoke_clouds:
         layers.append((cloud.positions, palette.smoke_colors(len(cloud))))
         legend["smoke"] = palette.SMOKE
     return layers, list(legend.items())

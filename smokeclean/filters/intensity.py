@@ -28,7 +28,8 @@ class WeibullFit:
     n: int
 
     def pdf(self, x: np.ndarray) -> np.ndarray:
-        """P(x; alpha, gamma, mu) = gamma/alpha ((x-mu)/alpha)^(gamma-1) exp(-((x-mu)/alpha)^gamma)."""
+        """P(x; alpha, gamma, mu) = gamma/alpha ((x-mu)/alpha)^(gamma-1) exp(-((x-mu)/alpha)^gamma).
+        """
         y = np.clip((np.asarray(x, dtype=np.float64) - self.location) / self.scale, 0, None)
         with np.errstate(divide="ignore", invalid="ignore"):
             p = self.shape / self.scale * y ** (self.shape - 1) * np.exp(-(y**self.shape))
@@ -37,11 +38,16 @@ class WeibullFit:
 
 @dataclass(frozen=True)
 class IntensityThreshold:
-    """I_th and how it was found; ``threshold`` is None when no fit is defined."""
+    """I_th and how it was found; ``threshold`` is None when no fit is defined.
+
+    ``branch`` names the way it was found: "aerosol mode" (truncated fit of the lowest mode),
+    "whole-band fit" (the paper's fit of every value) or "no fit".
+    """
 
     threshold: float | None
     fit: WeibullFit | None
     lowest_mode_upper: float | None  # model "aerosol": the valley that bounds the aerosol mode
+    branch: str
     note: str = ""
 
 
@@ -65,12 +71,13 @@ def intensity_threshold(values: np.ndarray, *, model: str = "weibull2", quantile
     sample = values if split is None else values[values <= split]
     fit = fit_weibull(sample, three_parameter=model == "weibull3", truncated_above=split)
     if fit is None:
-        return IntensityThreshold(None, None, split, "intensity is constant or too few distinct "
-                                  "values; no Weibull fit, skipped")
+        return IntensityThreshold(None, None, split, "no fit", "intensity is constant or too few "
+                                  "distinct values; no Weibull fit, skipped")
     threshold = weibull_quantile(fit, quantile)
     if split is not None:
         threshold = min(threshold, mode_cap * split)
-    return IntensityThreshold(threshold, fit, split, note)
+    branch = "aerosol mode" if split is not None else "whole-band fit"
+    return IntensityThreshold(threshold, fit, split, branch, note)
 
 
 def weibull_quantile(fit: WeibullFit, p: float) -> float:
@@ -79,7 +86,8 @@ def weibull_quantile(fit: WeibullFit, p: float) -> float:
 
 
 def _fit_values(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distinct values and their counts, or evenly spaced order statistics for many distinct ones."""
+    """Distinct values and their counts, or evenly spaced order statistics for many distinct
+    ones."""
     unique, counts = np.unique(values, return_counts=True)
     if len(unique) <= MAX_FIT_VALUES:
         return unique, counts.astype(np.float64)
@@ -213,7 +221,7 @@ def lowest_mode_split(values: np.ndarray, bins: int = 96,
     smooth = np.convolve(hist, np.array([1, 2, 1]) / 4, mode="same")
     padded = np.r_[0.0, smooth, 0.0]
     peaks, props = find_peaks(padded, prominence=min_prominence * smooth.max())
-    # A mode must stand out of the counting noise: prominence >= 3 sqrt(height).
+    # A mode must stand out of the counting noise: prominence >= 2 sqrt(height).
     peaks = peaks[props["prominences"] >= 2 * np.sqrt(padded[peaks])] - 1
     if len(peaks) < 2:
         return None

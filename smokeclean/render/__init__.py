@@ -113,7 +113,8 @@ def render_images(layers: list[tuple[np.ndarray, np.ndarray]], camera: Camera,
                 "out": base + ".png.npy", "width": width, "height": height,
                 "point_size": float(point_size or _auto_point_size(len(positions))),
                 "near": near, "far": far,
-                "camera": {**camera.to_dict(), "intrinsic": camera.intrinsic(width, height).tolist(),
+                "camera": {**camera.to_dict(),
+                           "intrinsic": camera.intrinsic(width, height).tolist(),
                            "extrinsic": camera.extrinsic().tolist()},
             })
             slots.append(index)
@@ -223,7 +224,6 @@ def render_comparison(positions: np.ndarray, stage: np.ndarray, stage_names,
         raise InputError(f"stage has {stage.shape[0]} codes for {positions.shape[0]} points")
     if color not in ("smoke", "stage"):
         raise ConfigError(f"comparison color must be 'smoke' or 'stage', got {color!r}")
-    stage_names = list(stage_names)
     kept = stage == 0
     n = len(positions)
     if intensity is not None:

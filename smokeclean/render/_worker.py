@@ -152,7 +152,8 @@ def _render(backend, request: dict) -> dict:
 
 def main(argv: list[str]) -> int:
     if len(argv) != 1 or argv[0] not in BACKENDS:
-        print(f"usage: python -m smokeclean.render._worker {{{','.join(BACKENDS)}}}", file=sys.stderr)
+        print(f"usage: python -m smokeclean.render._worker {{{','.join(BACKENDS)}}}",
+              file=sys.stderr)
         return 2
     # Answers go to the original stdout; Open3D's own messages to stderr.
     reply_stream = os.fdopen(os.dup(1), "w", buffering=1)

@@ -31,8 +31,8 @@ from pathlib import Path
 from smokeclean.errors import RenderUnavailableError
 
 BACKENDS = ("legacy", "filament")
-INSTALL_HINT = ("install Mesa's EGL (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or Vulkan for "
-                "Filament (apt-get install libvulkan1 mesa-vulkan-drivers)")
+INSTALL_HINT = ("install Mesa's EGL (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or "
+                "Vulkan for Filament (apt-get install libvulkan1 mesa-vulkan-drivers)")
 PROBE_TIMEOUT_S = 90.0
 
 _lock = threading.RLock()
@@ -85,7 +85,8 @@ class _Worker:
             line = self.replies.get(timeout=timeout)
         except queue.Empty:
             self.close()
-            return {"ok": False, "error": f"{self.backend} renderer did not answer in {timeout:.0f} s"}
+            return {"ok": False,
+                    "error": f"{self.backend} renderer did not answer in {timeout:.0f} s"}
         if line is None:
             code = self.process.wait()
             tail = self.log_tail()
@@ -171,7 +172,8 @@ def render_frames(frames: list[dict], background, timeout: float) -> list[float]
                 # The child is gone: the next picture probes again.
                 worker.close()
                 _state.update(status=None, worker=None)
-            raise RenderUnavailableError(f"rendering failed: {answer.get('error', 'unknown error')}")
+            raise RenderUnavailableError(
+                f"rendering failed: {answer.get('error', 'unknown error')}")
         return answer.get("seconds", [])
 
 

@@ -87,7 +87,8 @@ class Camera:
                          [0.0, focal, height / 2.0 - 0.5],
                          [0.0, 0.0, 1.0]])
 
-    def project(self, positions: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, positions: np.ndarray, width: int,
+                height: int) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates (N, 2) as (column, row) and depths (N,) of world points."""
         positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
         cam = positions @ self.extrinsic()[:3, :3].T + self.extrinsic()[:3, 3]
@@ -116,7 +117,7 @@ class Camera:
                 "fov_deg": self.fov_deg}
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "view") -> "Camera":
+    def from_dict(cls, data: dict, source: str = "view") -> Camera:
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: a view is a JSON object with eye, center, up, fov_deg")
         unknown = set(data) - {"eye", "center", "up", "fov_deg"}

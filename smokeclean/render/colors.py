@@ -5,6 +5,8 @@ Every function returns an (N, 3) float64 array of RGB in [0, 1]. Pure numpy.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 BACKGROUND = (1.0, 1.0, 1.0)
@@ -14,7 +16,7 @@ SMOKE = (0.86, 0.08, 0.08)
 #: Colours of the pipeline's stages, by stage name. Code 0 ("kept") is the environment.
 STAGE_COLORS: dict[str, tuple[float, float, float]] = {
     "kept": ENVIRONMENT,
-    "range": (0.55, 0.55, 0.55),
+    "beyond_r_max": (0.55, 0.55, 0.55),
     "intensity": SMOKE,
     "doscor": (1.00, 0.55, 0.00),
     "sg": (0.58, 0.20, 0.75),
@@ -86,17 +88,29 @@ def smoke_colors(n: int) -> np.ndarray:
     return uniform_colors(n, SMOKE)
 
 
-def stage_palette(stage_names) -> list[tuple[float, float, float]]:
-    """One colour per stage code: ``stage_names[k]`` gets :data:`STAGE_COLORS` or a spare colour."""
-    palette, spare = [], iter(_SPARE * 4)
-    for k, name in enumerate(stage_names):
-        if k == 0:
-            palette.append(ENVIRONMENT)
+def stage_name_map(stage_names) -> dict[int, str]:
+    """Stage code -> name from a mapping, or from a sequence (code = position)."""
+    if isinstance(stage_names, Mapping):
+        return {int(k): str(v) for k, v in stage_names.items()}
+    return dict(enumerate(str(n) for n in stage_names))
+
+
+def stage_palette(stage_names) -> dict[int, tuple[float, float, float]]:
+    """One colour per stage code: 0 (kept) dark, a named stage :data:`STAGE_COLORS` or a spare."""
+    palette, spare = {}, iter(_SPARE * 4)
+    for code, name in sorted(stage_name_map(stage_names).items()):
+        if code == 0:
+            palette[code] = ENVIRONMENT
         elif name in STAGE_COLORS:
-            palette.append(STAGE_COLORS[name])
+            palette[code] = STAGE_COLORS[name]
         else:
-            palette.append(next(spare, (0.5, 0.5, 0.5)))
+            palette[code] = next(spare, (0.5, 0.5, 0.5))
     return palette
+
+
+def _table(palette: dict[int, tuple], fallback) -> list[tuple]:
+    """A palette keyed by code as a list indexed by code (gaps get ``fallback``)."""
+    return [palette.get(k, fallback) for k in range(max(palette, default=-1) + 1)]
 
 
 def _by_code(codes: np.ndarray, palette: list, fallback) -> np.ndarray:
@@ -117,7 +131,8 @@ def stage_colors(stage: np.ndarray, stage_names) -> np.ndarray:
 
     Codes outside ``stage_names`` are grey.
     """
-    return _by_code(stage, stage_palette(stage_names), (0.5, 0.5, 0.5))
+    grey = (0.5, 0.5, 0.5)
+    return _by_code(stage, _table(stage_palette(stage_names), grey), grey)
 
 
 def label_palette(labels) -> dict[int, tuple[float, float, float]]:
@@ -129,24 +144,23 @@ def label_palette(labels) -> dict[int, tuple[float, float, float]]:
 
 
 def label_colors(label: np.ndarray) -> tuple[np.ndarray, list[tuple[str, tuple]]]:
-    """Colours from a ``label`` field and the legend entries (name, colour) of the labels present."""
+    """Colours from a ``label`` field and the legend entries (name, colour) of the labels
+    present."""
     values = np.rint(np.nan_to_num(np.asarray(label, dtype=np.float64).reshape(-1),
                                    nan=-1.0)).astype(np.int64)
     present = np.unique(values)
     palette = label_palette(present[present >= 0])
-    size = max(palette, default=-1) + 1
-    table = [palette.get(k, (0.5, 0.5, 0.5)) for k in range(size)]
-    colors = _by_code(values, table, (0.5, 0.5, 0.5))
+    colors = _by_code(values, _table(palette, (0.5, 0.5, 0.5)), (0.5, 0.5, 0.5))
     legend = [(LABEL_NAMES.get(k, f"label {k}"), palette[k]) for k in sorted(palette)]
     return colors, legend
 
 
 def stage_legend(stage: np.ndarray | None, stage_names) -> list[tuple[str, tuple]]:
     """Legend entries (name, colour) of the stages, only those present when ``stage`` is given."""
-    palette = stage_palette(stage_names)
+    names = stage_name_map(stage_names)
+    palette = stage_palette(names)
     if stage is None:
-        present = range(len(stage_names))
+        present = sorted(names)
     else:
-        codes = np.unique(np.asarray(stage).astype(np.int64))
-        present = [int(k) for k in codes if 0 <= k < len(stage_names)]
-    return [(str(stage_names[k]), palette[k]) for k in present]
+        present = [int(k) for k in np.unique(np.asarray(stage).astype(np.int64)) if int(k) in names]
+    return [(names[k], palette[k]) for k in present]

@@ -27,8 +27,8 @@ Points at exactly (0, 0, 0) (no-return placeholders) and non-finite points never
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -107,44 +107,6 @@ def force_error(forces: np.ndarray, reference: np.ndarray) -> dict[str, float]:
     return out
 
 
-# ---- poses ------------------------------------------------------------------------------------
-
-def _quaternion_matrix(qx, qy, qz, qw) -> np.ndarray:
-    q = np.array([qw, qx, qy, qz], dtype=np.float64)
-    n = np.linalg.norm(q)
-    if n == 0:
-        raise InputError("a pose quaternion is all zeros")
-    w, x, y, z = q / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def parse_poses(text: str, source: str = "poses") -> tuple[np.ndarray | None, np.ndarray]:
-    """(times or None, rotations (S, 3, 3)) from TUM (``t x y z qx qy qz qw``) or KITTI
-    (12 numbers, a 3x4 row-major matrix, no times) lines; ``#`` comments and blank lines skipped."""
-    rows = []
-    for number, line in enumerate(text.splitlines(), 1):
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
-        try:
-            rows.append([float(v) for v in line.replace(",", " ").split()])
-        except ValueError:
-            raise InputError(f"{source}: line {number} is not numbers") from None
-    if not rows:
-        raise InputError(f"{source}: holds no poses")
-    width = {len(r) for r in rows}
-    if width == {8}:
-        data = np.array(rows)
-        return data[:, 0], np.stack([_quaternion_matrix(*r[4:8]) for r in data])
-    if width == {12}:
-        data = np.array(rows).reshape(-1, 3, 4)
-        return None, data[:, :, :3].copy()
-    raise InputError(f"{source}: expected 8 numbers per line (TUM) or 12 (KITTI), got "
-                     f"{sorted(width)}")
-
-
 # ---- sequences --------------------------------------------------------------------------------
 
 @dataclass
@@ -176,56 +138,91 @@ class ForceSeries:
         return out
 
 
-def force_series(name: str, scans: Iterable[tuple[str, object]], config, preset: str, *,
-                 times: np.ndarray | None = None, rotations: np.ndarray | None = None,
-                 radius_m: float = RADIUS_M, gain: float = GAIN, form: str = "inverse",
-                 min_range_m: float = MIN_RANGE_M, label_field: str = "label",
-                 aerosol_labels: Sequence[int] = (1,), run: Callable | None = None) -> ForceSeries:
-    """Forces of every (name, Cloud) in ``scans``: raw, cleaned with ``config`` and, when every
-    scan carries ``label_field``, environment-only (label not in ``aerosol_labels``).
+@dataclass(frozen=True)
+class ApfParams:
+    """The force's form and constants (see the module docstring)."""
 
-    ``rotations`` (S, 3, 3, sensor to world) turn the forces into the world frame."""
-    check_params(radius_m, gain, form, min_range_m)
+    radius_m: float = RADIUS_M
+    gain: float = GAIN
+    form: str = "inverse"
+    min_range_m: float = MIN_RANGE_M
+
+    def __post_init__(self) -> None:
+        check_params(self.radius_m, self.gain, self.form, self.min_range_m)
+
+    def as_dict(self) -> dict:
+        return {"form": self.form, "radius_m": self.radius_m, "gain": self.gain,
+                "min_range_m": self.min_range_m}
+
+
+@dataclass(frozen=True)
+class ScanForces:
+    """One scan's forces (3,) and point counts within r_F: raw, cleaned and, when labelled,
+    environment-only (``reference``)."""
+
+    raw: np.ndarray
+    clean: np.ndarray
+    raw_points: int
+    clean_points: int
+    reference: np.ndarray | None = None
+    reference_points: int | None = None
+
+
+def scan_forces(cloud, config, params: ApfParams, *, label_field: str = "label",
+                aerosol_labels: Sequence[int] = (1,), run: Callable | None = None) -> ScanForces:
+    """Clean ``cloud`` with ``config`` and return its forces before and after."""
     if run is None:
         from smokeclean.pipeline import run
-    kw = dict(radius_m=radius_m, gain=gain, form=form, min_range_m=min_range_m)
-    names, raw, clean, ref = [], [], [], []
-    raw_n, clean_n, ref_n = [], [], []
-    labelled = True
-    for scan_name, cloud in scans:
-        names.append(scan_name)
-        positions = cloud.positions
-        keep = ~run(cloud, config, preset).smoke_mask
-        raw.append(repulsive_force(positions, **kw))
-        clean.append(repulsive_force(positions[keep], **kw))
-        raw_n.append(points_within(positions, radius_m, min_range_m))
-        clean_n.append(points_within(positions[keep], radius_m, min_range_m))
-        if labelled and cloud.has(label_field):
-            labels = np.asarray(cloud.fields[label_field]).reshape(len(cloud), -1)[:, 0]
-            env = ~np.isin(labels, np.asarray(aerosol_labels))
-            ref.append(repulsive_force(positions[env], **kw))
-            ref_n.append(points_within(positions[env], radius_m, min_range_m))
-        else:
-            labelled = False
-    if not names:
+    kw = dict(radius_m=params.radius_m, gain=params.gain, form=params.form,
+              min_range_m=params.min_range_m)
+    positions = cloud.positions
+    keep = ~run(cloud, config).smoke_mask
+    reference = reference_points = None
+    if cloud.has(label_field):
+        env = ~np.isin(cloud.column(label_field), np.asarray(aerosol_labels))
+        reference = repulsive_force(positions[env], **kw)
+        reference_points = points_within(positions[env], params.radius_m, params.min_range_m)
+    return ScanForces(repulsive_force(positions, **kw), repulsive_force(positions[keep], **kw),
+                      points_within(positions, params.radius_m, params.min_range_m),
+                      points_within(positions[keep], params.radius_m, params.min_range_m),
+                      reference, reference_points)
+
+
+def file_forces(path, config, params: ApfParams, **options) -> ScanForces:
+    """:func:`scan_forces` of the cloud file ``path`` (a task for the runner)."""
+    from smokeclean.io import load
+
+    return scan_forces(load(path), config, params, **options)
+
+
+def force_series(name: str, scans: Sequence[tuple[str, ScanForces]], *,
+                 times: np.ndarray | None = None,
+                 rotations: np.ndarray | None = None) -> ForceSeries:
+    """The series of (scan name, forces) in order; ``times`` (S,) seconds give the time axis and
+    ``rotations`` (S, 3, 3, sensor to world) turn the forces into the world frame. The reference
+    is kept only when every scan has one."""
+    if not scans:
         raise InputError(f"{name}: no scans")
+    names = [n for n, _ in scans]
+    forces = [f for _, f in scans]
     count = len(names)
-    if times is not None and len(times) != count:
-        raise InputError(f"{name}: {len(times)} poses for {count} scans")
-    if rotations is not None and len(rotations) != count:
-        raise InputError(f"{name}: {len(rotations)} poses for {count} scans")
-    raw_a, clean_a = np.array(raw), np.array(clean)
-    ref_a = np.array(ref) if labelled else None
+    for what, values in (("times", times), ("poses", rotations)):
+        if values is not None and len(values) != count:
+            raise InputError(f"{name}: {len(values)} {what} for {count} scans")
+    labelled = all(f.reference is not None for f in forces)
+    raw = np.array([f.raw for f in forces])
+    clean = np.array([f.clean for f in forces])
+    reference = np.array([f.reference for f in forces]) if labelled else None
     frame = "sensor"
     if rotations is not None:
-        raw_a = np.einsum("sij,sj->si", rotations, raw_a)
-        clean_a = np.einsum("sij,sj->si", rotations, clean_a)
-        if ref_a is not None:
-            ref_a = np.einsum("sij,sj->si", rotations, ref_a)
+        raw, clean = (np.einsum("sij,sj->si", rotations, a) for a in (raw, clean))
+        if reference is not None:
+            reference = np.einsum("sij,sj->si", rotations, reference)
         frame = "world"
     if times is None:
         t, label = np.arange(count, dtype=np.float64), "scan index"
     else:
         t, label = np.asarray(times, dtype=np.float64) - float(times[0]), "time (s)"
-    return ForceSeries(name, names, t, label, raw_a, clean_a, ref_a, raw_n, clean_n,
-                       ref_n if labelled else None, frame)
+    return ForceSeries(name, names, t, label, raw, clean, reference,
+                       [f.raw_points for f in forces], [f.clean_points for f in forces],
+                       [f.reference_points for f in forces] if labelled else None, frame)

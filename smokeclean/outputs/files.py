@@ -1,8 +1,8 @@
-"""Writing one cleaned scan's outputs: the clean and smoke clouds, the figure and the report.
+"""The output files of one cleaned scan: their names, the checks before any work, the writing.
 
-This is the single place that decides output names, so `filter`, `demo` and the batch commands
-share one layout: ``<stem>.clean.pcd``, ``<stem>.smoke.pcd``, ``<stem>.weibull.png``,
-``<stem>.report.json`` and, when asked, ``<stem>.marked.pcd`` and ``<stem>.png``.
+This is the single place that decides output names: ``<stem>.clean.pcd``, ``<stem>.smoke.pcd``,
+``<stem>.weibull.png``, ``<stem>.report.json`` and, when asked, ``<stem>.marked.pcd`` and
+``<stem>.png``.
 """
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from smokeclean.errors import OutputError
-from smokeclean.pipeline import STAGE_NAMES, Result
+from smokeclean.pipeline import Result
+from smokeclean.stages import STAGE_NAMES
 
 SUFFIXES = {"clean": ".clean.pcd", "smoke": ".smoke.pcd", "weibull": ".weibull.png",
             "report": ".report.json", "marked": ".marked.pcd", "screenshot": ".png"}
@@ -47,7 +48,8 @@ def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bo
                   screenshot: bool = False) -> dict[str, Path]:
     """Write every output of one scan atomically; returns kind -> path."""
     from smokeclean.io import save
-    from smokeclean.report import write_report, write_weibull_figure
+    from smokeclean.outputs.report import write_report
+    from smokeclean.outputs.weibull_figure import write_weibull_figure
 
     paths = output_paths(input_path, out_dir, marked, screenshot)
     save(result.clean, paths["clean"])
@@ -58,7 +60,7 @@ def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bo
     if screenshot:
         from smokeclean.render import render_comparison
 
-        render_comparison(result.cloud.positions, result.stage, list(STAGE_NAMES),
+        render_comparison(result.cloud.positions, result.stage, STAGE_NAMES,
                           paths["screenshot"])
     write_report(result, paths["report"], input_path,
                  {kind: str(path) for kind, path in paths.items()})

@@ -1,0 +1,189 @@
+"""Scoring filter methods on labelled clouds: per file and pooled (counts summed over files),
+and the tables of the result (markdown, CSV, JSON)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from smokeclean.analysis.metrics import NEAR_M, Counts, count, pooled
+from smokeclean.outputs import tables
+
+
+@dataclass
+class Score:
+    """One method on one file (``file``) or pooled over files (``file`` = "pooled")."""
+
+    method: str
+    file: str
+    counts: Counts
+    milliseconds: list[float]
+
+    @property
+    def ms_median(self) -> float:
+        return float(np.median(self.milliseconds)) if self.milliseconds else math.nan
+
+    def row(self) -> dict:
+        out = {"file": self.file, "method": self.method, "scans": len(self.milliseconds)}
+        out.update(asdict(self.counts))
+        out.update(self.counts.metrics())
+        out["ms_per_scan"] = self.ms_median
+        return out
+
+
+@dataclass
+class Evaluation:
+    methods: list[str]
+    files: list[str]
+    per_file: list[Score]
+    pooled: list[Score]
+    near_m: float = NEAR_M
+
+    @classmethod
+    def of(cls, methods: Sequence[str], per_file: list[Score],
+           near_m: float = NEAR_M) -> Evaluation:
+        """Pool per-file scores: counts summed per method, the times kept."""
+        files = list(dict.fromkeys(s.file for s in per_file))
+        totals = [Score(m, "pooled", pooled(s.counts for s in per_file if s.method == m),
+                        [ms for s in per_file if s.method == m for ms in s.milliseconds])
+                  for m in methods]
+        return cls(list(methods), files, per_file, totals, near_m)
+
+
+def score_cloud(file_name: str, cloud, methods: Sequence[tuple[str, object]], *,
+                label_field: str = "label", aerosol_labels: Sequence[int] = (1,),
+                object_labels: Sequence[int] = (2,), near_m: float = NEAR_M,
+                run: Callable | None = None) -> list[Score]:
+    """Every method's Score on one cloud. ``methods`` are (name, Config) pairs (resolve presets
+    first, so the timing excludes config resolution); ``run(cloud, config) -> Result`` defaults
+    to :func:`smokeclean.pipeline.run`. Each run is timed with ``time.perf_counter``; I/O is not
+    part of it."""
+    if run is None:
+        from smokeclean.pipeline import run
+    labels = cloud.column(label_field, "pass --label-field with the name of the ground-truth "
+                          "field")
+    positions = cloud.positions
+    scores = []
+    for name, config in methods:
+        started = time.perf_counter()
+        result = run(cloud, config)
+        ms = (time.perf_counter() - started) * 1e3
+        counts = count(labels, result.smoke_mask, positions, aerosol_labels=aerosol_labels,
+                       object_labels=object_labels, near_m=near_m)
+        scores.append(Score(name, file_name, counts, [ms]))
+    return scores
+
+
+def score_file(path, methods: Sequence[tuple[str, object]], *, label_field: str = "label",
+               **options) -> list[Score]:
+    """:func:`score_cloud` on the labelled cloud file ``path`` (a task for the runner)."""
+    from smokeclean.errors import MissingFieldError
+    from smokeclean.io import load
+
+    cloud = load(path)
+    if not cloud.has(label_field):
+        raise MissingFieldError(label_field, cloud.field_names,
+                                f"{path} carries no ground truth; pass --label-field NAME")
+    return score_cloud(str(path), cloud, methods, label_field=label_field, **options)
+
+
+def evaluate(clouds: Iterable[tuple[str, object]], methods: Sequence[tuple[str, object]], *,
+             near_m: float = NEAR_M, **options) -> Evaluation:
+    """Score every method on every (name, Cloud), one cloud at a time (a generator keeps memory
+    to one cloud); ``options`` go to :func:`score_cloud`."""
+    methods = list(methods)
+    per_file = [score for name, cloud in clouds
+                for score in score_cloud(name, cloud, methods, near_m=near_m, **options)]
+    return Evaluation.of([name for name, _ in methods], per_file, near_m)
+
+
+# ---- formatting (strings only; the CLI writes them) -------------------------------------------
+
+def _fmt(value: float, kind: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    if kind == "pct":
+        return f"{100 * value:.2f}"
+    if kind == "ms":
+        return f"{value:.1f}"
+    return f"{value:.3f}"
+
+
+MD_COLUMNS = (("method", "method", "text"), ("aerosol pts", "aerosol", "int"),
+              ("P", "precision", "ratio"), ("R", "recall", "ratio"), ("F1", "f1", "ratio"),
+              ("env kept %", "env_kept", "pct"), ("env <{near} m kept %", "env_kept_near", "pct"),
+              ("objects kept %", "objects_kept_frac", "pct"), ("ms/scan", "ms_per_scan", "ms"))
+
+
+def markdown_table(scores: Sequence[Score], near_m: float = NEAR_M, with_file: bool = False) -> str:
+    """An aligned markdown table, one row per score."""
+    columns = ([("file", "file", "text")] if with_file else []) + list(MD_COLUMNS)
+    header = [title.format(near=f"{near_m:g}") for title, _, _ in columns]
+    rows = []
+    for score in scores:
+        row = score.row()
+        cells = []
+        for _, key, kind in columns:
+            value = row[key]
+            cells.append(str(value) if kind in ("text", "int") else _fmt(value, kind))
+        rows.append(cells)
+    return tables.markdown_table(header, rows, [kind != "text" for _, _, kind in columns])
+
+
+def to_markdown(ev: Evaluation) -> str:
+    parts = []
+    if len(ev.files) > 1:
+        parts.append(f"Per file ({len(ev.files)} files)\n")
+        parts.append(markdown_table(ev.per_file, ev.near_m, with_file=True))
+        parts.append("")
+    parts.append(f"Pooled over {len(ev.files)} file{'s' if len(ev.files) != 1 else ''} "
+                 "(counts summed; ms/scan is the median)\n")
+    parts.append(markdown_table(ev.pooled, ev.near_m))
+    return "\n".join(parts) + "\n"
+
+
+def _rows(ev: Evaluation) -> list[dict]:
+    return [s.row() for s in ev.per_file] + [s.row() for s in ev.pooled]
+
+
+def to_csv(ev: Evaluation) -> str:
+    rows = _rows(ev)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["file", "method"],
+                            lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v)
+                         for k, v in row.items()})
+    return buffer.getvalue()
+
+
+def to_json(ev: Evaluation) -> str:
+    data = {
+        "files": ev.files,
+        "methods": ev.methods,
+        "near_m": ev.near_m,
+        "per_file": [s.row() for s in ev.per_file],
+        "pooled": [s.row() for s in ev.pooled],
+        "definitions": {
+            "precision": "TP / (TP + FP), null when nothing is removed",
+            "recall": "TP / (TP + FN), null when there is no aerosol",
+            "f1": "2 TP / (2 TP + FP + FN), 1.0 when there is no aerosol and nothing is removed",
+            "env_kept": "kept environment points / environment points",
+            "env_kept_near": f"the same within {ev.near_m:g} m of the sensor",
+            "objects_kept_frac": "kept small-object points / small-object points",
+            "pooled": "counts summed over files, ratios taken once",
+            "ms_per_scan": "median wall time of the pipeline run, I/O excluded",
+        },
+    }
+    return json.dumps(tables.json_safe(data), indent=2) + "\n"
+
+
+FORMATTERS = {"md": to_markdown, "csv": to_csv, "json": to_json}

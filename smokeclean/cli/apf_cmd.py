@@ -1,0 +1,110 @@
+"""`smokeclean apf`: potential-field forces from raw and cleaned scans (the paper's Figs. 6-7)."""
+
+from __future__ import annotations
+
+from functools import partial
+from pathlib import Path
+
+import click
+
+from smokeclean.cli.common import (
+    config_options,
+    error_line,
+    guarded,
+    progress,
+    report_failures,
+    resolve_config,
+)
+from smokeclean.cli.eval_cmd import write_or_echo
+
+
+@click.command("apf")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@config_options
+@click.option("--radius", "radius_m", type=float, default=2.5, show_default=True,
+              help="Influence radius r_F (m): points closer than this push the robot.")
+@click.option("--gain", type=float, default=1.0, show_default=True, help="Gain k.")
+@click.option("--form", type=click.Choice(("inverse", "khatib", "linear")), default="inverse",
+              show_default=True,
+              help="inverse: k(1/d-1/r_F)^2; khatib: k(1/d-1/r_F)/d^2; linear: k(1-d/r_F)^2.")
+@click.option("--min-range", "min_range_m", type=float, default=0.0, show_default=True,
+              help="Ignore points closer than this (m), e.g. the robot's own body.")
+@click.option("--frame", type=click.Choice(("sensor", "world")), default="sensor",
+              show_default=True, help="world: rotate forces by the session's poses.")
+@click.option("--label-field", default="label", show_default=True,
+              help="Ground truth: if present, also the force of the non-aerosol points.")
+@click.option("--aerosol-label", "aerosol_labels", type=int, multiple=True, default=(1,),
+              show_default=True)
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the force components over the session as PNG.")
+@click.option("--format", "fmt", type=click.Choice(("md", "json")), default="md",
+              show_default=True)
+@click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the table / JSON here instead of stdout.")
+@guarded
+def apf_command(inputs, preset, config_path, velocity_mps, sets, radius_m, gain, form,
+                min_range_m, frame, label_field, aerosol_labels, plot_path, fmt, out):
+    """Repulsive potential-field force per scan from the raw and the cleaned cloud (the paper's
+    APF evaluation, Figs. 6-7): per-scan components, their mean and variance, and, for labelled
+    clouds, the error against the force of the aerosol-free points.
+
+    INPUTS: scan files (one sequence), folders of scans, or sessions (a folder with scans/ and
+    an optional poses.txt, TUM or KITTI; TUM times become the plot's time axis). A scan that
+    cannot be read is reported and left out of its sequence (with its pose).
+
+    \b
+    Examples:
+      smokeclean apf data/session_vlp16_tunnel_smoke --plot apf.png
+      smokeclean apf data/os1-64_tunnel_smoke.pcd --radius 1.5 --form khatib
+      smokeclean apf session/ --preset paper --format json -o apf.json
+    """
+    from smokeclean.analysis.apf import ApfParams, file_forces, force_series
+    from smokeclean.analysis.apf_text import apf_json, apf_markdown
+    from smokeclean.errors import InputError
+    from smokeclean.sessions.discovery import find_sequences
+    from smokeclean.sessions.poses import read_poses
+    from smokeclean.sessions.runner import run_each
+
+    params = ApfParams(radius_m, gain, form, min_range_m)
+    preset, config = resolve_config(preset, config_path, velocity_mps, sets)
+    task = partial(file_forces, config=config, params=params, label_field=label_field,
+                   aerosol_labels=aerosol_labels)
+    series, outcomes = [], []
+    for sequence in find_sequences(inputs):
+        trajectory = None
+        if sequence.poses is not None:
+            trajectory = read_poses(sequence.poses, sequence.times)
+            if len(trajectory) != len(sequence.scans):
+                raise InputError(f"{sequence.poses}: {len(trajectory)} poses for "
+                                 f"{len(sequence.scans)} scans")
+        if frame == "world" and trajectory is None:
+            raise InputError(f"{sequence.name}: --frame world needs a session with poses.txt")
+        done = {}
+        for outcome in progress(run_each(sequence.scans, task), unit=" scans",
+                                total=len(sequence.scans)):
+            outcomes.append(outcome)
+            if outcome.ok:
+                done[outcome.item] = outcome.value
+            else:
+                error_line(outcome.error)
+        ok = [i for i, path in enumerate(sequence.scans) if path in done]
+        if not ok:
+            continue
+        times = trajectory.times_s[ok] if trajectory is not None and \
+            trajectory.times_s is not None else None
+        rotations = trajectory.rotations[ok] if frame == "world" else None
+        series.append(force_series(sequence.name,
+                                   [(str(sequence.scans[i]), done[sequence.scans[i]]) for i in ok],
+                                   times=times, rotations=rotations))
+    if series:
+        text = (apf_markdown if fmt == "md" else apf_json)(series, preset, params.as_dict())
+        write_or_echo(text, out)
+        if plot_path is not None:
+            from smokeclean.analysis.apf_plot import write_force_plot
+
+            write_force_plot(series, plot_path, preset, params.as_dict())
+            click.echo(f"wrote {plot_path}", err=True)
+    report_failures(outcomes, len(outcomes), "scans")
+
+
+COMMANDS = [apf_command]

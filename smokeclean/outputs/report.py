@@ -1,0 +1,70 @@
+"""The JSON report of one run: input, preset and resolved config, each stage's counts, times and
+details, the Weibull fit, totals, notes and warnings, and the files written with it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from smokeclean import __version__
+from smokeclean.io.atomic import atomic_path
+from smokeclean.outputs.tables import json_safe
+from smokeclean.pipeline import Result, StageReport
+
+
+def _stage_entry(report: StageReport) -> dict:
+    details = report.details
+    if dataclasses.is_dataclass(details):
+        details = dataclasses.asdict(details)
+    entry = {"name": report.name, "code": report.code, "band": report.band,
+             "points_in": report.points_in, "removed": report.removed,
+             "milliseconds": round(report.milliseconds, 3)}
+    if details:
+        entry["details"] = details
+    if report.notes:
+        entry["notes"] = list(report.notes)
+    if report.skipped:
+        entry["skipped"] = report.skipped
+    return entry
+
+
+def report_dict(result: Result, input_path: str | Path | None = None,
+                outputs: dict | None = None) -> dict:
+    """The report as a JSON-safe mapping; ``outputs`` describes the files written with it."""
+    cloud = result.cloud
+    removed = int(result.smoke_mask.sum())
+    intensity = result.report("intensity")
+    details = intensity.details if intensity is not None else None
+    fit = getattr(details, "fit", None)
+    return json_safe({
+        "smokeclean_version": __version__,
+        "input": str(input_path) if input_path is not None else None,
+        "points": len(cloud),
+        "fields": {name: str(values.dtype) + ("" if values.ndim == 1 else f"x{values.shape[1]}")
+                   for name, values in cloud.fields.items()},
+        "preset": result.preset,
+        "preset_modified": result.config.modified(),
+        "config": result.config.to_dict(),
+        "r_min_m": result.r_min_m,
+        "r_max_m": result.r_max_m,
+        "weibull": None if fit is None else {"alpha_scale": fit.scale, "gamma_shape": fit.shape,
+                                             "mu_location": fit.location, "n": fit.n},
+        "I_th": getattr(details, "threshold", None),
+        "intensity_branch": getattr(details, "branch", None),
+        "stages": [_stage_entry(s) for s in result.stages],
+        "removed_by": {k: v for k, v in result.removed_by().items() if v},
+        "totals": {"points": len(cloud), "kept": len(cloud) - removed, "removed": removed,
+                   "removed_fraction": removed / len(cloud) if len(cloud) else 0.0,
+                   "no_return_points": result.no_return_points,
+                   "milliseconds": round(result.milliseconds, 3)},
+        "notes": result.notes,
+        "warnings": result.warnings,
+        "outputs": outputs or {},
+    })
+
+
+def write_report(result: Result, path: str | Path, input_path=None, outputs=None) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(report_dict(result, input_path, outputs), indent=2) + "\n")
+    return Path(path)

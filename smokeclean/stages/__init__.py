@@ -1,0 +1,39 @@
+"""The stage registry: every filter stage, declared once, in run order.
+
+To add a stage: write ``smokeclean/filters/<name>.py`` (the pure mask function), then a module
+here with its options (a :class:`~smokeclean.options.Section` dataclass), its ``apply`` and a
+:class:`~smokeclean.stages.base.Stage` with a new code (the next unused number; codes are never
+reused), and put it in :data:`REGISTRY` where it should run. The config section, the report,
+the ``.marked`` codes and the README's tables follow from that entry.
+"""
+
+from __future__ import annotations
+
+from smokeclean.stages import classic, doscor, intensity, ror2d, savgol
+from smokeclean.stages.base import NEEDS, ScanView, Stage, StageOutput
+from smokeclean.stages.range_split import BEYOND_R_MAX, RangeConfig
+
+# Run order within a band. Intensity-gated stages first, density and statistics next,
+# scan-line smoothing and the XY-plane radius filter last (paper Fig. 1).
+REGISTRY: tuple[Stage, ...] = (
+    intensity.STAGE, classic.LIOR, classic.LIDROR, doscor.STAGE, classic.SOR, classic.DSOR,
+    classic.ROR, classic.DROR, savgol.STAGE, ror2d.STAGE,
+)
+BY_NAME: dict[str, Stage] = {stage.name: stage for stage in REGISTRY}
+
+KEPT = 0
+# Stage code -> name, as written into .marked clouds: 0 kept, 1 beyond r_max, then the stages.
+STAGE_NAMES: dict[int, str] = {KEPT: "kept", BEYOND_R_MAX: "beyond_r_max",
+                               **{stage.code: stage.name for stage in REGISTRY}}
+
+
+def _check_codes() -> None:
+    codes = [KEPT, BEYOND_R_MAX, *(stage.code for stage in REGISTRY)]
+    if len(set(codes)) != len(codes) or len(BY_NAME) != len(REGISTRY):
+        raise ValueError(f"stage codes or names repeat: {codes}, {list(BY_NAME)}")
+
+
+_check_codes()
+
+__all__ = ["BEYOND_R_MAX", "BY_NAME", "KEPT", "NEEDS", "REGISTRY", "STAGE_NAMES", "RangeConfig",
+           "ScanView", "Stage", "StageOutput"]

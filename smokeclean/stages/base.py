@@ -1,0 +1,88 @@
+"""What a stage is: its declaration, what it sees, and what it returns.
+
+A stage is declared once, as a :class:`Stage`: a stable code, its options (a :class:`Section`
+dataclass whose ``SECTION`` is the stage's name), the function that applies it and what it
+needs. The pipeline derives everything else from the declarations: the config sections, the run
+order, the codes written into ``.marked`` clouds, the report and the docs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from smokeclean.cloud import Cloud
+from smokeclean.options import Section
+
+# What a stage may need from its input; the pipeline skips a stage (with a warning) when a need
+# is not met, e.g. "origin" and "scan_lines" for a map without a trajectory.
+NEEDS = ("intensity", "origin", "scan_lines")
+
+
+@dataclass(frozen=True)
+class ScanView:
+    """The per-point quantities every stage reads, computed once per run; stages never write it.
+
+    ``positions`` are where the points are (neighbour searches use them); ``ranges_m``,
+    ``inclination_rad`` and ``azimuth_rad`` are spherical coordinates around each point's sensor
+    origin. ``intensity`` is float64 or None when no stage needs it.
+    """
+
+    cloud: Cloud
+    positions: np.ndarray
+    ranges_m: np.ndarray
+    inclination_rad: np.ndarray
+    azimuth_rad: np.ndarray
+    intensity: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class StageOutput:
+    """What a stage found on its candidate points.
+
+    ``keep``: one bool per candidate. ``details``: the stage's own frozen dataclass (or None),
+    written into the report and readable by later stages that declare it in ``reads``.
+    ``notes``: lines for the report. ``skipped``: why the stage tested no point at all; the
+    pipeline turns it into a warning.
+    """
+
+    keep: np.ndarray
+    details: object | None = None
+    notes: tuple[str, ...] = ()
+    skipped: str | None = None
+
+    @classmethod
+    def keep_all(cls, count: int, skipped: str, details: object | None = None) -> StageOutput:
+        return cls(np.ones(count, dtype=bool), details, (), skipped)
+
+
+Apply = Callable[[ScanView, np.ndarray, Section, Mapping[str, object]], StageOutput]
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage: ``apply(scan, index, settings, earlier) -> StageOutput``.
+
+    ``index`` holds the candidate points (its band, not yet removed); ``earlier`` maps the names
+    in ``reads`` to the details those stages returned in this run. ``code`` is written into
+    ``.marked`` clouds and never changes or gets reused; ``title`` heads the stage's docs.
+    """
+
+    code: int
+    title: str
+    settings: type[Section]
+    apply: Apply
+    needs: frozenset[str] = frozenset()
+    reads: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        unknown = set(self.needs) - set(NEEDS)
+        if unknown or not self.settings.SECTION:
+            raise ValueError(f"stage {self.settings.__name__}: unknown needs {unknown} or no "
+                             "SECTION name")
+
+    @property
+    def name(self) -> str:
+        return self.settings.SECTION

@@ -1,0 +1,99 @@
+"""Stage 2, the Weibull intensity threshold (paper Sec. III-B, Eqs. 3, 4, 4b).
+
+A point darker than I_th = Q(p; alpha, gamma) of a Weibull fitted to the band's intensities is
+aerosol; with ``confirm_density`` it must also be sparse for its range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from smokeclean.filters.intensity import WeibullFit, intensity_threshold
+from smokeclean.filters.radius import azimuth_resolution_rad, sparse_candidates
+from smokeclean.options import Section, band_option, option
+from smokeclean.stages.base import ScanView, Stage, StageOutput
+
+
+@dataclass(frozen=True)
+class IntensityConfig(Section):
+    SECTION = "intensity"
+    enabled: bool = option(True, "run the Weibull intensity threshold")
+    band: str = band_option("close")
+    model: str = option("weibull2", "what the Weibull is fitted to: weibull2 / weibull3 (all "
+                        "intensities of the band, 2- or 3-parameter MLE), aerosol (the lowest "
+                        "intensity mode only, 2-parameter)",
+                        choices=("weibull2", "weibull3", "aerosol"), eq="Eq. 3, 4")
+    quantile: float = option(0.10, "p of the quantile I_th = Q(p; alpha, gamma)", lo=0, hi=1,
+                             lo_open=True, hi_open=True, eq="Eq. 4b")
+    mode_cap: float = option(2.0, "model aerosol: I_th is at most mode_cap x the upper edge of "
+                             "the lowest mode", lo=0, lo_open=True)
+    fallback_quantile: float = option(0.10, "model aerosol without a separate low mode: I_th = "
+                                      "Q(p) of a fit to every intensity, as in the paper", lo=0,
+                                      hi=1, lo_open=True, hi_open=True, eq="Eq. 4b")
+    min_points: int = option(50, "fewer intensities than this: no fit, stage skipped",
+                             unit="points", lo=3)
+    confirm_density: bool = option(False, "remove a low-intensity point only if it is also "
+                                   "sparse (its neighbour count in a range-scaled ball < "
+                                   "confirm_neighbors)")
+    confirm_neighbors: int = option(4, "with confirm_density: neighbours a dark surface point "
+                                    "has", unit="points", lo=1, hi=64)
+    confirm_passes: int = option(1, "with confirm_density: passes; each recounts the remaining "
+                                 "dark points among the points still kept", lo=1, hi=10)
+    confirm_radius_scale: float = option(3.0, "with confirm_density: ball radius = scale x "
+                                         "range x beam spacing", lo=0.1, hi=50, lo_open=True)
+
+
+@dataclass(frozen=True)
+class IntensityDetails:
+    """How I_th was found on this scan and what it did.
+
+    ``branch``: "aerosol mode", "whole-band fit" or "no fit" (see
+    :func:`~smokeclean.filters.intensity.intensity_threshold`); ``dark``: candidates below I_th;
+    ``kept_as_dense``: dark points kept because they are dense for their range.
+    """
+
+    branch: str
+    threshold: float | None = None
+    fit: WeibullFit | None = None
+    lowest_mode_upper: float | None = None
+    dark: int = 0
+    kept_as_dense: int = 0
+
+
+def apply(scan: ScanView, index: np.ndarray, cfg: IntensityConfig, earlier) -> StageOutput:
+    values = scan.intensity[index]
+    if len(values) < cfg.min_points:
+        return StageOutput.keep_all(len(index), f"{len(values)} points < min_points "
+                                    f"{cfg.min_points}; no fit", IntensityDetails("no fit"))
+    found = intensity_threshold(values, model=cfg.model, quantile=cfg.quantile,
+                                fallback_quantile=cfg.fallback_quantile, mode_cap=cfg.mode_cap)
+    if found.threshold is None:
+        return StageOutput.keep_all(len(index), found.note,
+                                    IntensityDetails("no fit",
+                                                     lowest_mode_upper=found.lowest_mode_upper))
+    dark = values < found.threshold
+    dark_count = int(dark.sum())
+    if cfg.confirm_density and dark_count:
+        dark = _sparse_dark(scan, index, dark, cfg)
+    details = IntensityDetails(found.branch, found.threshold, found.fit, found.lowest_mode_upper,
+                               dark_count, dark_count - int(dark.sum()))
+    return StageOutput(~dark, details, (found.note,) if found.note else ())
+
+
+def _sparse_dark(scan: ScanView, index: np.ndarray, dark: np.ndarray,
+                 cfg: IntensityConfig) -> np.ndarray:
+    """The dark points that are sparse for their range: fewer than ``confirm_neighbors`` other
+    points within confirm_radius_scale x r x alpha, alpha the scan's measured resolution."""
+    points = scan.positions[index]
+    tree = cKDTree(points)
+    alpha = azimuth_resolution_rad(points, np.hypot(points[:, 0], points[:, 1]), tree=tree)
+    radius_m = cfg.confirm_radius_scale * alpha * scan.ranges_m[index][dark]
+    return sparse_candidates(points, dark, radius_m, cfg.confirm_neighbors, cfg.confirm_passes,
+                             tree)
+
+
+STAGE = Stage(2, "Stage 2, Weibull intensity threshold (Sec. III-B)", IntensityConfig, apply,
+              needs=frozenset({"intensity"}))
