@@ -38,7 +38,8 @@ def box_tunnel_scan(beams: int = 32, columns: int = 512, half_width_m: float = 2
     label = np.zeros(len(points), np.uint8)
     if smoke_points:
         u = rng.normal(size=(smoke_points, 3))
-        u *= (smoke_radius_m * rng.random(smoke_points) ** (1 / 3) / np.linalg.norm(u, axis=1))[:, None]
+        radius = smoke_radius_m * rng.random(smoke_points) ** (1 / 3)
+        u *= (radius / np.linalg.norm(u, axis=1))[:, None]
         smoke = np.asarray(smoke_center) + u
         smoke_el = np.arcsin(smoke[:, 2] / np.linalg.norm(smoke, axis=1))
         points = np.vstack([points, smoke])

@@ -28,7 +28,7 @@ from smokeclean.render import (
 STAGES = ["kept", "intensity", "doscor"]
 
 
-# --- colours ---------------------------------------------------------------------------------------
+# --- colours --------------------------------------------------------------------------------------
 
 def test_normalise_intensity_is_scale_free():
     values = np.linspace(0.0, 1.0, 101)
@@ -79,7 +79,7 @@ def test_label_colors_known_answers():
     assert np.allclose(colors[1], SMOKE) and len(legend) == 2
 
 
-# --- cameras ---------------------------------------------------------------------------------------
+# --- cameras --------------------------------------------------------------------------------------
 
 def _cloud(seed=0):
     rng = np.random.default_rng(seed)
@@ -156,7 +156,7 @@ def test_bad_view_files(tmp_path):
         Camera(eye=(0, 0, 1), center=(0, 0, 0), up=(0, 1, 0), fov_deg=0.0)
 
 
-# --- real renders ------------------------------------------------------------------------------------
+# --- real renders ---------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def renderer():
@@ -262,7 +262,7 @@ def test_bad_inputs_leave_no_png(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-# --- the view command ------------------------------------------------------------------------------------
+# --- the view command -----------------------------------------------------------------------------
 
 def _write_clouds(folder):
     import smokeclean
