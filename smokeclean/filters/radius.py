@@ -72,10 +72,12 @@ def dror_keep(points: np.ndarray, *, radius_multiplier: float = 3.0,
 
 
 def low_intensity(intensity: np.ndarray, quantile: float) -> np.ndarray:
-    """The intensity gate of LIOR / LIDROR: intensity below its ``quantile`` (no fixed scale)."""
+    """The intensity gate of LIOR / LIDROR: intensity at or below its ``quantile`` (no fixed
+    scale). Ties count: with integer intensities the 10 % quantile is often 0, and the points
+    at exactly 0 are the ones the gate is for."""
     if len(intensity) == 0:
         return np.zeros(0, dtype=bool)
-    return intensity < np.quantile(intensity, quantile)
+    return intensity <= np.quantile(intensity, quantile)
 
 
 # Neighbours fetched per candidate beyond the count that decides: room for the later passes.
