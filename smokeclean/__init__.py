@@ -30,8 +30,9 @@ def save(cloud, path, format=None, **options):
     return _save(cloud, path, format=format, **options)
 
 
-def clean(cloud, preset="default", config=None, **overrides):
-    """Run the filter pipeline; see :func:`smokeclean.pipeline.clean`."""
+def clean(cloud, preset=None, config=None, **overrides):
+    """Run the filter pipeline (preset ``default`` unless a preset or config is given); see
+    :func:`smokeclean.pipeline.clean`."""
     from smokeclean.pipeline import clean as _clean
 
     return _clean(cloud, preset=preset, config=config, **overrides)

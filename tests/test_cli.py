@@ -195,10 +195,12 @@ def test_never_overwrites_an_input(tmp_path):
     assert b.read_bytes() == before
 
 
-def test_installed_entry_point_prints_no_traceback(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "smokeclean", "filter",
-                             str(tmp_path / "missing.pcd"), "-o", str(tmp_path)],
-                            capture_output=True, text=True)
+def test_installed_console_script_prints_no_traceback(tmp_path):
+    script = Path(sys.executable).with_name("smokeclean")
+    if not script.exists():
+        pytest.skip("the smokeclean console script is not installed beside this Python")
+    result = subprocess.run([str(script), "filter", str(tmp_path / "missing.pcd"), "-o",
+                             str(tmp_path)], capture_output=True, text=True)
     assert result.returncode == 1
     assert "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1

@@ -11,6 +11,7 @@ from __future__ import annotations
 from math import comb, factorial
 
 import numpy as np
+from scipy.ndimage import median_filter
 from scipy.signal import savgol_coeffs
 
 
@@ -98,8 +99,9 @@ def savgol_outliers(ranges_m: np.ndarray, rings: np.ndarray, azimuth_rad: np.nda
 
     Range band b (edges r_d) uses window w_b (0: :func:`optimal_window`) and order n_b. A point is
     an outlier when |r - r_smooth| > max(outlier_sigma * 1.4826 MAD_b, min_residual_m), MAD_b over
-    the residuals of its band. Two passes: the outliers of the first are replaced by the smooth
-    curve before smoothing again, so a spike does not drag its neighbours out with it.
+    the residuals of its band. Two passes: the outliers of the first are replaced by the running
+    median of their scan line (window: the largest w) before smoothing again, so a spike neither
+    drags its neighbours out with it nor survives in the repaired signal.
     ``isolated_only`` also asks that the point's range differ by more than the bound from both its
     scan-line neighbours, which keeps points at depth edges. The w // 2 points at either end of a
     scan line are left alone.
@@ -135,7 +137,7 @@ def savgol_outliers(ranges_m: np.ndarray, rings: np.ndarray, azimuth_rad: np.nda
 
     residual = _residuals(signal, starts, band, polyorder, windows)
     first = flag(residual)
-    repaired = np.where(first, signal - residual, signal)
+    repaired = np.where(first, median_filter(signal, size=max(windows), mode="nearest"), signal)
     flagged = flag(signal - (repaired - _residuals(repaired, starts, band, polyorder, windows)))
     outliers = np.zeros(len(ranges_m), dtype=bool)
     outliers[order] = flagged

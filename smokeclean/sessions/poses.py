@@ -148,19 +148,19 @@ def _read_text(path: str | Path) -> str:
 
 
 def format_tum(trajectory: Trajectory) -> str:
-    """``t tx ty tz qx qy qz qw`` lines (needs times)."""
+    """``t tx ty tz qx qy qz qw`` lines (needs times); numbers written to round-trip exactly."""
     if trajectory.times_s is None:
         raise InputError("TUM poses need times; give the trajectory times first")
     lines = []
     for t, pose in zip(trajectory.times_s, trajectory.poses):
         q = matrix_quaternion(pose[:3, :3])
-        lines.append(" ".join(f"{v:.9g}" for v in (t, *pose[:3, 3], *q)))
+        lines.append(" ".join(repr(float(v)) for v in (t, *pose[:3, 3], *q)))
     return "\n".join(lines) + "\n"
 
 
 def format_kitti(trajectory: Trajectory) -> str:
     """12 numbers per line: the 3x4 matrix [R | t] row by row."""
-    return "".join(" ".join(f"{v:.9g}" for v in pose[:3, :].ravel()) + "\n"
+    return "".join(" ".join(repr(float(v)) for v in pose[:3, :].ravel()) + "\n"
                    for pose in trajectory.poses)
 
 
