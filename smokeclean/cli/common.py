@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import signal
 import sys
 from pathlib import Path
 
@@ -53,11 +54,22 @@ def report_failures(outcomes, total: int, what: str = "inputs") -> None:
         raise SystemExit(1)
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so writes in progress clean up as for Ctrl-C."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
 def guarded(command):
-    """Turn a SmokecleanError raised by ``command`` into one stderr line and exit code 1."""
+    """Run ``command`` with one-line errors: a SmokecleanError is one stderr line and exit 1;
+    Ctrl-C (SIGINT) and SIGTERM stop it with one line and exit 130 / 143, the temporary file
+    being written removed (every write is atomic), nothing left under a final name."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
         try:
             return command(*args, **kwargs)
         except SmokecleanError as error:
@@ -66,6 +78,11 @@ def guarded(command):
         except KeyboardInterrupt:
             error_line("interrupted; no partial output was left under a final name")
             sys.exit(130)
+        except Terminated:
+            error_line("terminated; no partial output was left under a final name")
+            sys.exit(143)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
 
     return wrapper
 

@@ -35,6 +35,7 @@ def demo_command(out_dir: Path, preset: str):
       smokeclean demo -o /tmp/demo --preset paper
     """
     from smokeclean.config import resolve
+    from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.outputs.files import check_outputs
     from smokeclean.render import rendering_status
     from smokeclean.sessions.runner import run_each
@@ -43,6 +44,7 @@ def demo_command(out_dir: Path, preset: str):
     sample = sample_path()
     name, config = resolve(preset)
     check_outputs([sample], out_dir)
+    remove_stale_temporaries(out_dir)
     can_render, why_not = rendering_status()
     outcomes = list(run_each([ScanJob(sample, out_dir, config, screenshot=can_render)],
                              clean_scan_file))

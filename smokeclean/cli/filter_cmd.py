@@ -71,12 +71,14 @@ def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, inp
       smokeclean filter scans/*.pcd -o out/ --preset paper --velocity 2.0
       smokeclean filter scan.bin -o out/ --set doscor.radius_m=0.1 --screenshots
     """
+    from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.outputs.files import check_outputs
     from smokeclean.sessions.runner import run_each
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
     _, config = resolve_config(preset, config_path, velocity_mps, sets)
     check_outputs(list(inputs), out_dir)
+    remove_stale_temporaries(out_dir)
     if screenshots:
         from smokeclean.render import rendering_status
 

@@ -1,18 +1,29 @@
 """Atomic output: write to a temporary file beside the target, then rename over it.
 
-A crash or Ctrl-C leaves at most a ``.<name>.tmp-*`` file, never a half-written file under the
-final name.
+A crash or Ctrl-C leaves at most a ``.<name>.tmp-<host>-<pid>-<random><suffix>`` file, never a
+half-written file under the final name. :func:`remove_stale_temporaries` deletes such files
+whose writing process is gone (same host, that process id no longer running), so a later run
+cleans up after a killed one without touching another run that is writing into the same folder.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
+import socket
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 from smokeclean.errors import OutputError
+
+_HOST = re.sub(r"[^A-Za-z0-9_.]", "_", socket.gethostname()) or "host"
+_TEMPORARY = re.compile(r"^\..+\.tmp-(?:(?P<host>[A-Za-z0-9_.]+)-(?P<pid>\d+)-)?[a-z0-9_]{8}"
+                        r"(?:\.[^.]*)?$")
+# Temporary files of older versions carry no process id: stale when older than this.
+_UNOWNED_STALE_S = 600.0
 
 
 def _umask() -> int:
@@ -38,7 +49,8 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
             break
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp-", suffix=target.suffix, dir=folder)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp-{_HOST}-{os.getpid()}-",
+                                    suffix=target.suffix, dir=folder)
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -48,3 +60,35 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files :func:`atomic_path` left in ``folder`` when its process was
+    killed; returns what was deleted. Only files of this naming pattern are touched."""
+    folder = Path(folder)
+    removed = []
+    if not folder.is_dir():
+        return removed
+    now = time.time()
+    for path in folder.iterdir():
+        match = _TEMPORARY.match(path.name)
+        if match is None or not path.is_file():
+            continue
+        if match["pid"] is None:
+            stale = now - path.stat().st_mtime > _UNOWNED_STALE_S
+        else:
+            stale = match["host"] == _HOST and not _running(int(match["pid"]))
+        if stale:
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed

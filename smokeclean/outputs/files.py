@@ -7,6 +7,8 @@ This is the single place that decides output names: ``<stem>.clean.pcd``, ``<ste
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 
 from smokeclean.errors import OutputError
@@ -44,14 +46,45 @@ def check_outputs(inputs: list[Path], out_dir: Path) -> None:
             seen[target] = path.resolve()
 
 
+def file_record(path: Path) -> dict:
+    """What identifies a written file: its name, size and SHA-256."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return {"file": path.name, "bytes": path.stat().st_size, "sha256": digest.hexdigest()}
+
+
+def complete_report(report_path: Path) -> dict | None:
+    """The report at ``report_path`` when its set of outputs is complete: the report exists and
+    every file it lists is beside it with the recorded size and checksum; else None."""
+    try:
+        report = json.loads(Path(report_path).read_text())
+        records = report["outputs"].values()
+        for record in records:
+            path = Path(report_path).with_name(record["file"])
+            if not path.is_file() or path.stat().st_size != record["bytes"] or \
+                    file_record(path)["sha256"] != record["sha256"]:
+                return None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    return report
+
+
 def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bool = False,
-                  screenshot: bool = False) -> dict[str, Path]:
-    """Write every output of one scan atomically; returns kind -> path."""
+                  screenshot: bool = False, made_from: dict | None = None) -> dict[str, Path]:
+    """Write every output of one scan atomically, the report last; returns kind -> path.
+
+    The old report goes first, so an interrupted rewrite never leaves a report beside files it
+    does not describe; the new report lists every file of the set with its size and checksum
+    (:func:`complete_report`) and ``made_from`` (what the set was made from, for resuming).
+    """
     from smokeclean.io import save
     from smokeclean.outputs.report import write_report
     from smokeclean.outputs.weibull_figure import write_weibull_figure
 
     paths = output_paths(input_path, out_dir, marked, screenshot)
+    paths["report"].unlink(missing_ok=True)
     save(result.clean, paths["clean"])
     save(result.smoke, paths["smoke"])
     if marked:
@@ -62,6 +95,6 @@ def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bo
 
         render_comparison(result.cloud.positions, result.stage, STAGE_NAMES,
                           paths["screenshot"])
-    write_report(result, paths["report"], input_path,
-                 {kind: str(path) for kind, path in paths.items()})
+    records = {kind: file_record(path) for kind, path in paths.items() if kind != "report"}
+    write_report(result, paths["report"], input_path, records, made_from)
     return paths

@@ -30,8 +30,9 @@ def _stage_entry(report: StageReport) -> dict:
 
 
 def report_dict(result: Result, input_path: str | Path | None = None,
-                outputs: dict | None = None) -> dict:
-    """The report as a JSON-safe mapping; ``outputs`` describes the files written with it."""
+                outputs: dict | None = None, made_from: dict | None = None) -> dict:
+    """The report as a JSON-safe mapping; ``outputs`` describes the files written with it and
+    ``made_from`` what they were made from."""
     cloud = result.cloud
     removed = int(result.smoke_mask.sum())
     intensity = result.report("intensity")
@@ -61,10 +62,13 @@ def report_dict(result: Result, input_path: str | Path | None = None,
         "notes": result.notes,
         "warnings": result.warnings,
         "outputs": outputs or {},
+        "made_from": made_from or {},
     })
 
 
-def write_report(result: Result, path: str | Path, input_path=None, outputs=None) -> Path:
+def write_report(result: Result, path: str | Path, input_path=None, outputs=None,
+                 made_from=None) -> Path:
+    report = report_dict(result, input_path, outputs, made_from)
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(report_dict(result, input_path, outputs), indent=2) + "\n")
+        tmp.write_text(json.dumps(report, indent=2) + "\n")
     return Path(path)
