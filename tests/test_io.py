@@ -12,13 +12,8 @@ import numpy as np
 import pytest
 
 from smokeclean.cloud import Cloud
-from smokeclean.errors import (
-    EmptyCloudError,
-    InputError,
-    MissingFieldError,
-    OutputError,
-    UnsupportedFormatError,
-)
+from smokeclean.errors import (EmptyCloudError, InputError, MissingFieldError, OutputError,
+                               UnsupportedFormatError)
 from smokeclean.io import FORMATS, READERS, WRITERS, guess_format, load, pcd, save
 
 PCD_MODES = ["binary", "binary_compressed", "ascii"]

@@ -27,7 +27,6 @@ code  name     label  what
 ====  =======  =====  ============================================
 """
 
-from smokeclean.sim.aerosol import AEROSOLS, parse_aerosol  # noqa: E402
 from smokeclean.sim.codes import (  # noqa: F401
     AEROSOL_SOURCES,
     ENVIRONMENT_SOURCES,
@@ -49,6 +48,7 @@ from smokeclean.sim.codes import (  # noqa: F401
     SOURCE_SMOKE,
     SOURCE_TYRE,
 )
+from smokeclean.sim.aerosol import AEROSOLS, parse_aerosol  # noqa: E402
 from smokeclean.sim.scene import SCENES  # noqa: E402
 from smokeclean.sim.sensors import SENSORS, Sensor, get_sensor  # noqa: E402
 from smokeclean.sim.session import (  # noqa: E402

@@ -49,7 +49,7 @@ class Mesh:
                    np.full(len(triangles), value, np.float32),
                    np.full(len(triangles), source, np.uint8))
 
-    def keep(self, mask: np.ndarray) -> Mesh:
+    def keep(self, mask: np.ndarray) -> "Mesh":
         return Mesh(self.vertices, self.triangles[mask], self.reflectivity[mask], self.source[mask])
 
 
