@@ -133,6 +133,14 @@ def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor") -> Result:
                   (time.perf_counter() - started) * 1000, int((~valid).sum()))
 
 
+def adaptive_r_min(cloud: Cloud, config: Config) -> float | None:
+    """The r_min the range split would choose for ``cloud`` (None without a split): what a
+    session run fixes once per second of sensor time."""
+    valid = _valid_points(cloud.positions)
+    ranges = np.linalg.norm(cloud.positions, axis=1)
+    return split_ranges(ranges, valid, config.range).r_min_m
+
+
 def _valid_points(positions: np.ndarray) -> np.ndarray:
     """Points that are measurements: finite and not the (0, 0, 0) no-return placeholder."""
     finite = np.isfinite(positions).all(axis=1)

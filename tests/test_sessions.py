@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from smokeclean.errors import InputError
-from smokeclean.sessions.discovery import expand_inputs, find_sequences
+from smokeclean.sessions.discovery import expand_inputs, find_sessions
 from smokeclean.sessions.poses import (
     Trajectory,
     matrix_quaternion,
@@ -85,16 +85,18 @@ def _touch(path):
 def test_find_sequences_sessions_folders_and_loose_files(tmp_path):
     _touch(tmp_path / "s1" / "scans" / "000001.pcd")
     _touch(tmp_path / "s1" / "scans" / "000000.pcd")
-    (tmp_path / "s1" / "poses.txt").write_text("0 0 0 0 0 0 0 1\n")
     _touch(tmp_path / "loose" / "b.bin")
     _touch(tmp_path / "loose" / "a.ply")
     _touch(tmp_path / "loose" / "notes.txt")
     single = _touch(tmp_path / "x.pcd")
-    found = find_sequences([tmp_path / "s1", tmp_path / "loose", single])
+    (tmp_path / "s1" / "poses.txt").write_text("0 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 1\n")
+    found = find_sessions([tmp_path / "s1", tmp_path / "loose", single])
     assert [s.name for s in found] == ["s1", "loose", "x"]
-    assert [p.name for p in found[0].scans] == ["000000.pcd", "000001.pcd"]
-    assert found[0].poses == tmp_path / "s1" / "poses.txt" and found[0].times is None
-    assert [p.name for p in found[1].scans] == ["a.ply", "b.bin"]
+    assert [r.path.name for r in found[0].scans] == ["000000.pcd", "000001.pcd"]
+    assert [r.time_s for r in found[0].scans] == [0.0, 0.1]
+    np.testing.assert_allclose(found[0].trajectory.positions_m[1], [1, 0, 0])
+    assert [r.path.name for r in found[1].scans] == ["a.ply", "b.bin"]
+    assert found[1].trajectory is None and found[1].notes
     with pytest.raises(InputError, match="does not exist"):
         expand_inputs([tmp_path / "missing.pcd"])
     with pytest.raises(InputError, match="holds no"):

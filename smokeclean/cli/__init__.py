@@ -20,6 +20,7 @@ def cli() -> None:
     Examples:
       smokeclean demo                         # clean the bundled sample
       smokeclean filter scan.pcd -o out/      # clean one scan
+      smokeclean batch session/ -o out/       # clean a whole session (folder or bag)
       smokeclean presets                      # list the filter presets
     """
 
@@ -27,6 +28,7 @@ def cli() -> None:
 def _register() -> None:
     from smokeclean.cli import (
         apf_cmd,
+        batch_cmd,
         config_cmd,
         demo_cmd,
         eval_cmd,
@@ -35,7 +37,8 @@ def _register() -> None:
         view_cmd,
     )
 
-    for module in (demo_cmd, filter_cmd, config_cmd, eval_cmd, apf_cmd, sim_cmd, view_cmd):
+    for module in (demo_cmd, filter_cmd, batch_cmd, config_cmd, eval_cmd, apf_cmd, sim_cmd,
+                   view_cmd):
         for command in module.COMMANDS:
             cli.add_command(command)
 

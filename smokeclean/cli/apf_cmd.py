@@ -61,8 +61,7 @@ def apf_command(inputs, preset, config_path, velocity_mps, sets, radius_m, gain,
     from smokeclean.analysis.apf import ApfParams, file_forces, force_series
     from smokeclean.analysis.apf_text import apf_json, apf_markdown
     from smokeclean.errors import InputError
-    from smokeclean.sessions.discovery import find_sequences
-    from smokeclean.sessions.poses import read_poses
+    from smokeclean.sessions.discovery import find_sessions
     from smokeclean.sessions.runner import run_each
 
     params = ApfParams(radius_m, gain, form, min_range_m)
@@ -70,31 +69,28 @@ def apf_command(inputs, preset, config_path, velocity_mps, sets, radius_m, gain,
     task = partial(file_forces, config=config, params=params, label_field=label_field,
                    aerosol_labels=aerosol_labels)
     series, outcomes = [], []
-    for sequence in find_sequences(inputs):
-        trajectory = None
-        if sequence.poses is not None:
-            trajectory = read_poses(sequence.poses, sequence.times)
-            if len(trajectory) != len(sequence.scans):
-                raise InputError(f"{sequence.poses}: {len(trajectory)} poses for "
-                                 f"{len(sequence.scans)} scans")
+    for session in find_sessions(inputs):
+        if session.kind != "folder":
+            raise InputError(f"{session.source}: apf reads scan files; clean the bag with "
+                             "`smokeclean batch` or pass its scans")
+        trajectory = session.trajectory
         if frame == "world" and trajectory is None:
-            raise InputError(f"{sequence.name}: --frame world needs a session with poses.txt")
+            raise InputError(f"{session.name}: --frame world needs a session with poses.txt")
+        files = [ref.path for ref in session.scans]
         done = {}
-        for outcome in progress(run_each(sequence.scans, task), unit=" scans",
-                                total=len(sequence.scans)):
+        for outcome in progress(run_each(files, task), unit=" scans", total=len(files)):
             outcomes.append(outcome)
             if outcome.ok:
                 done[outcome.item] = outcome.value
             else:
                 error_line(outcome.error)
-        ok = [i for i, path in enumerate(sequence.scans) if path in done]
+        ok = [i for i, path in enumerate(files) if path in done]
         if not ok:
             continue
         times = trajectory.times_s[ok] if trajectory is not None and \
             trajectory.times_s is not None else None
         rotations = trajectory.rotations[ok] if frame == "world" else None
-        series.append(force_series(sequence.name,
-                                   [(str(sequence.scans[i]), done[sequence.scans[i]]) for i in ok],
+        series.append(force_series(session.name, [(str(files[i]), done[files[i]]) for i in ok],
                                    times=times, rotations=rotations))
     if series:
         text = (apf_markdown if fmt == "md" else apf_json)(series, preset, params.as_dict())

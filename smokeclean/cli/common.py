@@ -33,14 +33,15 @@ def info_line(message: str) -> None:
     tqdm.write(message, file=sys.stdout)
 
 
-def progress(items, unit: str, total: int | None = None):
-    """A progress bar on stderr over ``items``: shown for more than one item on a terminal."""
+def progress(items, unit: str, total: int | None = None, position: int = 0):
+    """A progress bar on stderr over ``items``: shown for more than one item on a terminal;
+    ``position`` 1 nests it under a bar at 0."""
     from tqdm import tqdm
 
     if total is None:
         items = list(items)
         total = len(items)
-    return tqdm(items, unit=unit, file=sys.stderr, leave=False, total=total,
+    return tqdm(items, unit=unit, file=sys.stderr, leave=False, total=total, position=position,
                 disable=True if total < 2 else None)
 
 

@@ -47,24 +47,30 @@ def check_outputs(inputs: list[Path], out_dir: Path) -> None:
 
 
 def file_record(path: Path) -> dict:
-    """What identifies a written file: its name, size and SHA-256."""
+    """What identifies a written file: its name, size, modification time and SHA-256."""
     digest = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
-    return {"file": path.name, "bytes": path.stat().st_size, "sha256": digest.hexdigest()}
+    stat = path.stat()
+    return {"file": path.name, "bytes": stat.st_size, "mtime_ns": stat.st_mtime_ns,
+            "sha256": digest.hexdigest()}
 
 
-def complete_report(report_path: Path) -> dict | None:
+def complete_report(report_path: Path, checksums: bool = True) -> dict | None:
     """The report at ``report_path`` when its set of outputs is complete: the report exists and
-    every file it lists is beside it with the recorded size and checksum; else None."""
+    every file it lists is beside it with the recorded size and checksum (``checksums=False``:
+    size and modification time, which is enough to resume a run); else None."""
     try:
         report = json.loads(Path(report_path).read_text())
-        records = report["outputs"].values()
-        for record in records:
+        for record in report["outputs"].values():
             path = Path(report_path).with_name(record["file"])
-            if not path.is_file() or path.stat().st_size != record["bytes"] or \
-                    file_record(path)["sha256"] != record["sha256"]:
+            stat = path.stat()
+            if stat.st_size != record["bytes"]:
+                return None
+            if checksums and file_record(path)["sha256"] != record["sha256"]:
+                return None
+            if not checksums and stat.st_mtime_ns != record["mtime_ns"]:
                 return None
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
@@ -72,29 +78,34 @@ def complete_report(report_path: Path) -> dict | None:
 
 
 def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bool = False,
-                  screenshot: bool = False, made_from: dict | None = None) -> dict[str, Path]:
+                  screenshot: bool = False, figure: bool = True, made_from: dict | None = None,
+                  extra: dict | None = None) -> dict[str, Path]:
     """Write every output of one scan atomically, the report last; returns kind -> path.
 
     The old report goes first, so an interrupted rewrite never leaves a report beside files it
     does not describe; the new report lists every file of the set with its size and checksum
-    (:func:`complete_report`) and ``made_from`` (what the set was made from, for resuming).
+    (:func:`complete_report`), ``made_from`` (what the set was made from, for resuming) and the
+    ``extra`` entries. ``figure=False`` leaves out the Weibull figure.
     """
     from smokeclean.io import save
     from smokeclean.outputs.report import write_report
     from smokeclean.outputs.weibull_figure import write_weibull_figure
 
     paths = output_paths(input_path, out_dir, marked, screenshot)
+    if not figure:
+        del paths["weibull"]
     paths["report"].unlink(missing_ok=True)
     save(result.clean, paths["clean"])
     save(result.smoke, paths["smoke"])
     if marked:
         save(result.cloud.with_field("stage", result.stage), paths["marked"])
-    write_weibull_figure(result, paths["weibull"], title=input_path.name)
+    if figure:
+        write_weibull_figure(result, paths["weibull"], title=input_path.name)
     if screenshot:
         from smokeclean.render import render_comparison
 
         render_comparison(result.cloud.positions, result.stage, STAGE_NAMES,
                           paths["screenshot"])
     records = {kind: file_record(path) for kind, path in paths.items() if kind != "report"}
-    write_report(result, paths["report"], input_path, records, made_from)
+    write_report(result, paths["report"], input_path, records, made_from, extra)
     return paths

@@ -30,9 +30,10 @@ def _stage_entry(report: StageReport) -> dict:
 
 
 def report_dict(result: Result, input_path: str | Path | None = None,
-                outputs: dict | None = None, made_from: dict | None = None) -> dict:
-    """The report as a JSON-safe mapping; ``outputs`` describes the files written with it and
-    ``made_from`` what they were made from."""
+                outputs: dict | None = None, made_from: dict | None = None,
+                extra: dict | None = None) -> dict:
+    """The report as a JSON-safe mapping; ``outputs`` describes the files written with it,
+    ``made_from`` what they were made from, ``extra`` adds entries (a batch run's)."""
     cloud = result.cloud
     removed = int(result.smoke_mask.sum())
     intensity = result.report("intensity")
@@ -63,12 +64,13 @@ def report_dict(result: Result, input_path: str | Path | None = None,
         "warnings": result.warnings,
         "outputs": outputs or {},
         "made_from": made_from or {},
+        **(extra or {}),
     })
 
 
 def write_report(result: Result, path: str | Path, input_path=None, outputs=None,
-                 made_from=None) -> Path:
-    report = report_dict(result, input_path, outputs, made_from)
+                 made_from=None, extra=None) -> Path:
+    report = report_dict(result, input_path, outputs, made_from, extra)
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(report, indent=2) + "\n")
     return Path(path)

@@ -1,0 +1,124 @@
+"""`smokeclean batch`: clean whole mapping sessions, velocity-coupled, in parallel, resumable."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import click
+
+from smokeclean.cli.common import (
+    config_options,
+    error_line,
+    guarded,
+    info_line,
+    resolve_config,
+    warning_line,
+)
+from smokeclean.errors import SmokecleanError
+
+
+def _executor(jobs: int, dask: str | None):
+    """(executor or None, a function closing it): a local process pool for jobs > 1, or a Dask
+    cluster's executor (``local`` starts a LocalCluster)."""
+    if dask is not None:
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise SmokecleanError("--dask needs dask.distributed: pip install "
+                                  "'smokeclean[dask]'") from None
+        if dask == "local":
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        else:
+            try:
+                client, cluster = Client(dask, timeout="10s"), None
+            except OSError as error:
+                raise SmokecleanError(f"--dask {dask}: cannot reach the scheduler ({error})") \
+                    from None
+        return client.get_executor(), lambda: (client.close(), cluster and cluster.close())
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(jobs)
+        return pool, lambda: pool.shutdown(cancel_futures=True)
+    return None, lambda: None
+
+
+@click.command("batch")
+@click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("-o", "--out", "out_dir", type=click.Path(path_type=Path), required=True,
+              help="Output folder; each session gets OUTDIR/<session>/.")
+@click.option("-j", "--jobs", type=click.IntRange(1, 512), default=None,
+              help="Worker processes [default: all cores].")
+@config_options
+@click.option("--topic", help="PointCloud2 topic of a bag [default: its only one].")
+@click.option("--poses", "poses_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Pose file (TUM or KITTI) for a single session, e.g. the KITTI odometry "
+                   "poses of a velodyne/ folder.")
+@click.option("--rate", "rate_hz", type=click.FloatRange(0, 1000, min_open=True),
+              help="Scan rate (Hz) for sessions whose scans carry no times.")
+@click.option("--force", is_flag=True, help="Redo every scan, even those up to date.")
+@click.option("--dask", metavar="ADDRESS|local",
+              help="Run the scans on a Dask cluster (scheduler address, or 'local').")
+@click.option("--histograms", is_flag=True, help="Also write each scan's Weibull figure.")
+@guarded
+def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, sets, topic,
+                  poses_path, rate_hz, force, dask, histograms):
+    """Clean whole mapping sessions: folders of scans (with poses.txt / times.txt), the KITTI
+    odometry layout, or ROS bags (.bag, ROS2 folder, .mcap).
+
+    Each scan's velocity comes from the session's poses (or --velocity) and sets its r_max
+    (RSS distance, paper Eq. 2); an adaptive r_min is re-chosen once per second of sensor time.
+    Writes OUTDIR/<session>/scans/<stem>.clean.pcd, .smoke.pcd, .report.json, and per session
+    summary.json, summary.csv and weibull.png; for a bag, the cleaned bag (removed points on
+    <topic>/smoke). A rerun skips scans that are up to date; a killed run resumes. A failed
+    scan is reported and skipped; the command then exits 1.
+
+    \b
+    Examples:
+      smokeclean batch data/session_vlp16_tunnel_smoke -o cleaned/
+      smokeclean batch run1/ run2/ -o cleaned/ -j 2 --preset paper
+      smokeclean batch mission.bag -o cleaned/ --topic /os_cloud_node/points
+      smokeclean batch kitti/sequences/00 --poses kitti/poses/00.txt -o cleaned/
+      smokeclean batch run1/ -o /shared/cleaned --dask tcp://scheduler:8786
+    """
+    from smokeclean.cli.common import progress
+    from smokeclean.sessions.batch import clean_session
+    from smokeclean.sessions.discovery import discover_session
+
+    _, config = resolve_config(preset, config_path, None, sets)
+    if poses_path is not None and len(sessions) > 1:
+        raise SmokecleanError("--poses names the poses of one session; give one session")
+    found = [discover_session(s, poses=poses_path, topic=topic, rate_hz=rate_hz)
+             for s in sessions]
+    names = [s.name for s in found]
+    if len(set(names)) != len(names):
+        raise SmokecleanError(f"two sessions share a name ({', '.join(names)}); they would "
+                              "write the same OUTDIR/<session>; clean them into separate folders")
+    velocity = velocity_mps if velocity_mps is not None else config.range.velocity_mps
+    executor, close = _executor(jobs or os.cpu_count() or 1, dask)
+    failures = 0
+    try:
+        for session in progress(found, unit=" sessions", total=len(found)):
+            for note in session.notes:
+                warning_line(f"{session.name}: {note}")
+            with progress(range(len(session.scans)), unit=" scans", total=len(session.scans),
+                          position=1) as bar:
+                run = clean_session(session, config, out_dir, velocity_mps=velocity,
+                                    histograms=histograms, force=force, executor=executor,
+                                    advance=bar.update)
+            for name, error in sorted(run.failed.items()):
+                error_line(f"{session.name}/{name}: {error}")
+            failures += len(run.failed)
+            info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
+                      f"up to date {len(run.up_to_date)}, failed {len(run.failed)} -> "
+                      f"{run.out_dir}")
+    finally:
+        close()
+    if failures:
+        raise SmokecleanError(f"{failures} scans failed; see the lines above and summary.csv")
+
+
+COMMANDS = [batch_command]

@@ -1,0 +1,361 @@
+"""Cleaning whole sessions: plan each scan (velocity, r_min), skip what is up to date, run the
+rest in chunks on a process pool or a Dask cluster, and collect what each scan's report says.
+
+Each scan's outputs are ``<out>/<session>/scans/<stem>.clean.pcd``, ``.smoke.pcd`` and
+``.report.json`` (plus ``.weibull.png`` with histograms), written as a complete set, the report
+last. The report records what the set was made from (:func:`made_from`): the input's identity,
+the scan's config and the scan that chose its r_min. A scan is up to date when its set is
+complete and was made from the same things, so a rerun redoes exactly the scans whose input or
+config changed, and a run killed at any moment resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from smokeclean import __version__
+from smokeclean.config import Config
+from smokeclean.errors import SmokecleanError
+from smokeclean.sessions.discovery import ScanRef, Session
+from smokeclean.sessions.runner import Outcome
+from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
+
+# Values of each scan's intensity sample kept in its report, for the session histogram.
+SAMPLE_SIZE = 256
+# Scans per task: enough to amortise dispatch, few enough to keep every worker busy.
+CHUNK_SCANS = 8
+
+
+@dataclass(frozen=True)
+class ScanPlan:
+    """How one scan is cleaned: its config (velocity set; r_min fixed when it was chosen for the
+    scan's one-second window) and what its outputs must have been made from."""
+
+    ref: ScanRef
+    velocity_mps: float
+    velocity_from: str
+    window_first: int | None  # the scan whose ranges choose r_min, None when not adaptive
+    config: Config
+    made_from: dict
+
+
+@dataclass(frozen=True)
+class ScanTask:
+    """Consecutive scans of one session for one worker; ``str()`` names the first."""
+
+    kind: str
+    source: Path
+    topic: str | None
+    plans: tuple[ScanPlan, ...]
+    out_dir: Path
+    histograms: bool
+
+    def __str__(self) -> str:
+        first = self.plans[0].ref
+        return str(first.path) if first.path is not None else f"{self.source} scan {first.index}"
+
+
+@dataclass
+class SessionRun:
+    """What a batch run did to one session."""
+
+    session: Session
+    out_dir: Path
+    plans: list[ScanPlan]
+    done: list[str] = field(default_factory=list)
+    up_to_date: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+
+
+def config_digest(config: Config) -> str:
+    text = json.dumps(config.to_dict(), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def input_identity(session: Session, ref: ScanRef) -> dict:
+    """What identifies a scan's input without reading it: file name, size and mtime; for a bag
+    message, the bag's and the message's index and time."""
+    path = ref.path if ref.path is not None else session.source
+    stat = path.stat()
+    identity = {"file": path.name, "bytes": stat.st_size, "mtime_ns": stat.st_mtime_ns}
+    if ref.path is None:
+        if path.is_dir():  # a ROS2 bag folder: its storage files
+            files = sorted(p for p in path.iterdir() if p.is_file())
+            identity["bytes"] = sum(p.stat().st_size for p in files)
+            identity["mtime_ns"] = max(p.stat().st_mtime_ns for p in files)
+        identity.update(topic=session.topic, index=ref.index, time_s=ref.time_s)
+    return identity
+
+
+def made_from(session: Session, ref: ScanRef, config: Config, window_first: ScanRef | None,
+              histograms: bool) -> dict:
+    """The record a scan's report keeps of its inputs (see the module docstring)."""
+    record = {"smokeclean_version": __version__, "input": input_identity(session, ref),
+              "config_sha256": config_digest(config), "histograms": histograms}
+    if window_first is not None:
+        record["r_min_chosen_by"] = input_identity(session, window_first)
+    return record
+
+
+def plan_session(session: Session, config: Config, velocity_mps: float,
+                 histograms: bool = False) -> list[ScanPlan]:
+    """Per scan: velocity from the trajectory (or ``velocity_mps``), the scan that chooses its
+    r_min (once per second of sensor time, when r_min is adaptive) and its made-from record.
+
+    ``config`` here has no velocity or r_min of the scan yet; r_min is filled in by
+    :func:`choose_r_min` for the scans that will run."""
+    refs = session.scans
+    times = np.array([r.time_s for r in refs], dtype=np.float64) if refs and \
+        all(r.time_s is not None for r in refs) else None
+    if session.trajectory is not None and times is not None:
+        velocities = scan_velocities_mps(session.trajectory.times_s,
+                                         session.trajectory.positions_m, times)
+        source = "poses"
+    else:
+        velocities, source = np.full(len(refs), velocity_mps), "--velocity"
+    adaptive = config.range.split and config.range.min_range_m is None and times is not None
+    firsts = once_per_second(times) if adaptive else [None] * len(refs)
+    plans = []
+    for ref, velocity, first in zip(refs, velocities, firsts):
+        scan_config = dataclasses.replace(
+            config, range=dataclasses.replace(config.range, velocity_mps=round(float(velocity), 6)))
+        window_first = refs[first] if first is not None else None
+        plans.append(ScanPlan(ref, float(scan_config.range.velocity_mps), source,
+                              None if first is None else int(first), scan_config,
+                              made_from(session, ref, scan_config, window_first, histograms)))
+    return plans
+
+
+def is_up_to_date(plan: ScanPlan, out_dir: Path) -> bool:
+    """The scan's output set is complete (sizes and times as its report records) and was made
+    from what the plan says."""
+    from smokeclean.outputs.files import complete_report
+
+    report = complete_report(out_dir / f"{plan.ref.name}.report.json", checksums=False)
+    return report is not None and report.get("made_from") == plan.made_from
+
+
+def choose_r_min(session: Session, plans: list[ScanPlan], wanted: list[int]) -> list[ScanPlan]:
+    """Fix r_min for the ``wanted`` scans: the adaptive r_min of their window's first scan,
+    read once per window (paper Sec. III-A: re-chosen once per second). When that scan cannot
+    be read, the scans of its window choose their own r_min."""
+    from smokeclean.pipeline import adaptive_r_min
+
+    chosen: dict[int, float | None] = {}
+    out = list(plans)
+    for i in wanted:
+        first = plans[i].window_first
+        if first is None:
+            continue
+        if first not in chosen:
+            try:
+                cloud = read_scan(session, session.scans[first])
+                chosen[first] = adaptive_r_min(cloud, plans[first].config)
+            except SmokecleanError:
+                chosen[first] = None
+        cfg = plans[i].config
+        out[i] = dataclasses.replace(plans[i], config=dataclasses.replace(
+            cfg, range=dataclasses.replace(cfg.range, min_range_m=chosen[first])))
+    return out
+
+
+def read_scan(session: Session, ref: ScanRef):
+    """One scan of the session as a Cloud (a file, or one bag message)."""
+    if ref.path is not None:
+        from smokeclean.io import load
+
+        return load(ref.path)
+    from smokeclean.sessions.rosbag import read_scans
+
+    return next(iter(read_scans(session.source, session.topic, ref.index, ref.index + 1))).cloud
+
+
+def tasks_for(session: Session, plans: list[ScanPlan], wanted: list[int], out_dir: Path,
+              histograms: bool, chunk: int = CHUNK_SCANS) -> list[ScanTask]:
+    """Chunks of at most ``chunk`` wanted scans; for a bag, consecutive messages only."""
+    tasks, current = [], []
+    for i in wanted:
+        if current and (len(current) == chunk or
+                        (session.kind == "bag" and i != current[-1].ref.index + 1)):
+            tasks.append(current)
+            current = []
+        current.append(plans[i])
+    if current:
+        tasks.append(current)
+    return [ScanTask(session.kind, session.source, session.topic, tuple(t), out_dir, histograms)
+            for t in tasks]
+
+
+def _clouds(task: ScanTask):
+    """(plan, Cloud or the SmokecleanError reading it) for each scan of the task."""
+    if task.kind == "folder":
+        from smokeclean.io import load
+
+        for plan in task.plans:
+            try:
+                yield plan, load(plan.ref.path)
+            except SmokecleanError as error:
+                yield plan, error
+        return
+    from smokeclean.sessions.rosbag import read_scans
+
+    first, last = task.plans[0].ref.index, task.plans[-1].ref.index
+    for plan, scan in zip(task.plans, read_scans(task.source, task.topic, first, last + 1)):
+        yield plan, scan.cloud
+
+
+def intensity_sample(result) -> dict | None:
+    """Up to SAMPLE_SIZE evenly spaced intensities the intensity stage saw, and whether each
+    was removed: what the session histogram pools."""
+    stage = result.report("intensity")
+    if stage is None or not len(stage.candidates):
+        return None
+    picks = stage.candidates[np.linspace(0, len(stage.candidates) - 1,
+                                         min(SAMPLE_SIZE, len(stage.candidates))).astype(int)]
+    values = result.cloud.column("intensity").astype(np.float64)[picks]
+    return {"values": [float(v) for v in values],
+            "removed": [bool(v) for v in result.smoke_mask[picks]]}
+
+
+def run_task(task: ScanTask) -> list[Outcome]:
+    """Clean and write every scan of the task; one outcome per scan (a bad scan fails alone)."""
+    from smokeclean.outputs.files import write_outputs
+    from smokeclean.pipeline import run
+
+    outcomes = []
+    for plan, cloud in _clouds(task):
+        name = plan.ref.name
+        if isinstance(cloud, SmokecleanError):
+            outcomes.append(Outcome(name, error=str(cloud)))
+            continue
+        try:
+            result = run(cloud, plan.config)
+            write_outputs(result, Path(f"{name}.pcd"), task.out_dir, figure=task.histograms,
+                          made_from=plan.made_from,
+                          extra={"velocity_from": plan.velocity_from,
+                                 "intensity_sample": intensity_sample(result)})
+        except SmokecleanError as error:
+            outcomes.append(Outcome(name, error=str(error)))
+            continue
+        outcomes.append(Outcome(name, name))
+    return outcomes
+
+
+def _read_report(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def clean_session(session: Session, config: Config, out_root: Path, *, velocity_mps: float,
+                  histograms: bool = False, force: bool = False, executor=None,
+                  advance=lambda count: None) -> SessionRun:
+    """Clean every scan of ``session`` that is not up to date into ``out_root/<name>/``, then
+    write its summary, histogram and (for a bag) the cleaned bag. ``advance(n)`` is called as
+    scans finish (for a progress bar)."""
+    from smokeclean.io.atomic import remove_stale_temporaries
+    from smokeclean.sessions.runner import run_each
+
+    out = out_root / session.name
+    scans_dir = out / "scans"
+    for folder in (out, scans_dir):
+        remove_stale_temporaries(folder)
+    plans = plan_session(session, config, velocity_mps, histograms)
+    run = SessionRun(session, out, plans)
+    wanted = [i for i, p in enumerate(plans) if force or not is_up_to_date(p, scans_dir)]
+    run.up_to_date = [p.ref.name for i, p in enumerate(plans) if i not in set(wanted)]
+    advance(len(run.up_to_date))
+    plans = choose_r_min(session, plans, wanted)
+    for outcome in run_each(tasks_for(session, plans, wanted, scans_dir, histograms), run_task,
+                            executor=executor):
+        task = outcome.item
+        scans = outcome.value if outcome.ok else [Outcome(p.ref.name, error=outcome.error)
+                                                  for p in task.plans]
+        for scan in scans:
+            if scan.ok:
+                run.done.append(scan.item)
+            else:
+                run.failed[scan.item] = scan.error
+        advance(len(task.plans))
+    _write_summary(run, config)
+    if session.kind == "bag" and not run.failed:
+        _write_bag(run)
+    return run
+
+
+def _write_summary(run: SessionRun, config: Config) -> None:
+    from smokeclean.outputs.session_summary import (
+        summary_row,
+        summary_texts,
+        write_if_changed,
+        write_session_histogram,
+    )
+
+    session, scans_dir = run.session, run.out_dir / "scans"
+    reports, rows = [], []
+    for plan in run.plans:
+        ref = plan.ref
+        report = None if ref.name in run.failed else _read_report(scans_dir /
+                                                                  f"{ref.name}.report.json")
+        if report is not None:
+            reports.append(report)
+        rows.append(summary_row(ref.name, ref.index, ref.time_s, report,
+                                run.failed.get(ref.name, "no report")))
+    header = {"session": session.name, "source": str(session.source), "kind": session.kind,
+              "topic": session.topic, "preset": config.base,
+              "config_sha256": config_digest(config), "notes": list(session.notes)}
+    json_text, csv_text = summary_texts(header, rows)
+    changed = write_if_changed(run.out_dir / "summary.json", json_text)
+    changed |= write_if_changed(run.out_dir / "summary.csv", csv_text)
+    figure = run.out_dir / "weibull.png"
+    if changed or not figure.exists():
+        write_session_histogram(figure, reports, session.name)
+
+
+def _write_bag(run: SessionRun) -> None:
+    """The cleaned bag beside the scans, rebuilt only when a scan's report changed."""
+    from smokeclean.io import load
+    from smokeclean.outputs.files import file_record
+    from smokeclean.outputs.session_summary import write_if_changed
+    from smokeclean.sessions.rosbag import write_cleaned_bag
+
+    session, scans_dir = run.session, run.out_dir / "scans"
+    made = {"bag": input_identity(session, session.scans[0]) if session.scans else {},
+            "reports": [file_record(scans_dir / f"{p.ref.name}.report.json")["sha256"]
+                        for p in run.plans]}
+    made["bag"].pop("index", None)
+    made["bag"].pop("time_s", None)
+    ledger = run.out_dir / "bag.json"
+    target = run.out_dir / session.source.name
+    if target.exists() and _read_report(ledger) == made:
+        return
+    names = [p.ref.name for p in run.plans]
+
+    def parts(index: int):
+        return (load(scans_dir / f"{names[index]}.clean.pcd"),
+                load(scans_dir / f"{names[index]}.smoke.pcd"))
+
+    _replace_bag(session, target, parts, write_cleaned_bag)
+    write_if_changed(ledger, json.dumps(made, indent=2) + "\n")
+
+
+def _replace_bag(session: Session, target: Path, parts, write_cleaned_bag) -> None:
+    """Write the cleaned bag under a new name, then swap it in for an older one."""
+    import shutil
+
+    fresh = target.with_name(f".{target.name}.new{target.suffix}")
+    if fresh.is_dir():
+        shutil.rmtree(fresh)
+    fresh.unlink(missing_ok=True)
+    write_cleaned_bag(session.source, fresh, session.topic, parts)
+    if target.is_dir():
+        shutil.rmtree(target)
+    target.unlink(missing_ok=True)
+    fresh.rename(target)

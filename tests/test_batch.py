@@ -1,0 +1,197 @@
+"""`smokeclean batch` on folder sessions: poses, velocity, r_min windows, failures, resume."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import smokeclean
+from smokeclean.cli import cli
+from smokeclean.config import preset_config
+from smokeclean.sessions.batch import plan_session
+from smokeclean.sessions.discovery import discover_session
+from smokeclean.sessions.poses import Trajectory, write_poses
+from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
+
+from conftest import box_tunnel_scan
+
+SCANS = 6
+RATE_HZ = 4.0  # 0.25 s apart: windows of one second hold four scans
+
+
+def _session(folder: Path, poses: str | None = "tum", speed_mps: float = 2.0) -> Path:
+    scans = folder / "scans"
+    scans.mkdir(parents=True)
+    for i in range(SCANS):
+        smokeclean.save(box_tunnel_scan(seed=i, beams=16, columns=512), scans / f"{i:06d}.pcd")
+    times = np.arange(SCANS) / RATE_HZ
+    poses_array = np.tile(np.eye(4), (SCANS, 1, 1))
+    poses_array[:, 0, 3] = speed_mps * times
+    if poses == "tum":
+        write_poses(Trajectory(poses_array, times), folder / "poses.txt", "tum")
+    elif poses == "kitti":
+        write_poses(Trajectory(poses_array), folder / "poses.txt", "kitti")
+        (folder / "times.txt").write_text("".join(f"{t}\n" for t in times))
+    return folder
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, ["batch", *map(str, args)], catch_exceptions=False)
+
+
+def _outputs(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*"))
+            if p.is_file()}
+
+
+def _without_timings(text: bytes) -> object:
+    def strip(value):
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items() if k not in ("milliseconds", "mtime_ns")}
+        if isinstance(value, list):
+            return [strip(v) for v in value]
+        return value
+    return strip(json.loads(text))
+
+
+def assert_same_outputs(a: Path, b: Path) -> None:
+    """Clouds and figures byte for byte; reports and summaries equal but for timings."""
+    first, second = _outputs(a), _outputs(b)
+    assert first.keys() == second.keys()
+    for name, data in first.items():
+        if name.endswith(".json"):
+            assert _without_timings(data) == _without_timings(second[name]), name
+        elif not name.endswith(".csv"):
+            assert data == second[name], name
+
+
+def test_velocity_from_poses_matches_a_hand_computation():
+    times = np.array([0.0, 0.1, 0.2, 0.3])
+    positions = np.array([[0, 0, 0], [0.1, 0, 0], [0.3, 0, 0], [0.6, 0, 0]], float)
+    # central differences: 1, 1.5, 2.5 m/s inside, one-sided 1 and 3 m/s at the ends
+    raw = scan_velocities_mps(times, positions, times, window_s=1e-9)
+    np.testing.assert_allclose(raw, [1.0, 1.5, 2.5, 3.0])
+    # smoothed over +-0.125 s: 0.1 s -> mean(1, 1.5, 2.5), 0.2 s -> mean(1.5, 2.5, 3); 0.15 s
+    # lies halfway between them
+    smooth = scan_velocities_mps(times, positions, np.array([0.1, 0.15, 0.2]), window_s=0.25)
+    np.testing.assert_allclose(smooth, [5 / 3, 2.0, 7 / 3])
+
+
+def test_r_min_windows_open_once_per_second():
+    times = np.arange(10) * 0.3  # 0, 0.3, ..., 2.7
+    np.testing.assert_array_equal(once_per_second(times), [0, 0, 0, 0, 4, 4, 4, 4, 8, 8])
+
+
+@pytest.mark.parametrize("poses", ["tum", "kitti", None])
+def test_plans_take_velocity_from_poses_or_the_option(tmp_path, poses):
+    folder = _session(tmp_path / "s", poses, speed_mps=2.0)
+    config = preset_config("paper")
+    plans = plan_session(discover_session(folder, rate_hz=RATE_HZ), config, velocity_mps=1.2)
+    velocities = [p.velocity_mps for p in plans]
+    if poses is None:
+        assert velocities == [1.2] * SCANS and plans[0].velocity_from == "--velocity"
+    else:
+        np.testing.assert_allclose(velocities, 2.0, atol=1e-6)
+    assert [p.window_first for p in plans] == [0, 0, 0, 0, 4, 4]
+
+
+def test_batch_writes_the_session_and_a_rerun_changes_nothing(tmp_path):
+    folder = _session(tmp_path / "run1")
+    out = tmp_path / "out"
+    first = invoke(folder, "-o", out, "-j", "1", "--preset", "paper")
+    assert first.exit_code == 0, first.output
+    session_out = out / "run1"
+    summary = json.loads((session_out / "summary.json").read_text())
+    assert summary["totals"] == {**summary["totals"], "scans": SCANS, "ok": SCANS, "failed": 0}
+    rows = summary["scans"]
+    np.testing.assert_allclose([r["velocity_mps"] for r in rows], 2.0, atol=1e-6)
+    assert all(r["velocity_from"] == "poses" for r in rows)
+    # r_min is chosen by the first scan of each one-second window
+    r_mins = [r["r_min_m"] for r in rows]
+    assert r_mins[1:4] == [r_mins[0]] * 3 and r_mins[5] == r_mins[4]
+    for row in rows:
+        clean = smokeclean.load(session_out / "scans" / f"{row['scan']}.clean.pcd")
+        smoke = smokeclean.load(session_out / "scans" / f"{row['scan']}.smoke.pcd")
+        assert len(clean) + len(smoke) == row["points"] and len(smoke) == row["removed"]
+    assert (session_out / "weibull.png").exists() and (session_out / "summary.csv").exists()
+    assert not list((session_out / "scans").glob("*.weibull.png"))
+    before = {p: p.stat().st_mtime_ns for p in session_out.rglob("*")}
+    again = invoke(folder, "-o", out, "-j", "1", "--preset", "paper")
+    assert again.exit_code == 0 and f"cleaned 0, up to date {SCANS}" in again.output
+    assert {p: p.stat().st_mtime_ns for p in session_out.rglob("*")} == before
+
+
+def test_changing_an_option_or_an_input_redoes_what_it_affects(tmp_path):
+    folder = _session(tmp_path / "run1", None)
+    out = tmp_path / "out"
+    assert invoke(folder, "-o", out, "-j", "1").exit_code == 0
+    changed = invoke(folder, "-o", out, "-j", "1", "--set", "intensity.quantile=0.98")
+    assert f"cleaned {SCANS}, up to date 0" in changed.output
+    smokeclean.save(box_tunnel_scan(seed=99, beams=16, columns=512),
+                    folder / "scans" / "000002.pcd")
+    one = invoke(folder, "-o", out, "-j", "1", "--set", "intensity.quantile=0.98")
+    assert f"cleaned 1, up to date {SCANS - 1}" in one.output
+    forced = invoke(folder, "-o", out, "-j", "1", "--set", "intensity.quantile=0.98", "--force")
+    assert f"cleaned {SCANS}, up to date 0" in forced.output
+
+
+def test_a_bad_scan_is_isolated_and_the_batch_exits_1(tmp_path):
+    folder = _session(tmp_path / "run1", None)
+    (folder / "scans" / "000003.pcd").write_bytes(b"# .PCD v0.7\nFIELDS x y z\nbroken")
+    out = tmp_path / "out"
+    result = invoke(folder, "-o", out, "-j", "1")
+    assert result.exit_code == 1 and "1 scans failed" in result.output
+    assert "run1/000003" in result.output
+    rows = json.loads((out / "run1" / "summary.json").read_text())["scans"]
+    assert [r["status"] == "ok" for r in rows] == [True, True, True, False, True, True]
+    assert rows[3]["status"].startswith("failed: ")
+    assert (out / "run1" / "scans" / "000004.report.json").exists()
+
+
+def test_the_process_pool_gives_the_in_process_result(tmp_path):
+    folder = _session(tmp_path / "run1")
+    assert invoke(folder, "-o", tmp_path / "serial", "-j", "1").exit_code == 0
+    assert invoke(folder, "-o", tmp_path / "pool", "-j", "2").exit_code == 0
+    assert_same_outputs(tmp_path / "serial", tmp_path / "pool")
+
+
+def test_kill_9_then_resume_equals_an_uninterrupted_run(tmp_path):
+    folder = _session(tmp_path / "run1")
+    assert invoke(folder, "-o", tmp_path / "clean", "-j", "1", "--histograms").exit_code == 0
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "smokeclean", "batch", str(folder), "-o", str(out), "-j",
+               "1", "--histograms"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while not list(out.glob("run1/scans/*.report.json")) and time.time() < deadline:
+        time.sleep(0.02)
+    process.kill()
+    process.wait()
+    resumed = subprocess.run(command, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert_same_outputs(tmp_path / "clean", out)
+    assert not [p for p in out.rglob("*") if ".tmp-" in p.name]
+
+
+def test_dask_local_cluster_gives_the_pool_result(tmp_path):
+    pytest.importorskip("dask.distributed")
+    folder = _session(tmp_path / "run1")
+    assert invoke(folder, "-o", tmp_path / "pool", "-j", "2").exit_code == 0
+    result = invoke(folder, "-o", tmp_path / "dask", "-j", "2", "--dask", "local")
+    assert result.exit_code == 0, result.output
+    assert_same_outputs(tmp_path / "pool", tmp_path / "dask")
+
+
+def test_kitti_poses_without_times_need_a_rate(tmp_path):
+    folder = _session(tmp_path / "run1", "kitti")
+    (folder / "times.txt").unlink()
+    result = invoke(folder, "-o", tmp_path / "out")
+    assert result.exit_code == 1 and "times.txt" in result.output and "--rate" in result.output
+    assert invoke(folder, "-o", tmp_path / "out", "--rate", "4", "-j", "1").exit_code == 0
