@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import (
     Qos,
@@ -15,8 +17,11 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
+from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag1 import Writer as Ros1Writer
-from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag1.reader import decompressors as ros1_decompressors
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.rosbag2 import Reader as Ros2Reader
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -54,11 +59,22 @@ def rich_points(count: int, seed: int, order: str = "<") -> np.ndarray:
             points[name] = rng.normal(0, 10, shape)
         else:
             info = np.iinfo(base)
-            values = rng.integers(info.min, info.max, shape, endpoint=True, dtype=base.newbyteorder("="))
+            values = rng.integers(info.min, info.max, shape, endpoint=True,
+                                  dtype=base.newbyteorder("="))
             values.flat[:2] = info.min, info.max
             points[name] = values
     points["intensity"] = rng.random(count)
     return points
+
+
+@functools.cache
+def typestore(ros1: bool):
+    """One typestore per ROS version for the whole file (its serialisers are generated once)."""
+    types = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if ros1:  # Noetic's store has no tf2_msgs
+        types.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                          "tf2_msgs/msg/TFMessage"))
+    return types
 
 
 class Bag:
@@ -67,10 +83,7 @@ class Bag:
     def __init__(self, fmt: str):
         self.fmt = fmt
         self.ros1 = fmt == ROSBAG1
-        self.types = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
-        if self.ros1:  # Noetic's store has no tf2_msgs
-            self.types.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
-                                                   "tf2_msgs/msg/TFMessage"))
+        self.types = typestore(self.ros1)
         self.messages: list[tuple[str, str, int, object]] = []
 
     def type(self, name: str):
@@ -131,15 +144,22 @@ class Bag:
     def add(self, topic: str, log_time_ns: int, message) -> None:
         self.messages.append((topic, message.__msgtype__, log_time_ns, message))
 
-    def write(self, folder: Path, name: str = "session", qos: list | None = None) -> Path:
+    def write(self, folder: Path, name: str = "session", qos: list | None = None,
+              compression: str | None = None, version: int = 9) -> Path:
+        """The bag; ``compression``: a ROS1 chunk compression or a ROS2 compression mode."""
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / (f"{name}.bag" if self.ros1 else name)
         if self.ros1:
             writer = Ros1Writer(path)
+            if compression:
+                writer.set_compression(Ros1Writer.CompressionFormat[compression])
             serialize = self.types.serialize_ros1
         else:
             plugin = StoragePlugin.MCAP if self.fmt == ROSBAG2_MCAP else StoragePlugin.SQLITE3
-            writer = Ros2Writer(path, version=9, storage_plugin=plugin)
+            writer = Ros2Writer(path, version=version, storage_plugin=plugin)
+            if compression:
+                writer.set_compression(CompressionMode[compression], CompressionFormat.ZSTD)
+            writer.set_custom_data("robot", "drone-3")
             serialize = self.types.serialize_cdr
         options = {} if self.ros1 or qos is None else {"offered_qos_profiles": qos}
         with writer:
@@ -211,7 +231,7 @@ def test_bag_format_and_non_bags(tmp_path, fmt):
         assert "\n" not in str(error.value)
 
 
-@pytest.mark.parametrize("order", ["<", ">"])
+@pytest.mark.parametrize(("fmt", "order"), [(fmt, "<") for fmt in FORMATS] + [(ROSBAG1, ">")])
 def test_read_scans_every_field_layout_and_grid(tmp_path, fmt, order):
     bag, scans = sample_session(fmt, order)
     path = bag.write(tmp_path)
@@ -238,8 +258,7 @@ def test_chunks_concatenate_to_the_whole_and_stamps_come_from_the_index(tmp_path
     assert stamps.dtype == np.int64
     assert stamps.tolist() == [t for topic, _, _, _, t, _ in raw_messages(path) if topic == POINTS]
     whole = list(rosbag.read_scans(path, POINTS))
-    for bounds in ([(0, 2), (2, 3), (3, None)], [(None, 3), (3, 4), (4, 10)],
-                   [(0, 1), (1, 5)]):
+    for bounds in ([(0, 2), (2, 3), (3, None)], [(None, 1), (1, 10)]):  # 2 | 3: a tie
         chunks = [scan for start, stop in bounds
                   for scan in rosbag.read_scans(path, POINTS, start, stop)]
         assert [scan.index for scan in chunks] == [0, 1, 2, 3, 4]
@@ -276,12 +295,13 @@ def split_by_intensity(scans: list[Cloud]):
 
 
 def test_write_cleaned_bag_round_trip(tmp_path, fmt):
-    bag, _ = sample_session(fmt)
+    order = ">" if fmt == ROSBAG2_MCAP else "<"  # one big-endian source
+    bag, _ = sample_session(fmt, order)
     qos = [Qos(QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT, QosDurability.VOLATILE,
                QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)]
     src = bag.write(tmp_path / "in", qos=qos)
-    scans = [scan.cloud for scan in rosbag.read_scans(src, POINTS)]
-    parts = split_by_intensity(scans)
+    original = list(rosbag.read_scans(src, POINTS))
+    parts = split_by_intensity([scan.cloud for scan in original])
     dst = tmp_path / "out" / src.name
     assert rosbag.write_cleaned_bag(src, dst, POINTS, parts) == dst
     assert rosbag.bag_format(dst) == fmt
@@ -290,7 +310,6 @@ def test_write_cleaned_bag_round_trip(tmp_path, fmt):
     assert rosbag.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
     clean = list(rosbag.read_scans(dst, POINTS))
     smoke = list(rosbag.read_scans(dst, POINTS + "/smoke"))
-    original = list(rosbag.read_scans(src, POINTS))
     for index, (kept, removed, before) in enumerate(zip(clean, smoke, original)):
         expected_clean, expected_smoke = parts(index)
         for got, expected in ((kept, expected_clean), (removed, expected_smoke)):
@@ -304,29 +323,72 @@ def test_write_cleaned_bag_round_trip(tmp_path, fmt):
             index > 0)
     assert (clean[0].cloud.width, clean[0].cloud.height) == (5, 4)  # the full grid stays a grid
 
-    with AnyReader([src]) as reader:
-        layout = reader.deserialize(reader.messages().__next__()[2], rosbag.POINTCLOUD2)
+    layout = bag.messages[0][3]
+    others = {"/odom", "/chatter"}
     with AnyReader([dst]) as reader:
-        written = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in
-                   reader.messages([c for c in reader.connections if "points" in c.topic])]
+        written, copied = [], []
+        for c, log_time_ns, raw in reader.messages():
+            if c.topic in others:
+                copied.append((c.topic, c.msgtype, c.msgdef.data, c.digest, log_time_ns, raw))
+            else:
+                written.append((c.topic, reader.deserialize(raw, c.msgtype)))
         if fmt != ROSBAG1:
             assert all(c.ext.offered_qos_profiles == qos for c in reader.connections)
+    assert copied == raw_messages(src, others) and len(copied) == 10
+
     def fields(message) -> list[tuple]:
         return [(f.name, f.offset, f.datatype, f.count) for f in message.fields]
 
-    for topic, message in written:
+    for _, message in written:
         assert (fields(message), message.point_step, message.is_bigendian) == (
-            fields(layout), layout.point_step, layout.is_bigendian)
+            fields(layout), layout.point_step, order == ">")
         assert message.row_step == message.width * message.point_step
-        x = message.data.view(np.dtype({"names": ["x"], "formats": ["<f4"], "offsets": [0],
-                                        "itemsize": message.point_step}))["x"]
+        x = message.data.view(np.dtype({"names": ["x"], "formats": [order + "f4"],
+                                        "offsets": [0], "itemsize": message.point_step}))["x"]
         assert message.is_dense == bool(np.isfinite(x).all())
     assert [m.height for t, m in written if t == POINTS] == [4, 1, 1, 1, 1]
     assert [m.is_dense for t, m in written if t == POINTS][:2] == [False, True]
 
-    others = {"/odom", "/chatter"}
-    assert raw_messages(dst, others) == raw_messages(src, others)
-    assert len(raw_messages(dst, others)) == 10
+
+@pytest.mark.parametrize(("fmt", "compression"), [(ROSBAG1, "LZ4"), (ROSBAG1, "BZ2"),
+                                                   (ROSBAG2_SQLITE3, "MESSAGE"),
+                                                   (ROSBAG2_MCAP, "STORAGE"),
+                                                   (ROSBAG2_MCAP, "FILE")])
+def test_compression_version_and_custom_data_carried_over(tmp_path, fmt, compression):
+    bag, _ = sample_session(fmt)
+    src = bag.write(tmp_path, compression=compression, version=8)
+    scans = [scan.cloud for scan in rosbag.read_scans(src, POINTS)]
+    dst = rosbag.write_cleaned_bag(src, tmp_path / "out" / src.name, POINTS,
+                                   split_by_intensity(scans))
+    assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(src, {"/odom", "/chatter"})
+    if fmt == ROSBAG1:
+        with Ros1Reader(dst) as reader:
+            used = {chunk.decompressor for chunk in reader.chunks.values()}
+        assert used == {ros1_decompressors[compression.lower()]}
+        return
+    info = yaml.safe_load((dst / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert (info["version"], info["custom_data"]) == (8, {"robot": "drone-3"})
+    mode = "" if compression == "STORAGE" else compression.lower()
+    assert (info["compression_mode"], info["compression_format"]) == (mode, "zstd" * bool(mode))
+    if compression == "STORAGE":
+        with Ros2Reader(dst) as reader:
+            chunks = [chunk for storage in reader.storage.storages for chunk in storage.chunks]
+        assert {chunk.compression for chunk in chunks} == {"zstd"}
+
+
+@pytest.mark.parametrize("suffix", [".mcap", ".db3"])
+def test_bare_ros2_storage_file(tmp_path, suffix):
+    bag, scans = sample_session(ROSBAG2_MCAP if suffix == ".mcap" else ROSBAG2_SQLITE3)
+    bare = tmp_path / f"drive{suffix}"
+    (bag.write(tmp_path) / f"session{suffix}").rename(bare)
+    assert rosbag.bag_format(bare) == bag.fmt
+    assert_points_equal(next(rosbag.read_scans(bare, POINTS, 4)).cloud, scans[4])
+    clouds = [scan.cloud for scan in rosbag.read_scans(bare, POINTS)]
+    dst = rosbag.write_cleaned_bag(bare, tmp_path / "out" / f"clean{suffix}", POINTS,
+                                   split_by_intensity(clouds))
+    assert dst.is_file() and sorted(p.name for p in dst.parent.iterdir()) == [dst.name]
+    assert rosbag.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
+    assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(bare, {"/odom", "/chatter"})
 
 
 def test_write_cleaned_bag_refuses_and_leaves_nothing(tmp_path, fmt):

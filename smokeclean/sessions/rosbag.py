@@ -246,7 +246,8 @@ def _choose_topic(reader: AnyReader, path: Path, topic: str | None) -> str:
     if len(clouds) == 1:
         return clouds[0][0]
     if not clouds:
-        topics = ", ".join(f"{name} ({info.msgtype})" for name, info in sorted(reader.topics.items()))
+        topics = ", ".join(f"{name} ({info.msgtype})"
+                           for name, info in sorted(reader.topics.items()))
         raise InputError(f"{path}: has no sensor_msgs/PointCloud2 topic (its topics: "
                          f"{topics or 'none'}); record the LiDAR's PointCloud2 topic")
     raise InputError(f"{path}: has {len(clouds)} PointCloud2 topics, {_listing(clouds)}; "
@@ -289,7 +290,8 @@ def _log_times(reader: AnyReader, path: Path, connections: list[Connection]) -> 
     try:
         if not reader.is2:
             (bag,) = reader.readers
-            times = [entry.time for connection in connections for entry in bag.indexes[connection.id]]
+            times = [entry.time for connection in connections
+                     for entry in bag.indexes[connection.id]]
             return np.sort(np.array(times, dtype=np.int64))
         per_file = [_storage_log_times(storage, topic) for storage in _ros2_storages(reader)]
     except _DAMAGE as error:
@@ -591,7 +593,8 @@ def write_cleaned_bag(src: str | os.PathLike, dst: str | os.PathLike, topic: str
         if smoke_topic in reader.topics:
             raise InputError(f"{src}: already has a topic {smoke_topic}; clean the original "
                              f"bag, not a cleaned one")
-        serialize = reader.typestore.serialize_cdr if reader.is2 else reader.typestore.serialize_ros1
+        types = reader.typestore
+        serialize = types.serialize_cdr if reader.is2 else types.serialize_ros1
         with _bag_output(src, dst, fmt) as path:
             writer = (_ros2_writer(reader, src, path, fmt) if reader.is2
                       else _ros1_writer(reader, path))
@@ -605,7 +608,8 @@ def write_cleaned_bag(src: str | os.PathLike, dst: str | os.PathLike, topic: str
                     return added[key]
 
                 copies = {c.id: output(c, c.topic) for c in reader.connections}
-                smokes = {c.id: output(c, smoke_topic) for c in reader.connections if c.id in clouds}
+                smokes = {c.id: output(c, smoke_topic)
+                          for c in reader.connections if c.id in clouds}
                 index = 0
                 for connection, log_time_ns, raw in _messages(reader, src):
                     if connection.id not in clouds:
@@ -735,7 +739,8 @@ def _tf_poses(tree: dict[str, _Edge], frame: str,
         raise InputError(f"{path}: the TF transforms above frame {frame!r} do not overlap in "
                          f"time; no pose of the sensor can be formed")
     times_ns = np.unique(np.concatenate([
-        edge.times_ns[(edge.times_ns >= first_ns) & (edge.times_ns <= last_ns)] for edge in moving]))
+        edge.times_ns[(edge.times_ns >= first_ns) & (edge.times_ns <= last_ns)]
+        for edge in moving]))
     return times_ns / 1e9, _compose(chain, times_ns)
 
 
