@@ -219,13 +219,15 @@ def test_bag_format_and_non_bags(tmp_path, fmt):
     assert rosbag.bag_format(path) == fmt
     not_a_bag = tmp_path / "folder"
     not_a_bag.mkdir()
+    (tmp_path / "folder.bag").mkdir()
     (tmp_path / "garbage.bag").write_bytes(b"hello world, not a bag at all")
     (tmp_path / "empty.mcap").write_bytes(b"")
     (tmp_path / "scan.pcd").write_text("VERSION .7\n")
     for bad, message in [(not_a_bag, "without metadata.yaml"), (tmp_path / "garbage.bag",
                                                                  "does not start with"),
                          (tmp_path / "empty.mcap", "empty"), (tmp_path / "scan.pcd", "not a bag"),
-                         (tmp_path / "missing.bag", "no such file")]:
+                         (tmp_path / "missing.bag", "no such file"),
+                         (tmp_path / "folder.bag", "folder named .bag")]:
         with pytest.raises(InputError, match=message) as error:
             rosbag.pointcloud_topics(bad)
         assert "\n" not in str(error.value)
@@ -505,9 +507,12 @@ def test_odometry_topic_with_static_mount(tmp_path, fmt):
     expected = [[[0, -1, 0, 1], [1, 0, 0, 2], [0, 0, 1, 3], [0, 0, 0, 1]], np.eye(4)]
     np.testing.assert_allclose(poses, expected, atol=1e-12)
 
-    # base_link -> velodyne: 0.5 m forward, 0.25 m up, upside down (180 deg about x)
+    # base_link -> velodyne: 0.5 m forward, 0.25 m up, upside down (180 deg about x); a moving
+    # TF that disagrees with the odometry does not count when there is an odometry topic
     bag.add("/tf_static", T0_NS, bag.tf((T0_NS, "base_link", "velodyne", (0.5, 0, 0.25),
                                          (1, 0, 0, 0))))
+    for stamp_ns in (T0_NS, T0_NS + 3 * 10**9):
+        bag.add("/tf", stamp_ns, bag.tf((stamp_ns, "odom", "base_link", (9, 9, 9), (0, 0, 0, 1))))
     times_s, poses = rosbag.read_odometry(bag.write(tmp_path / "mounted"), "/odom")
     expected = [[[0, 1, 0, 1], [1, 0, 0, 2.5], [0, 0, -1, 3.25], [0, 0, 0, 1]],
                 [[1, 0, 0, 0.5], [0, -1, 0, 0], [0, 0, -1, 0.25], [0, 0, 0, 1]]]

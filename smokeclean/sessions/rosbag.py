@@ -128,6 +128,9 @@ def bag_format(path: str | os.PathLike) -> str:
     """
     path = Path(path)
     if path.is_dir():
+        if path.suffix == ".bag":  # rosbags would take it for a ROS1 file
+            raise InputError(f"{path}: a folder named .bag cannot be read; rename it without "
+                             f".bag")
         storage = _ros2_metadata(path).get("storage_identifier")
         if storage not in _STORAGE_FORMATS:
             raise UnsupportedFormatError(f"{path}: ROS2 storage {storage!r} is not supported; "
@@ -480,8 +483,8 @@ def _check_output(src: Path, dst: Path) -> None:
                           f"elsewhere")
     if src.is_dir():
         if dst.exists():
-            raise OutputError(f"{dst}: exists; a ROS2 bag is a folder and an existing folder "
-                              f"is never replaced: remove it or choose another name")
+            raise OutputError(f"{dst}: exists; a ROS2 bag is a folder, written only where "
+                              f"nothing is: remove it or choose another name")
         if dst.suffix == ".bag":
             raise OutputError(f"{dst}: a ROS2 bag folder must not end in .bag (that names a "
                               f"ROS1 bag); choose another name")
@@ -678,11 +681,12 @@ class _Edge:
         return _matrices(translations, Slerp(since_s, self.rotations)(query_s))
 
 
-def _transform_tree(reader: AnyReader, path: Path) -> dict[str, _Edge]:
-    """Child frame -> edge to its parent, from every TF topic (``*tf_static``: static)."""
+def _transform_tree(reader: AnyReader, path: Path, static_only: bool) -> dict[str, _Edge]:
+    """Child frame -> edge to its parent, from the TF topics (``*tf_static``: static)."""
     samples: dict[str, list] = {}
     parents: dict[str, tuple[str, bool]] = {}
-    connections = [c for c in reader.connections if c.msgtype in TF_MESSAGES]
+    connections = [c for c in reader.connections if c.msgtype in TF_MESSAGES
+                   and (c.topic.endswith("tf_static") or not static_only)]
     for connection, _, raw in _messages(reader, path, connections):
         static = connection.topic.endswith("tf_static")
         message = _deserialize(reader, raw, connection, f"{path}: {connection.topic}")
@@ -777,7 +781,8 @@ def _odometry(reader: AnyReader, path: Path,
         raise InputError(f"{path}: {topic} gives poses of several frames ({', '.join(children)}); "
                          f"use an odometry topic of one frame")
     order = np.argsort(np.array(stamps, dtype=np.int64), kind="stable")
-    poses = _matrices(np.array(translations)[order], _rotations(quaternions, topic)[order])
+    rotations = _rotations(quaternions, f"{path}: {topic}")
+    poses = _matrices(np.array(translations)[order], rotations[order])
     return np.array(stamps, dtype=np.int64)[order], children.pop(), poses
 
 
@@ -810,7 +815,7 @@ def read_odometry(path: str | os.PathLike, topic: str | None = None, *,
             raise InputError(f"{path}: has {len(odometry)} odometry topics "
                              f"({', '.join(odometry)}); choose one")
         topic = topic or (odometry[0] if odometry else None)
-        tree = _transform_tree(reader, path)
+        tree = _transform_tree(reader, path, static_only=topic is not None)
         if topic is None:
             if not any(not edge.static for edge in tree.values()):
                 return None
