@@ -255,6 +255,7 @@ def test_read_scans_every_field_layout_and_grid(tmp_path, fmt, order):
 
 def test_chunks_concatenate_to_the_whole_and_stamps_come_from_the_index(tmp_path, fmt):
     bag, _ = sample_session(fmt)
+    bag.messages.reverse()  # written last to first: the bags' indexes are not in log order
     path = bag.write(tmp_path)
     stamps = rosbag.scan_stamps(path, POINTS)
     assert stamps.dtype == np.int64
@@ -292,7 +293,7 @@ def split_by_intensity(scans: list[Cloud]):
     def parts(index: int) -> tuple[Cloud, Cloud]:
         cloud = scans[index]
         smoke = np.zeros(len(cloud), bool) if index == 0 else cloud.fields["intensity"] < 0.4
-        return (cloud if index == 0 else cloud.select(~smoke)), cloud.select(smoke)
+        return cloud.select(~smoke), cloud.select(smoke)
     return parts
 
 
@@ -425,6 +426,31 @@ def test_write_cleaned_bag_refuses_and_leaves_nothing(tmp_path, fmt):
             rosbag.write_cleaned_bag(src, dst, POINTS, split_by_intensity(scans))
 
 
+def test_ros1_topic_with_two_publishers(tmp_path):
+    bag = Bag(ROSBAG1)
+    scans = [rich_points(6, seed) for seed in range(4)]
+    path = tmp_path / "two.bag"
+    with Ros1Writer(path) as writer:
+        publishers = [writer.add_connection(POINTS, rosbag.POINTCLOUD2, typestore=bag.types,
+                                            callerid=name) for name in ("/a", "/b")]
+        for index in (1, 0, 3, 2):  # /a logs scans 1 and 3, /b scans 0 and 2
+            message = bag.cloud(scans[index], T0_NS + index)
+            writer.write(publishers[index % 2 == 0], T0_NS + index,
+                         bag.types.serialize_ros1(message, rosbag.POINTCLOUD2))
+    assert rosbag.scan_stamps(path, POINTS).tolist() == [T0_NS + i for i in range(4)]
+    for index, points in enumerate(scans):
+        assert_points_equal(next(rosbag.read_scans(path, POINTS, index)).cloud, points)
+    clouds = [scan.cloud for scan in rosbag.read_scans(path, POINTS)]
+    dst = rosbag.write_cleaned_bag(path, tmp_path / "out" / "two.bag", POINTS,
+                                   lambda i: (clouds[i].select(np.arange(6) < i),
+                                              clouds[i].select(np.arange(6) >= i)))
+    assert [len(scan.cloud) for scan in rosbag.read_scans(dst, POINTS)] == [0, 1, 2, 3]
+    with AnyReader([dst]) as reader:
+        callers = sorted((c.topic, c.ext.callerid) for c in reader.connections)
+    assert callers == [(POINTS, "/a"), (POINTS, "/b"), (POINTS + "/smoke", "/a"),
+                       (POINTS + "/smoke", "/b")]
+
+
 def test_topic_choice(tmp_path):
     bag = Bag(ROSBAG2_MCAP)
     points = rich_points(3, 0)
@@ -498,9 +524,9 @@ def pose(rotation: np.ndarray, translation) -> np.ndarray:
 
 
 def test_odometry_topic_with_static_mount(tmp_path, fmt):
-    bag = Bag(fmt)
-    bag.add("/odom", T0_NS + 2 * 10**9, bag.odometry(T0_NS + 2 * 10**9, (0, 0, 0), (0, 0, 0, 1)))
-    bag.add("/odom", T0_NS + 10**9, bag.odometry(T0_NS + 10**9, (1, 2, 3), quaternion_z(90)))
+    bag = Bag(fmt)  # logged in the opposite order of their stamps
+    bag.add("/odom", T0_NS + 10**9, bag.odometry(T0_NS + 2 * 10**9, (0, 0, 0), (0, 0, 0, 1)))
+    bag.add("/odom", T0_NS + 2 * 10**9, bag.odometry(T0_NS + 10**9, (1, 2, 3), quaternion_z(90)))
     bag.add(POINTS, T0_NS, bag.cloud(rich_points(3, 0), T0_NS, frame="velodyne"))
     times_s, poses = rosbag.read_odometry(bag.write(tmp_path / "plain"))
     np.testing.assert_allclose(times_s, T0_NS / 1e9 + np.array([1.0, 2.0]))
@@ -526,6 +552,9 @@ def test_odometry_from_tf_chain(tmp_path, fmt):
     bag = Bag(fmt)
     second = 10**9
     bag.add("/tf_static", T0_NS, bag.tf((T0_NS, "base_link", "velodyne", (0, 0, 1), (0, 0, 0, 1))))
+    # odom -> base_link from -1 s, before map -> odom starts: only [0, 2] s gives poses
+    bag.add("/tf", T0_NS - second, bag.tf((T0_NS - second, "odom", "base_link", (5, 5, 5),
+                                           (0, 0, 0, 1))))
     bag.add("/tf", T0_NS, bag.tf((T0_NS, "map", "odom", (0, 0, 0), (0, 0, 0, 1)),
                                  (T0_NS, "odom", "base_link", (0, 0, 0), (0, 0, 0, 1))))
     bag.add("/tf", T0_NS + second, bag.tf((T0_NS + second, "/odom", "/base_link", (1, 0, 0),

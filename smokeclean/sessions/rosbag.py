@@ -21,8 +21,8 @@ Decisions:
 * **Cloud -> PointCloud2.** A written cloud has the PointFields of the message it replaces
   (names, offsets, datatypes, counts, ``point_step``, endianness; padding bytes are 0); fields of
   the cloud that the layout does not name are not written. It is one row (height 1) unless it
-  holds a whole grid (the cloud's own, or all points of the organised message it replaces);
-  ``is_dense`` is true when every x, y, z is finite.
+  holds every point of the organised message it replaces (in their order), which keeps the
+  message's grid; ``is_dense`` is true when every x, y, z is finite.
 * **Poses** are sensor-to-world 4x4 matrices T with p_world = T p_sensor, at header stamps (s).
   From a nav_msgs/Odometry topic: the pose of its ``child_frame_id``, times the static TF
   (``/tf_static``) from that frame to the cloud's frame when the bag has one. Otherwise from TF:
@@ -411,11 +411,9 @@ def _cloud(message: object, where: str) -> Cloud:
 
 
 def _grid(cloud: Cloud, message: object) -> tuple[int, int]:
-    """(height, width) to write: the cloud's grid, the message's when the cloud is all of it, else
-    one row."""
+    """(height, width) to write: the message's grid when the cloud holds all its points (as
+    the partition of an organised scan does when nothing was removed), else one row."""
     count = len(cloud)
-    if count and cloud.height and cloud.width and cloud.height * cloud.width == count:
-        return cloud.height, cloud.width
     if count and message.height > 1 and message.height * message.width == count:
         return message.height, message.width
     return 1, count
