@@ -195,3 +195,58 @@ def test_kitti_poses_without_times_need_a_rate(tmp_path):
     result = invoke(folder, "-o", tmp_path / "out")
     assert result.exit_code == 1 and "times.txt" in result.output and "--rate" in result.output
     assert invoke(folder, "-o", tmp_path / "out", "--rate", "4", "-j", "1").exit_code == 0
+
+
+# --- bags ----------------------------------------------------------------------------------------
+
+def _structured(cloud) -> np.ndarray:
+    dtype = np.dtype([(name, cloud.fields[name].dtype) for name in cloud.fields])
+    points = np.zeros(len(cloud), dtype)
+    for name in cloud.fields:
+        points[name] = cloud.fields[name]
+    return points
+
+
+@pytest.mark.parametrize("fmt", ["rosbag1", "rosbag2-sqlite3", "rosbag2-mcap"])
+def test_a_bag_round_trips_through_batch(tmp_path, fmt):
+    from smokeclean.sessions import rosbag
+
+    from test_rosbag import POINTS, T0_NS, Bag, raw_messages
+
+    bag = Bag(fmt)
+    scans = []
+    for i in range(SCANS):
+        stamp = T0_NS + int(i * 1e9 / RATE_HZ)
+        points = _structured(box_tunnel_scan(seed=i, beams=16, columns=512))
+        scans.append(points)
+        bag.add(POINTS, stamp, bag.cloud(points, stamp - 5))
+        bag.add("/odom", stamp + 1, bag.odometry(stamp + 1, (2.0 * i / RATE_HZ, 0, 0),
+                                                   (0, 0, 0, 1), child="velodyne"))
+        bag.add("/chatter", stamp + 2, bag.string(f"scan {i}"))
+    src = bag.write(tmp_path / "in")
+    out = tmp_path / "out"
+    result = invoke(src, "-o", out, "-j", "1")
+    assert result.exit_code == 0, result.output
+    session_out = out / "session"
+    rows = json.loads((session_out / "summary.json").read_text())["scans"]
+    np.testing.assert_allclose([r["velocity_mps"] for r in rows], 2.0, atol=1e-3)
+    dst = session_out / src.name
+    assert rosbag.bag_format(dst) == fmt
+    before = list(rosbag.read_scans(src, POINTS))
+    clean = list(rosbag.read_scans(dst, POINTS))
+    smoke = list(rosbag.read_scans(dst, POINTS + "/smoke"))
+    for original, kept, removed, row in zip(before, clean, smoke, rows):
+        for part in (kept, removed):
+            assert (part.log_time_ns, part.header_stamp_ns, part.frame_id) == (
+                original.log_time_ns, original.header_stamp_ns, original.frame_id)
+        assert len(kept.cloud) + len(removed.cloud) == len(original.cloud) == row["points"]
+        assert len(removed.cloud) == row["removed"]
+        for name, values in original.cloud.fields.items():
+            merged = np.concatenate([kept.cloud.fields[name], removed.cloud.fields[name]])
+            np.testing.assert_array_equal(np.sort(merged), np.sort(values))
+    others = {"/odom", "/chatter"}
+    assert raw_messages(dst, others) == raw_messages(src, others)
+    mtimes = {p: p.stat().st_mtime_ns for p in session_out.rglob("*")}
+    again = invoke(src, "-o", out, "-j", "1")
+    assert again.exit_code == 0 and f"up to date {SCANS}" in again.output
+    assert {p: p.stat().st_mtime_ns for p in session_out.rglob("*")} == mtimes
