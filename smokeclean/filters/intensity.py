@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 # Above this many distinct values the fit uses evenly spaced order statistics of the sample
 # (its empirical quantiles), which keeps a 30k-point fit at a few milliseconds.
@@ -112,6 +111,8 @@ def _mle_two_param(x: np.ndarray, w: np.ndarray) -> tuple[float, float, float]:
         uk = w * u**k
         return (uk * log_u).sum() / uk.sum() - 1.0 / k - mean_log
 
+    from scipy.optimize import brentq
+
     lo, hi = 0.02, 200.0
     if score(hi) < 0:
         k = hi
@@ -180,6 +181,8 @@ def fit_weibull(values: np.ndarray, *, three_parameter: bool = False,
     if not three_parameter:
         shape, scale, _ = _mle_two_param(support, weights)
         return WeibullFit(shape, scale, 0.0, len(x))
+    from scipy.optimize import minimize_scalar
+
     lowest = support.min()
     span = support.max() - lowest
 

@@ -9,8 +9,19 @@ do, and the 2D ROR needs them: a vertical pole projects onto one spot of the XY 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
+
+
+def kdtree(points: np.ndarray) -> cKDTree:
+    """A k-d tree of ``points`` (scipy imported on first use, so the CLI starts fast)."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points)
 
 
 def neighbor_distances(tree: cKDTree, queries: np.ndarray, k: int,
@@ -38,6 +49,6 @@ def neighbor_distances(tree: cKDTree, queries: np.ndarray, k: int,
 def neighbor_counts(points: np.ndarray, queries_mask: np.ndarray | None, k: int,
                     radius_m: float | np.ndarray, tree: cKDTree | None = None) -> np.ndarray:
     """Number of other points within ``radius_m`` of each queried point, counted up to ``k``."""
-    tree = tree if tree is not None else cKDTree(points)
+    tree = tree if tree is not None else kdtree(points)
     queries = points if queries_mask is None else points[queries_mask]
     return np.isfinite(neighbor_distances(tree, queries, k, radius_m)).sum(axis=1)

@@ -4,10 +4,14 @@ and the intensity-gated LIOR / LIDROR variants. Each returns a keep mask over it
 
 from __future__ import annotations
 
-import numpy as np
-from scipy.spatial import cKDTree
+from typing import TYPE_CHECKING
 
-from smokeclean.filters.neighbors import neighbor_counts
+import numpy as np
+
+from smokeclean.filters.neighbors import kdtree, neighbor_counts
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 
 def ror_keep(points: np.ndarray, *, radius_m: float, min_neighbors: int,
@@ -38,7 +42,7 @@ def azimuth_resolution_rad(points: np.ndarray, ranges_xy_m: np.ndarray, sample: 
     if len(far) < 10:
         return np.deg2rad(0.2)
     picks = far[np.linspace(0, len(far) - 1, min(sample, len(far))).astype(int)]
-    tree = tree if tree is not None else cKDTree(points)
+    tree = tree if tree is not None else kdtree(points)
     dist, _ = tree.query(points[picks], k=2, workers=-1)
     ratio = dist[:, 1] / ranges_xy_m[picks]
     ratio = ratio[ratio > 0]
@@ -58,7 +62,7 @@ def dror_keep(points: np.ndarray, *, radius_multiplier: float = 3.0,
     if len(points) == 0:
         return keep
     r_xy = np.hypot(points[:, 0], points[:, 1])
-    tree = cKDTree(points)
+    tree = kdtree(points)
     alpha = (np.deg2rad(azimuth_resolution_deg) if azimuth_resolution_deg > 0
              else azimuth_resolution_rad(points, r_xy, tree=tree))
     tested = np.ones(len(points), dtype=bool) if candidates is None else candidates
@@ -99,7 +103,7 @@ def sparse_candidates(points: np.ndarray, candidates: np.ndarray, radius_m: np.n
     queried = np.flatnonzero(candidates)
     if len(queried) == 0:
         return sparse
-    tree = tree if tree is not None else cKDTree(points)
+    tree = tree if tree is not None else kdtree(points)
     k = min(min_neighbors + _SPARE_NEIGHBORS + 1, len(points))
     dist, idx = tree.query(points[queried], k=k, distance_upper_bound=float(radius_m.max()),
                            workers=-1)

@@ -11,8 +11,6 @@ from __future__ import annotations
 from math import comb, factorial
 
 import numpy as np
-from scipy.ndimage import median_filter
-from scipy.signal import savgol_coeffs
 
 
 def rings_from_elevation(inclination_rad: np.ndarray, min_gap_deg: float = 0.08) -> np.ndarray:
@@ -75,6 +73,8 @@ def _residuals(signal: np.ndarray, starts: np.ndarray, band: np.ndarray, polyord
     ``savgol_filter``); the w // 2 points at each end of a line, whose window would reach into the
     next line, get residual 0 and are not tested.
     """
+    from scipy.signal import savgol_coeffs
+
     residual = np.zeros(len(signal))
     position = np.arange(len(signal))
     line_start = np.repeat(starts[:-1], np.diff(starts))
@@ -134,6 +134,8 @@ def savgol_outliers(ranges_m: np.ndarray, rings: np.ndarray, azimuth_rad: np.nda
                 hit &= (step_prev[in_band] > bound) & (step_next[in_band] > bound)
             flagged[in_band] = hit
         return flagged
+
+    from scipy.ndimage import median_filter
 
     residual = _residuals(signal, starts, band, polyorder, windows)
     first = flag(residual)

@@ -6,9 +6,8 @@ Each function returns a keep mask over its input points.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from smokeclean.filters.neighbors import neighbor_distances
+from smokeclean.filters.neighbors import kdtree, neighbor_distances
 
 
 def _mean_finite(dist: np.ndarray) -> np.ndarray:
@@ -32,7 +31,7 @@ def doscor_keep(points: np.ndarray, ranges_m: np.ndarray, *, radius_m: float = 0
     if len(points) == 0:
         return np.zeros(0, dtype=bool)
     radius = np.maximum(radius_m, radius_per_m * ranges_m) if radius_per_m > 0 else radius_m
-    dist = neighbor_distances(cKDTree(points), points, max_neighbors, radius, distinct=True)
+    dist = neighbor_distances(kdtree(points), points, max_neighbors, radius, distinct=True)
     keep = np.isfinite(dist).sum(axis=1) > min_neighbors
     if keep.sum() < 2:
         return keep
@@ -50,7 +49,7 @@ def sor_keep(points: np.ndarray, *, k: int = 20, std_ratio: float = 2.0) -> np.n
     """
     if len(points) < k:
         return np.ones(len(points), dtype=bool)
-    dist, _ = cKDTree(points).query(points, k=k, workers=-1)
+    dist, _ = kdtree(points).query(points, k=k, workers=-1)
     mean_dist = dist.mean(axis=1)
     return mean_dist <= mean_dist.mean() + std_ratio * mean_dist.std(ddof=1)
 
@@ -64,7 +63,7 @@ def dsor_keep(points: np.ndarray, ranges_m: np.ndarray, *, k: int = 4, std_mul: 
     """
     if len(points) <= k:
         return np.ones(len(points), dtype=bool)
-    mean_dist = _mean_finite(neighbor_distances(cKDTree(points), points, k, distinct=True))
+    mean_dist = _mean_finite(neighbor_distances(kdtree(points), points, k, distinct=True))
     finite = np.isfinite(mean_dist)
     threshold = mean_dist[finite].mean() + std_mul * mean_dist[finite].std(ddof=1)
     return mean_dist <= threshold * range_mul * ranges_m

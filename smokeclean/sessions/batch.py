@@ -73,8 +73,10 @@ class SessionRun:
     failed: dict[str, str] = field(default_factory=dict)
 
 
-def config_digest(config: Config) -> str:
-    text = json.dumps(config.to_dict(), sort_keys=True, default=str)
+def config_digest(config: Config | dict) -> str:
+    """SHA-256 of the config's options (a Config, or its ``to_dict()``)."""
+    options = config if isinstance(config, dict) else config.to_dict()
+    text = json.dumps(options, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -93,11 +95,12 @@ def input_identity(session: Session, ref: ScanRef) -> dict:
     return identity
 
 
-def made_from(session: Session, ref: ScanRef, config: Config, window_first: ScanRef | None,
+def made_from(session: Session, ref: ScanRef, options: dict, window_first: ScanRef | None,
               histograms: bool) -> dict:
-    """The record a scan's report keeps of its inputs (see the module docstring)."""
+    """The record a scan's report keeps of its inputs (see the module docstring); ``options``
+    is the scan's ``config.to_dict()``."""
     record = {"smokeclean_version": __version__, "input": input_identity(session, ref),
-              "config_sha256": config_digest(config), "histograms": histograms}
+              "config_sha256": config_digest(options), "histograms": histograms}
     if window_first is not None:
         record["r_min_chosen_by"] = input_identity(session, window_first)
     return record
@@ -121,14 +124,17 @@ def plan_session(session: Session, config: Config, velocity_mps: float,
         velocities, source = np.full(len(refs), velocity_mps), "--velocity"
     adaptive = config.range.split and config.range.min_range_m is None and times is not None
     firsts = once_per_second(times) if adaptive else [None] * len(refs)
+    options = config.to_dict()
     plans = []
     for ref, velocity, first in zip(refs, velocities, firsts):
+        velocity = round(float(velocity), 6)
         scan_config = dataclasses.replace(
-            config, range=dataclasses.replace(config.range, velocity_mps=round(float(velocity), 6)))
+            config, range=dataclasses.replace(config.range, velocity_mps=velocity))
+        options["range"]["velocity_mps"] = velocity
         window_first = refs[first] if first is not None else None
-        plans.append(ScanPlan(ref, float(scan_config.range.velocity_mps), source,
-                              None if first is None else int(first), scan_config,
-                              made_from(session, ref, scan_config, window_first, histograms)))
+        plans.append(ScanPlan(ref, velocity, source, None if first is None else int(first),
+                              scan_config,
+                              made_from(session, ref, options, window_first, histograms)))
     return plans
 
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from smokeclean.filters.intensity import WeibullFit, intensity_threshold
+from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_resolution_rad, sparse_candidates
 from smokeclean.options import Section, band_option, option
 from smokeclean.stages.base import ScanView, Stage, StageOutput
@@ -88,7 +88,7 @@ def _sparse_dark(scan: ScanView, index: np.ndarray, dark: np.ndarray,
     """The dark points that are sparse for their range: fewer than ``confirm_neighbors`` other
     points within confirm_radius_scale x r x alpha, alpha the scan's measured resolution."""
     points = scan.positions[index]
-    tree = cKDTree(points)
+    tree = kdtree(points)
     alpha = azimuth_resolution_rad(points, np.hypot(points[:, 0], points[:, 1]), tree=tree)
     radius_m = cfg.confirm_radius_scale * alpha * scan.ranges_m[index][dark]
     return sparse_candidates(points, dark, radius_m, cfg.confirm_neighbors, cfg.confirm_passes,

@@ -1,0 +1,118 @@
+#!/usr/bin/env python
+"""Throughput of ``smokeclean batch`` on whole sessions, whole process (start, reading, cleaning,
+writing), against a peer doing the same job in the same run.
+
+A session of ``--scans`` scans is built per sensor: ``--distinct`` simulated scans of a drift
+with smoke (realistic intensities), repeated under new names, with TUM poses at 10 Hz and 1.2 m/s.
+Then, each timed as a subprocess:
+
+* ``smokeclean batch`` (default preset, ``-j`` all cores): scans per second;
+* the same command again: the rerun of a finished session, as a fraction of the first run;
+* ``smokeclean batch --dask local``: scans per second on a local Dask cluster;
+* the peer: one Python process that reads each scan with Open3D, runs
+  ``remove_radius_outlier(6, 0.15)`` and writes the kept and removed points as PCD.
+
+    python scripts/bench_batch.py                       # vlp16 and os1-64, 300 scans each
+    python scripts/bench_batch.py --sensors vlp16 --scans 600
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+PEER = """
+import sys, pathlib
+from smokeclean._open3d import open3d
+o3d = open3d()
+out = pathlib.Path(sys.argv[2]); out.mkdir(parents=True, exist_ok=True)
+for path in sorted(pathlib.Path(sys.argv[1]).glob("*.pcd")):
+    cloud = o3d.t.io.read_point_cloud(str(path))
+    legacy = cloud.to_legacy()
+    _, kept = legacy.remove_radius_outlier(nb_points=6, radius=0.15)
+    o3d.t.io.write_point_cloud(str(out / (path.stem + ".clean.pcd")), cloud.select_by_index(kept))
+    o3d.t.io.write_point_cloud(str(out / (path.stem + ".smoke.pcd")),
+                               cloud.select_by_index(kept, invert=True))
+"""
+
+
+def build_session(folder: Path, sensor: str, scans: int, distinct: int) -> Path:
+    import smokeclean
+    from smokeclean.sessions.poses import Trajectory, write_poses
+    from smokeclean.sim import simulate_scan
+
+    (folder / "scans").mkdir(parents=True)
+    sources = []
+    for seed in range(distinct):
+        path = folder / f"source{seed}.pcd"
+        smokeclean.save(simulate_scan(sensor, "tunnel", "smoke+dust", seed=seed), path)
+        sources.append(path)
+    for i in range(scans):
+        shutil.copyfile(sources[i % distinct], folder / "scans" / f"{i:06d}.pcd")
+    for path in sources:
+        path.unlink()
+    times = np.arange(scans) / 10.0
+    poses = np.tile(np.eye(4), (scans, 1, 1))
+    poses[:, 0, 3] = 1.2 * times
+    write_poses(Trajectory(poses, times), folder / "poses.txt", "tum")
+    return folder
+
+
+def timed(command: list[str]) -> float:
+    started = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True)
+    seconds = time.perf_counter() - started
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(command)} failed:\n{done.stderr[-2000:]}")
+    return seconds
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sensors", default="vlp16,os1-64")
+    parser.add_argument("--scans", type=int, default=300)
+    parser.add_argument("--distinct", type=int, default=10)
+    parser.add_argument("--no-dask", action="store_true")
+    args = parser.parse_args(argv)
+
+    from smokeclean.outputs.tables import markdown_table
+
+    smokeclean = [sys.executable, "-m", "smokeclean"]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for sensor in args.sensors.split(","):
+            session = build_session(Path(tmp) / sensor / "session", sensor, args.scans,
+                                    args.distinct)
+            out = Path(tmp) / sensor / "out"
+            first = timed([*smokeclean, "batch", str(session), "-o", str(out)])
+            rerun = timed([*smokeclean, "batch", str(session), "-o", str(out)])
+            rows.append([sensor, "smokeclean batch (default, all cores)",
+                         f"{args.scans / first:.1f}", f"{first:.1f}", ""])
+            rows.append([sensor, "smokeclean batch, rerun of the finished session",
+                         "", f"{rerun:.2f}", f"{100 * rerun / first:.1f} % of the first run"])
+            if not args.no_dask:
+                dask = timed([*smokeclean, "batch", str(session), "-o", str(out) + "-dask",
+                              "--dask", "local"])
+                rows.append([sensor, "smokeclean batch --dask local", f"{args.scans / dask:.1f}",
+                             f"{dask:.1f}", ""])
+            peer = timed([sys.executable, "-c", PEER, str(session / "scans"),
+                          str(Path(tmp) / sensor / "peer")])
+            rows.append([sensor, "peer: Open3D read + ROR(6, 0.15) + write, one process",
+                         f"{args.scans / peer:.1f}", f"{peer:.1f}",
+                         f"smokeclean {peer / first:.2f}x faster"])
+    print(f"Batch throughput, {args.scans}-scan sessions, whole process (start, read, clean, "
+          "write)\n")
+    print(markdown_table(["sensor", "run", "scans/s", "seconds", "note"], rows,
+                         [False, False, True, True, False]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
