@@ -31,37 +31,47 @@ def ror_keep(points: np.ndarray, *, radius_m: float, min_neighbors: int,
     return keep
 
 
+def azimuth_ratios(points: np.ndarray, ranges_xy_m: np.ndarray, queries: np.ndarray,
+                   tree: cKDTree | None = None) -> np.ndarray:
+    """Nearest-neighbour distance / r_xy of the ``queries`` (indices) farther than 1 m: each is
+    an estimate of the scan's angular spacing (a surface point's nearest neighbour is usually
+    its neighbour along the scan line). Duplicates (ratio 0) are left out."""
+    queries = queries[ranges_xy_m[queries] > 1.0]
+    if not len(queries):
+        return np.zeros(0)
+    tree = tree if tree is not None else kdtree(points)
+    dist, _ = tree.query(points[queries], k=min(2, len(points)), workers=-1)
+    ratio = np.asarray(dist).reshape(len(queries), -1)[:, -1] / ranges_xy_m[queries]
+    return ratio[(ratio > 0) & np.isfinite(ratio)]
+
+
 def azimuth_resolution_rad(points: np.ndarray, ranges_xy_m: np.ndarray, sample: int = 2000,
                            tree: cKDTree | None = None) -> float:
-    """Angular spacing of the scan, measured: median of nearest-neighbour distance / r_xy.
-
-    Points are taken evenly from the cloud; the nearest neighbour of a surface point is usually its
-    neighbour along the scan line, so the ratio estimates the horizontal resolution alpha.
-    """
+    """Angular spacing of the scan, measured: the median of :func:`azimuth_ratios` over
+    ``sample`` points taken evenly from those farther than 1 m (0.2 deg when too few)."""
     far = np.flatnonzero(ranges_xy_m > 1.0)
     if len(far) < 10:
         return np.deg2rad(0.2)
     picks = far[np.linspace(0, len(far) - 1, min(sample, len(far))).astype(int)]
-    tree = tree if tree is not None else kdtree(points)
-    dist, _ = tree.query(points[picks], k=2, workers=-1)
-    ratio = dist[:, 1] / ranges_xy_m[picks]
-    ratio = ratio[ratio > 0]
+    ratio = azimuth_ratios(points, ranges_xy_m, picks, tree)
     return float(np.median(ratio)) if len(ratio) else np.deg2rad(0.2)
 
 
 def dror_keep(points: np.ndarray, *, radius_multiplier: float = 3.0,
               azimuth_resolution_deg: float = 0.0, min_search_radius_m: float = 0.04,
-              min_neighbors: int = 3, candidates: np.ndarray | None = None) -> np.ndarray:
+              min_neighbors: int = 3, candidates: np.ndarray | None = None,
+              ranges_xy_m: np.ndarray | None = None) -> np.ndarray:
     """Dynamic radius outlier removal (Charron et al. 2018).
 
     SR_i = max(beta alpha r_xy,i, SR_min); keep a point with at least k_min points within SR_i,
     the point itself counted as in the authors' code (so k_min - 1 others). alpha = 0 measures the
     resolution from the scan. With ``candidates`` only those points are tested (LIDROR).
+    ``ranges_xy_m``: horizontal distances to the sensor (default: from the origin).
     """
     keep = np.ones(len(points), dtype=bool)
     if len(points) == 0:
         return keep
-    r_xy = np.hypot(points[:, 0], points[:, 1])
+    r_xy = np.hypot(points[:, 0], points[:, 1]) if ranges_xy_m is None else ranges_xy_m
     tree = kdtree(points)
     alpha = (np.deg2rad(azimuth_resolution_deg) if azimuth_resolution_deg > 0
              else azimuth_resolution_rad(points, r_xy, tree=tree))
@@ -75,13 +85,14 @@ def dror_keep(points: np.ndarray, *, radius_multiplier: float = 3.0,
     return keep
 
 
-def low_intensity(intensity: np.ndarray, quantile: float) -> np.ndarray:
-    """The intensity gate of LIOR / LIDROR: intensity at or below its ``quantile`` (no fixed
-    scale). Ties count: with integer intensities the 10 % quantile is often 0, and the points
-    at exactly 0 are the ones the gate is for."""
-    if len(intensity) == 0:
-        return np.zeros(0, dtype=bool)
-    return intensity <= np.quantile(intensity, quantile)
+def low_intensity(intensity: np.ndarray, quantile: float,
+                  threshold: float | None = None) -> tuple[np.ndarray, float]:
+    """The intensity gate of LIOR / LIDROR and its value: intensity at or below ``threshold``,
+    or at or below its ``quantile`` (no fixed scale). Ties count: with integer intensities the
+    10 % quantile is often 0, and the points at exactly 0 are the ones the gate is for."""
+    if threshold is None:
+        threshold = float(np.quantile(intensity, quantile)) if len(intensity) else 0.0
+    return intensity <= threshold, float(threshold)
 
 
 # Neighbours fetched per candidate beyond the count that decides: room for the later passes.

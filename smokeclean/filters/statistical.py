@@ -29,6 +29,11 @@ class Moments:
         values = values[np.isfinite(values)]
         return cls(len(values), float(values.sum()), float((values * values).sum()))
 
+    @classmethod
+    def fixed(cls, mean: float, std: float) -> Moments:
+        """Two values with this mean and sample standard deviation."""
+        return cls(2, 2 * mean, 2 * mean * mean + std * std)
+
     def __add__(self, other: Moments) -> Moments:
         return Moments(self.count + other.count, self.total + other.total,
                        self.total_sq + other.total_sq)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -37,6 +38,11 @@ class ScanView:
     azimuth_rad: np.ndarray
     intensity: np.ndarray | None
 
+    @cached_property
+    def ranges_xy_m(self) -> np.ndarray:
+        """Horizontal distance to the sensor origin, r sin(theta)."""
+        return self.ranges_m * np.sin(self.inclination_rad)
+
 
 @dataclass(frozen=True)
 class StageOutput:
@@ -62,12 +68,38 @@ Apply = Callable[[ScanView, np.ndarray, Section, Mapping[str, object]], StageOut
 
 
 @dataclass(frozen=True)
+class Reach:
+    """What bounds how far a stage's test looks around a point: the largest range it inspects
+    and the beam spacing (rad) its range-scaled radii use."""
+
+    max_range_m: float
+    beam_spacing_rad: float
+
+
+@dataclass(frozen=True)
+class StageFit:
+    """How a stage's global parameters (a threshold, moments, a beam spacing) are fitted once for
+    a whole map and then fixed, so every tile applies the same test.
+
+    ``gather(scan, index, sample, settings)`` runs on each tile: ``index`` holds the tile's
+    candidates, ``sample`` the positions within ``index`` of the sampled points of its core; it
+    returns a part. ``combine(parts, settings)`` returns the option values that fix the
+    parameters (e.g. ``{"intensity_threshold": 2.0}``).
+    """
+
+    gather: Callable[[ScanView, np.ndarray, np.ndarray, Section], object]
+    combine: Callable[[list, Section], dict]
+
+
+@dataclass(frozen=True)
 class Stage:
     """One stage: ``apply(scan, index, settings, earlier) -> StageOutput``.
 
     ``index`` holds the candidate points (its band, not yet removed); ``earlier`` maps the names
     in ``reads`` to the details those stages returned in this run. ``code`` is written into
     ``.marked`` clouds and never changes or gets reused; ``title`` heads the stage's docs.
+    ``fit`` fixes its global parameters for a tiled map; ``reach(settings, reach)`` is the
+    farthest (m) its test looks from a point (inf: unbounded; None: only the point itself).
     """
 
     code: int
@@ -76,6 +108,8 @@ class Stage:
     apply: Apply
     needs: frozenset[str] = frozenset()
     reads: tuple[str, ...] = ()
+    fit: StageFit | None = None
+    reach: Callable[[Section, Reach], float] | None = None
 
     def __post_init__(self) -> None:
         unknown = set(self.needs) - set(NEEDS)
