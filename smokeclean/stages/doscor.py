@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from smokeclean.errors import ConfigError
-from smokeclean.filters.statistical import doscor_keep
+from smokeclean.filters.statistical import Moments, doscor_distances, doscor_keep
 from smokeclean.options import Section, band_option, option
-from smokeclean.stages.base import ScanView, Stage, StageOutput
+from smokeclean.stages.base import ScanView, Stage, StageFit, StageOutput
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,10 @@ class DoscorConfig(Section):
     c_th: float = option(0.4, "s_th = mu + c_th sigma", lo=0, hi=10, eq="Eq. 5")
     r_th: float = option(0.45, "d_th = s_th r r_th (range-scaled threshold)", unit="1/m", lo=0,
                          hi=10, lo_open=True, eq="Eq. 5")
+    mean_m: float | None = option(None, "fixed mu of the mean distances (null: from the cloud; "
+                                  "maps: fitted once)", unit="m", lo=0, nullable=True)
+    std_m: float | None = option(None, "fixed sigma of the mean distances (with mean_m)",
+                                 unit="m", lo=0, nullable=True)
 
     def check(self) -> None:
         if self.max_neighbors <= self.min_neighbors:
@@ -34,11 +38,28 @@ class DoscorConfig(Section):
                               f"{self.max_neighbors} <= {self.min_neighbors}")
 
 
+def _ball(cfg: DoscorConfig) -> dict:
+    return dict(radius_m=cfg.radius_m, radius_per_m=cfg.radius_per_m,
+                min_neighbors=cfg.min_neighbors, max_neighbors=cfg.max_neighbors)
+
+
 def apply(scan: ScanView, index: np.ndarray, cfg: DoscorConfig, earlier) -> StageOutput:
-    return StageOutput(doscor_keep(scan.positions[index], scan.ranges_m[index],
-                                   radius_m=cfg.radius_m, radius_per_m=cfg.radius_per_m,
-                                   min_neighbors=cfg.min_neighbors,
-                                   max_neighbors=cfg.max_neighbors, c_th=cfg.c_th, r_th=cfg.r_th))
+    moments = None if cfg.mean_m is None or cfg.std_m is None else Moments.fixed(cfg.mean_m,
+                                                                                  cfg.std_m)
+    return StageOutput(doscor_keep(scan.positions[index], scan.ranges_m[index], c_th=cfg.c_th,
+                                   r_th=cfg.r_th, moments=moments, **_ball(cfg)))
 
 
-STAGE = Stage(5, "Stage 3, DoSCOR (Sec. III-C)", DoscorConfig, apply, needs=frozenset({"origin"}))
+def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: DoscorConfig) -> Moments:
+    return Moments.of(doscor_distances(scan.positions[index], scan.ranges_m[index],
+                                       queries=sample, **_ball(cfg)))
+
+
+def _combine(parts: list[Moments], cfg: DoscorConfig) -> dict:
+    total = sum(parts, Moments())
+    return {"mean_m": total.mean, "std_m": total.std}
+
+
+STAGE = Stage(5, "Stage 3, DoSCOR (Sec. III-C)", DoscorConfig, apply, needs=frozenset({"origin"}),
+              fit=StageFit(_gather, _combine),
+              reach=lambda cfg, reach: max(cfg.radius_m, cfg.radius_per_m * reach.max_range_m))

@@ -27,4 +27,5 @@ def apply(scan: ScanView, index: np.ndarray, cfg: Ror2dConfig, earlier) -> Stage
                                 min_neighbors=cfg.min_neighbors))
 
 
-STAGE = Stage(11, "Stage 5, 2D radius outlier removal (Sec. III-E)", Ror2dConfig, apply)
+STAGE = Stage(11, "Stage 5, 2D radius outlier removal (Sec. III-E)", Ror2dConfig, apply,
+              reach=lambda cfg, reach: cfg.radius_m)
