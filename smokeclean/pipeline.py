@@ -102,10 +102,54 @@ def clean(cloud: Cloud, preset: str | None = None, config=None, **overrides) -> 
     return run(cloud, resolved)
 
 
-def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor") -> Result:
+def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor",
+        guard_all: bool = True) -> Result:
     """Run the pipeline of ``config`` on ``cloud``; see the module docstring and :data:`Origins`.
+
+    ``guard_all``: a stage that would remove every point of its band is passed through. A tile
+    of a map is run without it (a tile sees only part of the band); the map checks it once.
     """
     started = time.perf_counter()
+    prepared = prepare(cloud, config, origins)
+    scan, valid, have = prepared.scan, prepared.valid, prepared.have
+    stage = np.zeros(len(cloud), dtype=np.uint8)
+    split = prepared.split
+    if config.range.beyond_max_range == "remove":
+        stage[split.beyond] = BEYOND_R_MAX
+    reports = [StageReport(SPLIT_NAME, BEYOND_R_MAX, "all", int(valid.sum()),
+                           int((stage != KEPT).sum()), (time.perf_counter() - started) * 1000,
+                           split.details())]
+    for s in prepared.stages:
+        band = prepared.band(s)
+        reports.append(_run_stage(s, band, scan, split.bands[band], stage, config, reports, have,
+                                  guard_all))
+    notes = [f"{r.name}: {note}" for r in reports for note in r.notes]
+    warnings = [f"{r.name}: {r.skipped}" for r in reports if r.skipped]
+    return Result(cloud, stage, split, reports, config, notes, warnings,
+                  (time.perf_counter() - started) * 1000, int((~valid).sum()))
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """What every stage of a run reads: the scan view, the valid points, the range split, the
+    enabled stages and the needs this input meets."""
+
+    scan: ScanView
+    valid: np.ndarray
+    split: RangeSplit
+    stages: list[Stage]
+    have: set[str]
+    config: Config
+
+    def band(self, stage: Stage) -> str:
+        """The band ``stage`` runs on (``all`` without a split)."""
+        return getattr(self.config, stage.name).band if self.split.r_min_m is not None \
+            else "all"
+
+
+def prepare(cloud: Cloud, config: Config, origins: Origins = "sensor") -> Prepared:
+    """Check the cloud, compute the spherical coordinates around the origins, split the ranges
+    (stage 1): everything :func:`run` and a map's fitting pass share."""
     if len(cloud) == 0:
         raise EmptyCloudError("the cloud holds no points; there is nothing to clean")
     positions = cloud.positions
@@ -117,20 +161,8 @@ def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor") -> Result:
     needs_intensity = any("intensity" in s.needs for s in stages)
     scan = _scan_view(cloud, positions, origins,
                       _intensity_values(cloud, valid) if needs_intensity else None)
-    stage = np.zeros(len(cloud), dtype=np.uint8)
     split = _split(scan.ranges_m, valid, config, have)
-    if config.range.beyond_max_range == "remove":
-        stage[split.beyond] = BEYOND_R_MAX
-    reports = [StageReport(SPLIT_NAME, BEYOND_R_MAX, "all", int(valid.sum()),
-                           int((stage != KEPT).sum()), (time.perf_counter() - started) * 1000,
-                           split.details())]
-    for s in stages:
-        band = getattr(config, s.name).band if split.r_min_m is not None else "all"
-        reports.append(_run_stage(s, band, scan, split.bands[band], stage, config, reports, have))
-    notes = [f"{r.name}: {note}" for r in reports for note in r.notes]
-    warnings = [f"{r.name}: {r.skipped}" for r in reports if r.skipped]
-    return Result(cloud, stage, split, reports, config, notes, warnings,
-                  (time.perf_counter() - started) * 1000, int((~valid).sum()))
+    return Prepared(scan, valid, split, stages, have, config)
 
 
 def adaptive_r_min(cloud: Cloud, config: Config) -> float | None:
@@ -188,7 +220,7 @@ def _split(ranges_m: np.ndarray, valid: np.ndarray, config: Config, have: set[st
 
 def _run_stage(stage: Stage, band: str, scan: ScanView, in_band: np.ndarray,
                codes: np.ndarray, config: Config, earlier: list[StageReport],
-               have: set[str]) -> StageReport:
+               have: set[str], guard_all: bool = True) -> StageReport:
     """Run one stage on the points of its band still kept; record what it removed in ``codes``."""
     index = np.flatnonzero(in_band & (codes == KEPT))
     started = time.perf_counter()
@@ -203,7 +235,7 @@ def _run_stage(stage: Stage, band: str, scan: ScanView, in_band: np.ndarray,
     reads = {r.name: r.details for r in earlier if r.name in stage.reads}
     out = stage.apply(scan, index, getattr(config, stage.name), reads)
     keep, skipped = out.keep, out.skipped
-    if not keep.any():
+    if guard_all and not keep.any():
         skipped = (f"would remove all {len(index)} points of the {band} band; passed through "
                    "(try a larger radius or fewer neighbours)")
         keep = np.ones(len(index), dtype=bool)

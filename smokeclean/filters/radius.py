@@ -32,15 +32,17 @@ def ror_keep(points: np.ndarray, *, radius_m: float, min_neighbors: int,
 
 
 def azimuth_ratios(points: np.ndarray, ranges_xy_m: np.ndarray, queries: np.ndarray,
-                   tree: cKDTree | None = None) -> np.ndarray:
+                   tree: cKDTree | None = None, max_distance_m: float = np.inf) -> np.ndarray:
     """Nearest-neighbour distance / r_xy of the ``queries`` (indices) farther than 1 m: each is
     an estimate of the scan's angular spacing (a surface point's nearest neighbour is usually
-    its neighbour along the scan line). Duplicates (ratio 0) are left out."""
+    its neighbour along the scan line). Duplicates (ratio 0) and points without a neighbour
+    within ``max_distance_m`` are left out."""
     queries = queries[ranges_xy_m[queries] > 1.0]
     if not len(queries):
         return np.zeros(0)
     tree = tree if tree is not None else kdtree(points)
-    dist, _ = tree.query(points[queries], k=min(2, len(points)), workers=-1)
+    dist, _ = tree.query(points[queries], k=min(2, len(points)), workers=-1,
+                         distance_upper_bound=max_distance_m)
     ratio = np.asarray(dist).reshape(len(queries), -1)[:, -1] / ranges_xy_m[queries]
     return ratio[(ratio > 0) & np.isfinite(ratio)]
 

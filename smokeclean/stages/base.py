@@ -81,13 +81,13 @@ class StageFit:
     """How a stage's global parameters (a threshold, moments, a beam spacing) are fitted once for
     a whole map and then fixed, so every tile applies the same test.
 
-    ``gather(scan, index, sample, settings)`` runs on each tile: ``index`` holds the tile's
-    candidates, ``sample`` the positions within ``index`` of the sampled points of its core; it
-    returns a part. ``combine(parts, settings)`` returns the option values that fix the
+    ``gather(scan, index, sample, settings, bound_m)`` runs on each tile: ``index`` holds the
+    tile's candidates, ``sample`` the positions within ``index`` of the sampled points of its
+    core, ``bound_m`` how far a neighbour search may look (the tile's halo); it returns a part. ``combine(parts, settings)`` returns the option values that fix the
     parameters (e.g. ``{"intensity_threshold": 2.0}``).
     """
 
-    gather: Callable[[ScanView, np.ndarray, np.ndarray, Section], object]
+    gather: Callable[[ScanView, np.ndarray, np.ndarray, Section, float], object]
     combine: Callable[[list, Section], dict]
 
 

@@ -183,9 +183,9 @@ def _lidror(scan: ScanView, index: np.ndarray, cfg: LidrorConfig, earlier) -> St
 
 def _statistic_fit(distances) -> StageFit:
     """mu and sigma of a mean-distance statistic over the sampled points of every tile."""
-    def gather(scan, index, sample, cfg):
-        return Moments.of(distances(scan.positions[index], k=cfg.k, max_distance_m=_bound(cfg),
-                                    queries=sample))
+    def gather(scan, index, sample, cfg, bound_m):
+        return Moments.of(distances(scan.positions[index], k=cfg.k,
+                                    max_distance_m=min(_bound(cfg), bound_m), queries=sample))
 
     def combine(parts, cfg):
         total = sum(parts, Moments())
@@ -194,7 +194,7 @@ def _statistic_fit(distances) -> StageFit:
     return StageFit(gather, combine)
 
 
-def _gather_intensity(scan, index, sample, cfg):
+def _gather_intensity(scan, index, sample, cfg, bound_m):
     return scan.intensity[index][sample]
 
 
@@ -204,8 +204,9 @@ def _gate_combine(parts, cfg):
             if len(values) else None}
 
 
-def _gather_ratios(scan, index, sample, cfg):
-    return azimuth_ratios(scan.positions[index], scan.ranges_xy_m[index], sample)
+def _gather_ratios(scan, index, sample, cfg, bound_m):
+    return azimuth_ratios(scan.positions[index], scan.ranges_xy_m[index], sample,
+                          max_distance_m=bound_m)
 
 
 def _ratio_combine(parts, cfg):

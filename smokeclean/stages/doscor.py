@@ -50,7 +50,8 @@ def apply(scan: ScanView, index: np.ndarray, cfg: DoscorConfig, earlier) -> Stag
                                    r_th=cfg.r_th, moments=moments, **_ball(cfg)))
 
 
-def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: DoscorConfig) -> Moments:
+def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: DoscorConfig,
+            bound_m: float) -> Moments:
     return Moments.of(doscor_distances(scan.positions[index], scan.ranges_m[index],
                                        queries=sample, **_ball(cfg)))
 
