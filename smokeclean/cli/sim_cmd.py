@@ -1,4 +1,4 @@
-"""``smokeclean sim``: simulate labelled LiDAR scans and sessions with smoke and dust."""
+"""``smokeclean sim``: simulate labelled LiDAR scans and sessions with smoke, dust and snow."""
 
 from __future__ import annotations
 
@@ -9,9 +9,11 @@ import click
 
 from smokeclean.cli.common import guarded
 
-SENSOR_NAMES = ("vlp16", "os1-64", "os0-128")
-SCENE_NAMES = ("tunnel", "junction")
-AEROSOL_HELP = "none, or a '+'-joined list of smoke, haze, dust (e.g. smoke+dust)"
+SENSOR_NAMES = ("vlp16", "hdl32", "vlp32c", "os1-64", "os0-128")
+SCENE_NAMES = ("tunnel", "junction", "yard", "road")
+INTENSITY_MODEL_NAMES = ("velodyne", "ouster", "legacy")
+AEROSOL_HELP = ("none, or a '+'-joined list of smoke, haze, dust, snow (e.g. smoke+dust); "
+                "haze only in tunnel and junction, snow only in yard and road")
 
 
 def _aerosol(ctx, param, value: str) -> str:
@@ -26,6 +28,11 @@ def _aerosol(ctx, param, value: str) -> str:
 
 
 def _common(command):
+    command = click.option(
+        "--intensity-model", type=click.Choice(INTENSITY_MODEL_NAMES), default=None,
+        help="What the sensor reports: velodyne (calibrated counts 0-255), ouster (photon "
+             "signal 0-65535) or legacy (the earlier continuous model). "
+             "[default: the sensor's own: ouster for os1-64 and os0-128, else velodyne]")(command)
     command = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
                            help="Random seed; the same seed gives identical output.")(command)
     command = click.option("--aerosol", default="smoke", show_default=True, callback=_aerosol,
@@ -44,7 +51,8 @@ def _share(clouds) -> float:
 
 @click.group("sim")
 def sim() -> None:
-    """Simulate labelled LiDAR data in a mine drift with smoke, haze or dust.
+    """Simulate labelled LiDAR data: mine drifts with smoke, haze or dust, an open yard with
+    dust, a road in falling snow.
 
     Every point carries ground truth: label (0 environment, 1 aerosol, 2 small object) and
     source (which surface or aerosol); see docs/simulation.md.
@@ -57,19 +65,23 @@ def sim() -> None:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Output file (.pcd, .ply or .bin).")
 @guarded
-def scan(sensor: str, scene: str, aerosol: str, seed: int, output: Path) -> None:
+def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
+         output: Path) -> None:
     """Simulate one scan, in the sensor frame, and write it.
 
     \b
     Examples:
       smokeclean sim scan --sensor os1-64 --scene tunnel --aerosol smoke -o scan.pcd
       smokeclean sim scan --sensor vlp16 --aerosol smoke+dust --seed 3 -o dusty.pcd
+      smokeclean sim scan --sensor vlp32c --scene road --aerosol snow -o snow.pcd
+      smokeclean sim scan --sensor hdl32 --scene yard --aerosol dust \
+          --intensity-model ouster -o yard-ouster.pcd
     """
     import smokeclean
     from smokeclean.sim import simulate_scan
 
     start = time.perf_counter()
-    cloud = simulate_scan(sensor, scene, aerosol, seed=seed)
+    cloud = simulate_scan(sensor, scene, aerosol, seed=seed, intensity_model=intensity_model)
     smokeclean.save(cloud, output)
     seconds = time.perf_counter() - start
     click.echo(f"{output}: {len(cloud)} points, {100 * _share([cloud]):.1f} % aerosol, "
@@ -81,21 +93,22 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, output: Path) -> None
 @_common
 @click.option("--frames", type=click.IntRange(min=1), default=10, show_default=True)
 @click.option("--speed", type=click.FloatRange(0, 20), default=1.2, show_default=True,
-              help="Robot speed along the drift, m/s.")
+              help="Robot speed along the route, m/s.")
 @click.option("--rate", type=click.FloatRange(0, 100, min_open=True), default=10.0,
               show_default=True, help="Scan rate, Hz.")
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd.")
 @click.option("--overwrite", is_flag=True, help="Write into a folder that is not empty.")
 @guarded
-def session(sensor: str, scene: str, aerosol: str, seed: int, frames: int, speed: float,
-            rate: float, output: Path, overwrite: bool) -> None:
-    """Simulate a robot driving along the drift and write the session folder.
+def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
+            frames: int, speed: float, rate: float, output: Path, overwrite: bool) -> None:
+    """Simulate a robot driving along the scene's route and write the session folder.
 
     \b
     Examples:
       smokeclean sim session --sensor vlp16 --scene tunnel --aerosol dust --frames 20 -o run1/
       smokeclean sim session --aerosol smoke+haze --speed 0.8 --seed 2 -o run2/ --overwrite
+      smokeclean sim session --sensor vlp32c --scene road --aerosol snow --speed 5 -o run3/
     """
     from smokeclean.sim import simulate_session, write_session
     from smokeclean.sim.session import check_session_folder
@@ -103,7 +116,7 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, frames: int, speed
     check_session_folder(output, overwrite)
     start = time.perf_counter()
     result = simulate_session(sensor, scene, aerosol, frames=frames, speed_mps=speed,
-                              rate_hz=rate, seed=seed)
+                              rate_hz=rate, seed=seed, intensity_model=intensity_model)
     write_session(result, output, overwrite=overwrite)
     seconds = time.perf_counter() - start
     points = sum(len(c) for c in result.scans)

@@ -1,32 +1,43 @@
-"""A ray-cast LiDAR simulator with smoke, haze and dust, for labelled test data.
+"""A ray-cast LiDAR simulator with smoke, haze, dust and snow, for labelled test data.
 
 >>> from smokeclean.sim import simulate_scan
->>> cloud = simulate_scan("vlp16", "tunnel", "smoke", seed=0)     # doctest: +SKIP
+>>> cloud = simulate_scan("hdl32", "yard", "dust", seed=0)     # doctest: +SKIP
 
-Every point carries ground truth: ``label`` (uint8) and ``source`` (uint8).
+Scenes: ``tunnel`` and ``junction`` (mine drifts), ``yard`` (an open pit yard) and ``road``
+(a town road). Intensity models: ``velodyne``, ``ouster`` and ``legacy``
+(:mod:`smokeclean.sim.intensity`). Every point carries ground truth: ``label`` (uint8) and
+``source`` (uint8).
 
-label: 0 environment (rock walls, roof, floor), 1 aerosol, 2 small object.
+label: 0 environment, 1 aerosol, 2 small object (also vehicles and poles: things to keep).
 
 source:
 
-====  =======  =====  ============================================
-code  name     label  what
-====  =======  =====  ============================================
-1     rock     0      walls, roof, end faces (reflectivity ~0.2)
-2     floor    0      wet floor (reflectivity ~0.12)
-10    person   2      standing person, cylinder 0.22-0.25 m radius
-11    pole     2      thin pole, 5 cm diameter, 2.6 m
-12    pipe     2      pipes along the walls, 16-20 cm diameter
-13    crate    2      boxes 0.5-1 m
-14    tyre     2      dark rubber tyres (reflectivity 0.03)
-15    hose     2      dark rubber hose on the floor (0.035)
-16    sign     2      retro-reflective signs (reflectivity 6)
-20    smoke    1      dense smoke clouds ahead of the sensor
-21    haze     1      thin haze along the drift
-22    dust     1      dust thrown up by a drone's propellers
-====  =======  =====  ============================================
+====  ========  =====  ===========================================================
+code  name      label  what
+====  ========  =====  ===========================================================
+1     rock      0      drift walls, roof, end faces (reflectivity ~0.2)
+2     floor     0      wet drift floor (reflectivity ~0.12)
+3     ground    0      yard gravel (~0.48, darker wet patches)
+4     berm      0      yard berms, stockpile and pit wall (~0.36)
+5     road      0      asphalt (~0.09, slush patches) and lane markings (0.45)
+6     kerb      0      kerb stones and pavements (~0.22)
+7     building  0      building fronts (0.12-0.4) with glass windows (0.02)
+10    person    2      standing person, cylinder 0.22-0.25 m radius
+11    pole      2      poles, lamp posts, a lighting mast
+12    pipe      2      pipes along the drift walls, 16-20 cm diameter
+13    crate     2      boxes 0.5-1 m
+14    tyre      2      dark rubber tyres (reflectivity 0.03)
+15    hose      2      dark rubber hose on the drift floor (0.035)
+16    sign      2      retro-reflective signs (reflectivity 6)
+17    vehicle   2      cars, a pickup, a haul truck (paint 0.08-0.6, glass 0.02)
+20    smoke     1      dense smoke clouds ahead of the sensor
+21    haze      1      thin haze along the drift
+22    dust      1      dust thrown up by a drone's propellers or behind a vehicle
+23    snow      1      falling snow flakes
+====  ========  =====  ===========================================================
 """
 
+from smokeclean.sim.aerosol import AEROSOLS, parse_aerosol
 from smokeclean.sim.codes import (  # noqa: F401
     AEROSOL_SOURCES,
     ENVIRONMENT_SOURCES,
@@ -34,24 +45,31 @@ from smokeclean.sim.codes import (  # noqa: F401
     LABEL_ENVIRONMENT,
     LABEL_OBJECT,
     OBJECT_SOURCES,
+    SOURCE_BERM,
+    SOURCE_BUILDING,
     SOURCE_CRATE,
     SOURCE_DUST,
     SOURCE_FLOOR,
+    SOURCE_GROUND,
     SOURCE_HAZE,
     SOURCE_HOSE,
+    SOURCE_KERB,
     SOURCE_NAMES,
     SOURCE_PERSON,
     SOURCE_PIPE,
     SOURCE_POLE,
+    SOURCE_ROAD,
     SOURCE_ROCK,
     SOURCE_SIGN,
     SOURCE_SMOKE,
+    SOURCE_SNOW,
     SOURCE_TYRE,
+    SOURCE_VEHICLE,
 )
-from smokeclean.sim.aerosol import AEROSOLS, parse_aerosol  # noqa: E402
-from smokeclean.sim.scene import SCENES  # noqa: E402
-from smokeclean.sim.sensors import SENSORS, Sensor, get_sensor  # noqa: E402
-from smokeclean.sim.session import (  # noqa: E402
+from smokeclean.sim.intensity import INTENSITY_MODELS
+from smokeclean.sim.scene import SCENES
+from smokeclean.sim.sensors import SENSORS, Sensor, get_sensor
+from smokeclean.sim.session import (
     Session,
     simulate_scan,
     simulate_session,
@@ -59,7 +77,19 @@ from smokeclean.sim.session import (  # noqa: E402
 )
 
 __all__ = [
-    "AEROSOLS", "SCENES", "SENSORS", "Sensor", "Session", "get_sensor", "parse_aerosol",
-    "simulate_scan", "simulate_session", "write_session",
-    "LABEL_ENVIRONMENT", "LABEL_AEROSOL", "LABEL_OBJECT", "SOURCE_NAMES",
+    "AEROSOLS",
+    "INTENSITY_MODELS",
+    "LABEL_AEROSOL",
+    "LABEL_ENVIRONMENT",
+    "LABEL_OBJECT",
+    "SCENES",
+    "SENSORS",
+    "SOURCE_NAMES",
+    "Sensor",
+    "Session",
+    "get_sensor",
+    "parse_aerosol",
+    "simulate_scan",
+    "simulate_session",
+    "write_session",
 ]

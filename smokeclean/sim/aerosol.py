@@ -1,13 +1,19 @@
-"""Aerosol volumes: extinction fields sigma(p) in 1/m, not meshes.
+"""Aerosols: extinction fields sigma(p) in 1/m, not meshes, and falling snow.
 
 * ``smoke``: a few large ellipsoidal Gaussian puffs a few metres ahead of the sensor, each broken
   into smaller puffs and modulated by a smooth turbulence field, so dense smoke forms coherent
-  patches with holes. Puffs drift with a slow draught along the drift and spread out over time.
-* ``haze``: a thin, nearly uniform extinction along the whole tunnel.
-* ``dust``: dust thrown up by a drone's propellers: a ragged ring of dense puffs 0.5 to 3 m
-  around the sensor, mostly below it, swirling with time. It moves with the sensor.
+  patches with holes. Puffs drift with a slow draught along the route and spread out over time.
+* ``haze``: a thin, nearly uniform extinction along the whole tunnel (fog outdoors).
+* ``dust``: underground, dust thrown up by a drone's propellers: a ragged ring of dense puffs
+  0.5 to 3 m around the sensor, mostly below it. Outdoors, dust thrown up behind and beside the
+  vehicle that carries the sensor: a dense plume 2 to 6 m away, from the ground to above the
+  sensor, over a 40 to 100 degree sector. It moves with the sensor and is drawn anew every frame.
+* ``snow`` (outdoors only): falling flakes, each a point-like return on one beam. A beam meets a
+  flake with the hazard h(s) = rate * LogNormal(s; median 6.3 m, sigma_ln 0.36) per metre
+  between 2 and 20 m (the beam's growing footprint meets more flakes, their echo weakens with
+  range); flakes are drawn anew every frame.
 
-Fields are sampled on a 0.1 m voxel grid (smoke, dust) or analytically (haze).
+Fields are sampled on a 0.1 m voxel grid (smoke, dust) or analytically (haze, snow).
 """
 
 from __future__ import annotations
@@ -15,13 +21,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr, ndtri
 
 from smokeclean.errors import ConfigError
 from smokeclean.sim import codes
 from smokeclean.sim._noise import WaveNoise
 
-AEROSOL_KINDS = {"smoke": codes.SOURCE_SMOKE, "haze": codes.SOURCE_HAZE, "dust": codes.SOURCE_DUST}
-AEROSOLS = ("none", "smoke", "haze", "dust")
+AEROSOL_KINDS = {"smoke": codes.SOURCE_SMOKE, "haze": codes.SOURCE_HAZE,
+                 "dust": codes.SOURCE_DUST, "snow": codes.SOURCE_SNOW}
+AEROSOLS = ("none", "smoke", "haze", "dust", "snow")
 
 VOXEL_M = 0.1
 MAX_VOXELS = 6_000_000
@@ -31,7 +39,8 @@ def parse_aerosol(spec: str) -> tuple[str, ...]:
     """``"smoke+dust"`` -> ("smoke", "dust"); ``"none"`` -> ()."""
     parts = [p.strip().lower() for p in str(spec).split("+") if p.strip()]
     if not parts:
-        raise ConfigError("empty aerosol; choose none or a '+'-joined list of smoke, haze, dust")
+        raise ConfigError("empty aerosol; choose none or a '+'-joined list of "
+                          "smoke, haze, dust, snow")
     if parts == ["none"]:
         return ()
     for p in parts:
@@ -114,16 +123,55 @@ def _rasterise(p: _Puffs, texture: WaveNoise, texture_shift: np.ndarray, strengt
     return GridField(source, lo, voxel, grid)
 
 
-class AerosolModel:
-    """The aerosols of one run; :meth:`fields` gives their extinction at a time and sensor pose."""
+@dataclass(frozen=True)
+class SnowFall:
+    """Falling snow as flakes met along a beam: hazard h(s) = rate * LogNormal pdf(s) per metre
+    on [2, 20] m, so the first flake on a beam that reaches s_hi is drawn by inverting
+    H(s) = rate * (F(s) - F(max(s_lo, 2 m))), F the log-normal CDF."""
+    rate: float
+    median_m: float = 6.6
+    sigma_ln: float = 0.36
+    near_m: float = 2.0
+    far_m: float = 20.0
 
-    def __init__(self, kinds: tuple[str, ...], scene, rng: np.random.Generator):
+    def _cdf(self, s: np.ndarray) -> np.ndarray:
+        return ndtr((np.log(s) - np.log(self.median_m)) / self.sigma_ln)
+
+    def first_return(self, s_lo: np.ndarray, s_hi: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Distance of the first flake per beam between s_lo and s_hi (nan: none), from one
+        standard exponential variate ``e`` per beam."""
+        f_lo = self._cdf(np.clip(s_lo, self.near_m, self.far_m))
+        f_hi = self._cdf(np.clip(s_hi, self.near_m, self.far_m))
+        hit = e < self.rate * (f_hi - f_lo)
+        out = np.full(len(e), np.nan)
+        q = np.clip(f_lo[hit] + e[hit] / self.rate, 1e-12, 1 - 1e-12)
+        out[hit] = self.median_m * np.exp(self.sigma_ln * ndtri(q))
+        return out
+
+
+class AerosolModel:
+    """The aerosols of one run; :meth:`fields` gives their extinction at a time and sensor pose,
+    :attr:`snow` the falling snow (or None).
+
+    ``frame_seeds`` seeds the dust of every frame after the first (dust is drawn anew each
+    frame; frame 0 uses the draw made here)."""
+
+    def __init__(self, kinds: tuple[str, ...], scene, rng: np.random.Generator,
+                 frame_seeds: np.random.SeedSequence):
+        if "snow" in kinds and not scene.outdoor:
+            raise ConfigError(f"snow falls only outdoors; choose scene yard or road, or smoke, "
+                              f"haze or dust for '{scene.name}'")
+        if "haze" in kinds and scene.outdoor:
+            raise ConfigError(f"haze is the thin haze of a mine drift; choose scene tunnel or "
+                              f"junction, or smoke, dust or snow for '{scene.name}'")
         self.kinds = kinds
         self.scene = scene
+        self._frame_seeds = frame_seeds
         self._smoke = self._make_smoke(rng) if "smoke" in kinds else None
         self._dust = self._make_dust(rng) if "dust" in kinds else None
         self._haze = (rng.uniform(0.005, 0.008), rng.uniform(12, 20), rng.uniform(0, 2 * np.pi)) \
             if "haze" in kinds else None
+        self.snow = SnowFall(rng.uniform(0.04, 0.08)) if "snow" in kinds else None
 
     def _make_smoke(self, rng):
         t = self.scene.main
@@ -153,6 +201,9 @@ class AerosolModel:
                 "texture": WaveNoise(rng, 3, 0.6, 3.0, 10), "wind": wind}
 
     def _make_dust(self, rng):
+        return self._make_plume(rng) if self.scene.outdoor else self._make_ring(rng)
+
+    def _make_ring(self, rng):
         n = 48
         return {
             "phi": rng.uniform(0, 2 * np.pi, n),
@@ -165,8 +216,45 @@ class AerosolModel:
             "texture": WaveNoise(rng, 3, 0.3, 1.5, 10),
         }
 
-    def fields(self, time: float, pose: np.ndarray) -> list:
-        """Extinction fields at ``time`` seconds for a sensor at ``pose`` (4x4, world)."""
+    def _make_plume(self, rng):
+        n = int(rng.integers(15, 30))
+        heading = rng.uniform(0.5 * np.pi, 1.5 * np.pi)  # left, behind or right of the vehicle
+        sector = np.deg2rad(rng.uniform(30.0, 70.0))
+        azimuth = heading + sector * (rng.random(n) - 0.5)
+        distance = rng.uniform(3.4, 6.0, n)
+        height = 0.3 + 1.6 * rng.beta(1.5, 1.8, n) - self.scene.sensor_height_m
+        return {
+            "local": np.column_stack([distance * np.cos(azimuth), distance * np.sin(azimuth),
+                                      height]),
+            "size": rng.uniform(0.3, 0.6, n),
+            "peak": rng.uniform(0.4, 1.5, n),
+            "texture": WaveNoise(rng, 3, 0.3, 1.5, 10),
+        }
+
+    def _dust_at(self, frame: int) -> dict:
+        if frame == 0:
+            return self._dust
+        seed = np.random.SeedSequence(self._frame_seeds.entropy,
+                                      spawn_key=self._frame_seeds.spawn_key + (frame,))
+        return self._make_dust(np.random.default_rng(seed))
+
+    def _dust_field(self, d: dict, time: float, pose: np.ndarray) -> GridField:
+        if "local" in d:
+            local, shift = d["local"], np.zeros(3)
+        else:
+            phi = d["phi"] + d["omega"] * time
+            radius = d["radius"] + 0.15 * np.sin(1.7 * time + d["wobble"])
+            z = d["z"] + 0.08 * np.sin(2.3 * time + 2 * d["wobble"])
+            local = np.column_stack([radius * np.cos(phi), radius * np.sin(phi), z])
+            shift = np.array([np.cos(time), np.sin(time), 0.3]) * 0.5 * time
+        centre = local @ pose[:3, :3].T + pose[:3, 3]
+        size = d["size"][:, None] * [1.0, 1.0, 0.7]
+        puffs = _Puffs(centre, size, np.zeros(len(local)), d["peak"])
+        return _rasterise(puffs, d["texture"], shift, 0.9, codes.SOURCE_DUST)
+
+    def fields(self, time: float, pose: np.ndarray, frame: int = 0) -> list:
+        """Extinction fields at ``time`` seconds of frame ``frame`` for a sensor at ``pose``
+        (4x4, world)."""
         out = []
         if self._smoke is not None:
             s = self._smoke
@@ -177,16 +265,7 @@ class AerosolModel:
             out.append(_rasterise(moved, s["texture"], s["wind"] * time * 0.8, 0.8,
                                   codes.SOURCE_SMOKE))
         if self._dust is not None:
-            d = self._dust
-            phi = d["phi"] + d["omega"] * time
-            radius = d["radius"] + 0.15 * np.sin(1.7 * time + d["wobble"])
-            z = d["z"] + 0.08 * np.sin(2.3 * time + 2 * d["wobble"])
-            local = np.column_stack([radius * np.cos(phi), radius * np.sin(phi), z])
-            centre = local @ pose[:3, :3].T + pose[:3, 3]
-            size = d["size"][:, None] * [1.0, 1.0, 0.7]
-            puffs = _Puffs(centre, size, np.zeros(len(phi)), d["peak"])
-            shift = np.array([np.cos(time), np.sin(time), 0.3]) * 0.5 * time
-            out.append(_rasterise(puffs, d["texture"], shift, 0.9, codes.SOURCE_DUST))
+            out.append(self._dust_field(self._dust_at(frame), time, pose))
         if self._haze is not None:
             sigma0, wavelength, phase = self._haze
             out.append(HazeField(codes.SOURCE_HAZE, sigma0, wavelength, phase - 0.2 * time))

@@ -17,20 +17,13 @@ import numpy as np
 
 from smokeclean._open3d import open3d
 from smokeclean.sim import codes
+from smokeclean.sim.intensity import Returns
 
-# Intensity model, on the reference 0-255 scale (multiplied by the sensor's intensity_scale).
-SURFACE_GAIN = 100.0        # counts for reflectivity 1 at normal incidence, near range
-FALLOFF_M = 15.0            # soft range falloff 1 / (1 + (r / FALLOFF_M)^2)
-INCIDENCE_FLOOR = 0.25      # incidence term 0.25 + 0.75 cos(theta): grazing walls stay visible
-DETECTION_FLOOR = 0.35      # returns weaker than this are not reported
-SPECKLE_SIGMA = 0.12        # log-normal multiplicative intensity noise
 DETECTION_RANGE_M = 10.0    # R_d of the aerosol detection efficiency g(s)
 
-# Aerosol returns: intensity Weibull(scale, shape) * density factor * falloff; range noise (m).
-AEROSOL_WEIBULL = {codes.SOURCE_SMOKE: (3.0, 2.2), codes.SOURCE_HAZE: (1.6, 2.0),
-                   codes.SOURCE_DUST: (2.5, 1.8)}
+# Range noise of aerosol returns along the beam (m): volume returns are smeared, flakes are not.
 AEROSOL_RANGE_NOISE_M = {codes.SOURCE_SMOKE: 0.2, codes.SOURCE_HAZE: 0.3,
-                         codes.SOURCE_DUST: 0.1}
+                         codes.SOURCE_DUST: 0.1, codes.SOURCE_SNOW: 0.03}
 
 _EDGES = np.concatenate([np.arange(0.0, 20.0, 0.1), np.arange(20.0, 50.0, 0.25),
                          np.arange(50.0, 200.001, 0.5)])
@@ -92,10 +85,11 @@ def _march(origin, directions, s_a, s_b, fields, e_return, u_kind):
     """Aerosol interaction of every beam between s_a and s_b.
 
     Returns tau (extinction integral to s_b), the aerosol return distance (nan when none),
-    the aerosol source code and the extinction at the return point.
+    the aerosol source code, the extinction at the return point and tau up to it.
     """
     n = len(directions)
     tau = np.zeros(n)
+    tau_ret = np.zeros(n)
     s_ret = np.full(n, np.nan)
     kind = np.zeros(n, np.uint8)
     sigma_ret = np.zeros(n)
@@ -137,17 +131,24 @@ def _march(origin, directions, s_a, s_b, fields, e_return, u_kind):
                 frac = np.clip((e_return[rays] - before) / np.maximum(h[j], 1e-12), 0.0, 1.0)
                 s_ret[rays] = lo[j] + frac * ds[j]
                 sigma_ret[rays] = sigma[j]
+                tc = np.cumsum(step_tau)
+                beam_head = head[rays - start]
+                tau_ret[rays] = (tc[j] - (tc[beam_head] - step_tau[beam_head])
+                                 - (1.0 - frac) * step_tau[j])
                 # Which aerosol returned: drawn in proportion to each field's extinction there.
                 share = np.cumsum(per_field[:, j], axis=0) / np.maximum(sigma[j], 1e-12)
                 pick = (share < u_kind[rays][None, :]).sum(axis=0).clip(0, len(fields) - 1)
                 kind[rays] = np.array([f.source for f in fields], np.uint8)[pick]
         start = stop
-    return tau, s_ret, kind, sigma_ret
+    return tau, s_ret, kind, sigma_ret, tau_ret
 
 
 def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
-                   rng: np.random.Generator, time: float = 0.0) -> dict[str, np.ndarray]:
-    """One scan: the fields of a Cloud in the sensor frame (x y z intensity ring t label source)."""
+                   rng: np.random.Generator, model, snow=None) -> dict[str, np.ndarray]:
+    """One scan: the fields of a Cloud in the sensor frame (x y z intensity ring t label source).
+
+    ``model`` is an intensity model (:mod:`smokeclean.sim.intensity`); ``snow`` a
+    :class:`~smokeclean.sim.aerosol.SnowFall` or None."""
     d_sensor, ring, column = sensor.beam_directions()
     n = len(d_sensor)
     rotation, origin = pose[:3, :3], pose[:3, 3]
@@ -155,9 +156,9 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
     # Every random draw is made once per beam, so results do not depend on chunking.
     e_return = rng.standard_exponential(n)
     u_kind = rng.random(n)
-    weibull_e = rng.standard_exponential(n)
-    speckle = np.exp(SPECKLE_SIGMA * rng.standard_normal(n) - 0.5 * SPECKLE_SIGMA ** 2)
+    draws = model.draw(rng, n)
     range_noise = rng.standard_normal(n)
+    e_snow = rng.standard_exponential(n) if snow is not None else None
 
     r_surf, reflectivity, source, cos = raycaster.cast(origin, d_world)
     s_end = np.minimum(r_surf, sensor.max_range_m)
@@ -173,39 +174,37 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
     else:
         s_end_march = s_end
     if fields:
-        tau, s_ret, kind, sigma_ret = _march(origin, d_world, s_a, s_end_march, fields,
-                                             e_return, u_kind)
+        tau, s_ret, kind, sigma_ret, tau_ret = _march(origin, d_world, s_a, s_end_march, fields,
+                                                      e_return, u_kind)
     else:
         tau, s_ret, kind, sigma_ret = np.zeros(n), np.full(n, np.nan), np.zeros(n, np.uint8), \
             np.zeros(n)
+        tau_ret = np.zeros(n)
+    if snow is not None:
+        s_flake = snow.first_return(np.full(n, sensor.min_range_m), s_end, e_snow)
+        first = s_flake < np.where(np.isfinite(s_ret), s_ret, np.inf)
+        s_ret = np.where(first, s_flake, s_ret)
+        kind = np.where(first, codes.SOURCE_SNOW, kind).astype(np.uint8)
+        sigma_ret = np.where(first, 0.0, sigma_ret)
+        # Flakes do not attenuate; what lies in front of a flake is the aerosol up to it.
+        tau_ret = np.where(first, np.minimum(tau_ret, tau), tau_ret)
 
     aerosol = np.isfinite(s_ret)
     surface = ~aerosol & np.isfinite(r_surf) & (r_surf >= sensor.min_range_m) & \
         (r_surf <= sensor.max_range_m)
-
-    falloff_s = 1.0 / (1.0 + (np.where(surface, r_surf, 0.0) / FALLOFF_M) ** 2)
-    i_surface = (SURFACE_GAIN * reflectivity * (INCIDENCE_FLOOR + (1 - INCIDENCE_FLOOR) * cos)
-                 * falloff_s * np.exp(-2.0 * tau) * speckle)
-
-    scale = np.ones(n)
-    shape = np.ones(n)
-    noise_a = np.zeros(n)
-    for code, (a, g) in AEROSOL_WEIBULL.items():
-        m = kind == code
-        scale[m], shape[m] = a, g
-        noise_a[m] = AEROSOL_RANGE_NOISE_M[code]
-    density_factor = 0.7 + 0.6 * np.minimum(sigma_ret, 1.0)
     s_safe = np.where(aerosol, s_ret, 0.0)
-    i_aerosol = (scale * weibull_e ** (1.0 / shape) * density_factor
-                 / (1.0 + (s_safe / FALLOFF_M) ** 2))
+    returns = Returns(surface=surface, aerosol=aerosol,
+                      range_m=np.where(aerosol, s_safe, np.where(surface, r_surf, 0.0)),
+                      reflectivity=reflectivity, cos_incidence=cos,
+                      tau=np.where(aerosol, tau_ret, tau), sigma=sigma_ret, kind=kind)
+    keep, intensity = model.report(returns, draws, sensor, rng)
 
-    keep_s = surface & (i_surface >= DETECTION_FLOOR)
-    keep_a = aerosol & (i_aerosol >= DETECTION_FLOOR)
-    keep = keep_s | keep_a
+    noise_a = np.zeros(n)
+    for code, sigma_m in AEROSOL_RANGE_NOISE_M.items():
+        noise_a[kind == code] = sigma_m
     rng_m = np.where(aerosol, s_safe + noise_a * range_noise,
                      np.where(surface, r_surf, 0.0) + sensor.range_noise_m * range_noise)
     rng_m = np.maximum(rng_m, sensor.min_range_m)
-    intensity = np.where(aerosol, i_aerosol, i_surface) * sensor.intensity_scale
     src = np.where(aerosol, kind, source).astype(np.uint8)
     label = np.full(n, codes.LABEL_ENVIRONMENT, np.uint8)
     label[np.isin(src, codes.OBJECT_SOURCES)] = codes.LABEL_OBJECT
@@ -216,7 +215,7 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
         "x": pts[:, 0].astype(np.float32),
         "y": pts[:, 1].astype(np.float32),
         "z": pts[:, 2].astype(np.float32),
-        "intensity": np.minimum(intensity[keep], sensor.intensity_max).astype(np.float32),
+        "intensity": intensity[keep].astype(np.float32),
         "ring": ring[keep],
         "t": (column[keep] / (sensor.columns * sensor.rate_hz)).astype(np.float32),
         "label": label[keep],

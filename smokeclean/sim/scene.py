@@ -1,9 +1,8 @@
-"""Static scenes: an underground mine drift built as triangle meshes with numpy.
+"""Static scenes: underground mine drifts (``tunnel``, ``junction``) built as triangle meshes with
+numpy, and the outdoor ones of :mod:`smokeclean.sim.outdoor` (``yard``, ``road``).
 
-Every triangle carries a reflectivity (0..1 for diffuse surfaces, above 1 for retro-reflectors)
-and a source code from :mod:`smokeclean.sim` (rock, floor, person, pole, ...). Coordinates are
-metres, z up. The main drift runs along +x from the origin; the sensor starts on its centreline at
-x = 0. A tunnel is described in its own frame (u along the axis, v to the left, w up); its cross
+Coordinates are metres, z up. The main drift runs along +x from the origin; the sensor starts on
+its centreline at x = 0. A tunnel is described in its own frame (u along the axis, v to the left, w up); its cross
 section is a flat-floored, rounded box (a clamped superellipse) whose walls are displaced by
 smooth random fields to look like blasted rock.
 """
@@ -17,56 +16,10 @@ import numpy as np
 from smokeclean.errors import ConfigError
 from smokeclean.sim import codes
 from smokeclean.sim._noise import WaveNoise
+from smokeclean.sim.geometry import Mesh, Scene, box, grid_triangles, rotation_z, torus, tube
+from smokeclean.sim.outdoor import build_road, build_yard
 
-SCENES = ("tunnel", "junction")
-
-# Nominal reflectivities (fraction of the reference return of a white Lambertian target).
-REFLECTIVITY = {
-    codes.SOURCE_ROCK: 0.20,
-    codes.SOURCE_FLOOR: 0.12,
-    codes.SOURCE_PERSON: 0.45,
-    codes.SOURCE_POLE: 0.30,
-    codes.SOURCE_PIPE: 0.35,
-    codes.SOURCE_CRATE: 0.40,
-    codes.SOURCE_TYRE: 0.03,
-    codes.SOURCE_HOSE: 0.035,
-    codes.SOURCE_SIGN: 6.0,
-}
-
-
-@dataclass
-class Mesh:
-    vertices: np.ndarray          # (V, 3) float64, world frame
-    triangles: np.ndarray         # (T, 3) int32
-    reflectivity: np.ndarray      # (T,) float32
-    source: np.ndarray            # (T,) uint8
-
-    @classmethod
-    def uniform(cls, vertices, triangles, source: int, reflectivity: float | None = None):
-        triangles = np.asarray(triangles, dtype=np.int32)
-        value = REFLECTIVITY[source] if reflectivity is None else reflectivity
-        return cls(np.asarray(vertices, dtype=np.float64), triangles,
-                   np.full(len(triangles), value, np.float32),
-                   np.full(len(triangles), source, np.uint8))
-
-    def keep(self, mask: np.ndarray) -> "Mesh":
-        return Mesh(self.vertices, self.triangles[mask], self.reflectivity[mask], self.source[mask])
-
-
-def _rotation_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _grid_triangles(n_rows: int, n_cols: int, wrap: bool) -> np.ndarray:
-    """Two triangles per quad of a (n_rows, n_cols) vertex grid; columns wrap around if asked."""
-    cols = n_cols if wrap else n_cols - 1
-    i, j = np.meshgrid(np.arange(n_rows - 1), np.arange(cols), indexing="ij")
-    i, j = i.ravel(), j.ravel()
-    j1 = (j + 1) % n_cols
-    a, b, c, d = i * n_cols + j, (i + 1) * n_cols + j, (i + 1) * n_cols + j1, i * n_cols + j1
-    return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]).astype(np.int32)
-
+SCENES = ("tunnel", "junction", "yard", "road")
 
 # --------------------------------------------------------------------------------------------
 # Tunnels
@@ -134,7 +87,7 @@ class Tunnel:
             "floor": WaveNoise(r, 2, 1.0, 6.0, 12),
             "floor_patch": WaveNoise(r, 2, 0.8, 4.0, 12),
         }
-        self.rotation = _rotation_z(self.yaw)
+        self.rotation = rotation_z(self.yaw)
 
     def _taper(self, u):
         if self.taper <= 0:
@@ -195,7 +148,7 @@ class Tunnel:
         """The rock tube (walls, roof and floor) and optional end faces."""
         r = self.rng
         unit, normal, floor = _profile(n_profile)
-        u = np.linspace(self.u_min, self.u_max, int(round((self.u_max - self.u_min) / du)) + 1)
+        u = np.linspace(self.u_min, self.u_max, round((self.u_max - self.u_min) / du) + 1)
         vc, wc = self.centre(u)
         width, height = self.size(u)
         uu = np.repeat(u[:, None], n_profile, 1)
@@ -212,7 +165,7 @@ class Tunnel:
         w = w + np.where(wall, disp * normal[None, :, 1],
                          self.floor_offset(uu, v) + r.normal(0.0, 0.005, disp.shape))
         vertices = self.to_world(uu, v, w).reshape(-1, 3)
-        tris = _grid_triangles(len(u), n_profile, wrap=True)
+        tris = grid_triangles(len(u), n_profile, wrap=True)
         # Per-triangle attributes from the first vertex of each triangle.
         first = tris[:, 0]
         row, col = first // n_profile, first % n_profile
@@ -236,102 +189,7 @@ class Tunnel:
 
 
 # --------------------------------------------------------------------------------------------
-# Small objects
-
-
-def _frames(path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    tangent = np.gradient(path, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    ref = np.where(np.abs(tangent[:, 2:3]) > 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
-    n = np.cross(tangent, ref)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    return n, np.cross(tangent, n)
-
-
-def tube(path: np.ndarray, radius: float, source: int, closed: bool = False,
-         caps: bool = True, segments: int = 16) -> Mesh:
-    """A circular tube swept along ``path`` (M, 3): poles, pipes, hoses, people, tyres."""
-    path = np.asarray(path, dtype=np.float64)
-    if closed:
-        n, b = _frames(np.vstack([path[-1:], path, path[:1]]))
-        n, b = n[1:-1], b[1:-1]
-    else:
-        n, b = _frames(path)
-    angle = 2 * np.pi * np.arange(segments) / segments
-    ring = (path[:, None, :] + radius * (np.cos(angle)[None, :, None] * n[:, None, :]
-                                         + np.sin(angle)[None, :, None] * b[:, None, :]))
-    vertices = ring.reshape(-1, 3)
-    tris = _grid_triangles(len(path), segments, wrap=True)
-    if closed:
-        m = len(path)
-        k = np.arange(segments)
-        a, bb = (m - 1) * segments + k, (m - 1) * segments + (k + 1) % segments
-        tris = np.vstack([tris, np.stack([a, k, (k + 1) % segments], 1),
-                          np.stack([a, (k + 1) % segments, bb], 1)])
-    elif caps:
-        m = len(path)
-        vertices = np.vstack([vertices, path[0], path[-1]])
-        k = np.arange(segments)
-        c0, c1 = m * segments, m * segments + 1
-        tris = np.vstack([tris, np.stack([np.full(segments, c0), (k + 1) % segments, k], 1),
-                          np.stack([np.full(segments, c1), (m - 1) * segments + k,
-                                    (m - 1) * segments + (k + 1) % segments], 1)])
-    return Mesh.uniform(vertices, tris, source)
-
-
-def box(centre, size, yaw: float, source: int) -> Mesh:
-    """An axis box of ``size`` (dx, dy, dz) turned by ``yaw`` about z: crates, signs."""
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
-    vertices = (corners * np.asarray(size)) @ _rotation_z(yaw).T + np.asarray(centre)
-    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    tris = [t for a, b, c, d in faces for t in ((a, b, c), (a, c, d))]
-    return Mesh.uniform(vertices, tris, source)
-
-
-def torus(centre, major: float, minor: float, axis, source: int, segments: int = 24) -> Mesh:
-    axis = np.asarray(axis, dtype=np.float64)
-    axis /= np.linalg.norm(axis)
-    ref = np.array([1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.array([0, 1.0, 0])
-    e1 = np.cross(axis, ref)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
-    a = 2 * np.pi * np.arange(segments) / segments
-    path = np.asarray(centre) + major * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
-    return tube(path, minor, source, closed=True, segments=12)
-
-
-# --------------------------------------------------------------------------------------------
 # Scenes
-
-
-@dataclass
-class Scene:
-    name: str
-    meshes: list[Mesh]
-    main: Tunnel
-    start_u: float = 0.0
-
-    def pose(self, u: float, height: float = 1.0) -> np.ndarray:
-        """Sensor pose (4x4, sensor to world) on the main centreline at u, ``height`` above the
-        floor, facing along the drift and levelled with its grade."""
-        v, w = self.main.centre(u)
-        yaw = float(self.main.heading(u))
-        dw = (self.main.centre(u + 0.1)[1] - self.main.centre(u - 0.1)[1]) / 0.2
-        pitch = -np.arctan(dw)  # positive pitch turns +x downwards (right-handed about y)
-        cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
-        rot = np.array([[cy * cp, -sy, cy * sp], [sy * cp, cy, sy * sp], [-sp, 0.0, cp]])
-        pose = np.eye(4)
-        pose[:3, :3] = rot
-        pose[:3, 3] = self.main.to_world(u, v, w + height)
-        return pose
-
-    def arc_to_u(self, distance: np.ndarray, start_u: float | None = None) -> np.ndarray:
-        """The u reached after travelling ``distance`` metres along the main centreline."""
-        start = self.start_u if start_u is None else start_u
-        u = np.linspace(start, self.main.u_max, 20001)
-        pts = self.main.to_world(u, *self.main.centre(u))
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-        return np.interp(distance, arc, u)
 
 
 def _place(t: Tunnel, u: float, v: float, up: float = 0.0) -> np.ndarray:
@@ -341,7 +199,7 @@ def _place(t: Tunnel, u: float, v: float, up: float = 0.0) -> np.ndarray:
 
 
 def _along(t: Tunnel, u0: float, u1: float, v, up, step: float = 0.25) -> np.ndarray:
-    u = np.linspace(u0, u1, max(2, int(round(abs(u1 - u0) / step)) + 1))
+    u = np.linspace(u0, u1, max(2, round(abs(u1 - u0) / step) + 1))
     v = np.broadcast_to(np.asarray(v(u) if callable(v) else v, dtype=float), u.shape)
     vc, wc = t.centre(u)
     return t.to_world(u, vc + v, wc + up)
@@ -391,6 +249,10 @@ def build_scene(name: str, rng: np.random.Generator) -> Scene:
     """Build scene ``name`` (one of :data:`SCENES`) with its random rock from ``rng``."""
     if name not in SCENES:
         raise ConfigError(f"unknown scene '{name}'; choose one of: {', '.join(SCENES)}")
+    if name == "yard":
+        return build_yard(rng)
+    if name == "road":
+        return build_road(rng)
     main = Tunnel(np.zeros(3), 0.0, -12.0, 62.0, rng)
     meshes = main.mesh(cap_start=True, cap_end=True)
     gallery = None

@@ -11,11 +11,11 @@ import numpy as np
 from smokeclean.cloud import Cloud
 from smokeclean.errors import ConfigError, OutputError
 from smokeclean.sim.aerosol import AerosolModel, parse_aerosol
+from smokeclean.sim.intensity import get_intensity_model
 from smokeclean.sim.raycast import Raycaster, simulate_beams
 from smokeclean.sim.scene import build_scene
 from smokeclean.sim.sensors import Sensor, get_sensor
 
-SENSOR_HEIGHT_M = 1.0
 MAP_VOXEL_M = 0.1
 
 
@@ -26,20 +26,27 @@ def _check_seed(seed) -> int:
 
 
 class _World:
-    """Scene, ray caster and aerosols of one seeded run."""
+    """Scene, ray caster, aerosols and intensity model of one seeded run."""
 
-    def __init__(self, sensor, scene: str, aerosol: str, seed: int):
+    def __init__(self, sensor, scene: str, aerosol: str, seed: int, intensity_model: str | None):
         self.sensor = get_sensor(sensor)
+        self.model = get_intensity_model(intensity_model, self.sensor)
         self.kinds = parse_aerosol(aerosol)
         seed = _check_seed(seed)
-        scene_seq, aerosol_seq, self.beam_seq = np.random.SeedSequence(seed).spawn(3)
+        scene_seq, aerosol_seq, self.beam_seq, dust_seq = np.random.SeedSequence(seed).spawn(4)
         self.scene = build_scene(scene, np.random.default_rng(scene_seq))
+        self.aerosol = AerosolModel(self.kinds, self.scene, np.random.default_rng(aerosol_seq),
+                                    dust_seq)
         self.raycaster = Raycaster(self.scene.meshes)
-        self.aerosol = AerosolModel(self.kinds, self.scene, np.random.default_rng(aerosol_seq))
 
-    def scan(self, pose: np.ndarray, time: float, rng: np.random.Generator) -> Cloud:
-        fields = self.aerosol.fields(time, pose)
-        return Cloud(simulate_beams(self.raycaster, fields, self.sensor, pose, rng, time))
+    def start_pose(self) -> np.ndarray:
+        return self.scene.pose(self.scene.start_u, self.scene.sensor_height_m)
+
+    def scan(self, pose: np.ndarray, time: float, rng: np.random.Generator,
+             frame: int = 0) -> Cloud:
+        fields = self.aerosol.fields(time, pose, frame)
+        return Cloud(simulate_beams(self.raycaster, fields, self.sensor, pose, rng, self.model,
+                                    self.aerosol.snow))
 
 
 def _check_pose(pose) -> np.ndarray:
@@ -50,29 +57,32 @@ def _check_pose(pose) -> np.ndarray:
 
 
 def simulate_scan(sensor: str | Sensor = "os1-64", scene: str = "tunnel", aerosol: str = "smoke",
-                  seed: int = 0, pose: np.ndarray | None = None, time: float = 0.0) -> Cloud:
+                  seed: int = 0, pose: np.ndarray | None = None, time: float = 0.0,
+                  intensity_model: str | None = None) -> Cloud:
     """Simulate one labelled scan, in the sensor frame.
 
     Parameters
     ----------
-    sensor : "vlp16", "os1-64" or "os0-128" (see :data:`smokeclean.sim.SENSORS`).
-    scene : "tunnel" or "junction".
-    aerosol : "none" or a "+"-joined list of "smoke", "haze", "dust" (e.g. "smoke+dust").
+    sensor : "vlp16", "hdl32", "vlp32c", "os1-64" or "os0-128" (see
+        :data:`smokeclean.sim.SENSORS`), or a :class:`Sensor`.
+    scene : "tunnel", "junction", "yard" or "road".
+    aerosol : "none" or a "+"-joined list of "smoke", "haze", "dust", "snow" (e.g.
+        "smoke+dust"); snow falls only outdoors (yard, road).
     seed : int >= 0; the same seed gives identical arrays.
-    pose : 4x4 sensor-to-world matrix; default: on the drift's centreline at x = 0,
-        1 m above the floor, facing along the drift.
+    pose : 4x4 sensor-to-world matrix; default: on the route at its start, facing along it,
+        1 m above a tunnel floor, 1.8 m (yard) or 1.9 m (road) above the ground.
     time : seconds; aerosols drift with time.
+    intensity_model : "velodyne" (calibrated counts 0-255), "ouster" (photon signal 0-65535)
+        or "legacy"; None: the sensor's own (velodyne for vlp16, hdl32, vlp32c; ouster for
+        os1-64, os0-128). See :mod:`smokeclean.sim.intensity`.
 
     Returns
     -------
-    Cloud with x y z (float32, m), intensity (float32, sensor scale), ring (uint16, 0 = lowest
-    beam), t (float32 s from the scan start), label (uint8) and source (uint8).
+    Cloud with x y z (float32, m), intensity (float32, the model's scale), ring (uint16, 0 =
+    lowest beam), t (float32 s from the scan start), label (uint8) and source (uint8).
     """
-    world = _World(sensor, scene, aerosol, seed)
-    if pose is None:
-        pose = world.scene.pose(world.scene.start_u, SENSOR_HEIGHT_M)
-    else:
-        pose = _check_pose(pose)
+    world = _World(sensor, scene, aerosol, seed, intensity_model)
+    pose = world.start_pose() if pose is None else _check_pose(pose)
     return world.scan(pose, float(time), np.random.default_rng(world.beam_seq))
 
 
@@ -92,10 +102,12 @@ class Session:
 
 def simulate_session(sensor: str | Sensor = "vlp16", scene: str = "tunnel", aerosol: str = "smoke",
                      frames: int = 10, speed_mps: float = 1.2, rate_hz: float = 10.0,
-                     seed: int = 0, map_voxel_m: float = MAP_VOXEL_M) -> Session:
-    """Simulate a robot driving along the drift's centreline at ``speed_mps``, scanning at
-    ``rate_hz``. The scene is static; smoke drifts and spreads, dust swirls around the sensor.
-    The map keeps one point (the first seen) per ``map_voxel_m`` voxel, with its fields."""
+                     seed: int = 0, map_voxel_m: float = MAP_VOXEL_M,
+                     intensity_model: str | None = None) -> Session:
+    """Simulate a robot driving along the scene's route at ``speed_mps``, scanning at
+    ``rate_hz``. The scene is static; smoke drifts and spreads between frames, dust and snow are
+    drawn anew every frame. The map keeps one point (the first seen) per ``map_voxel_m`` voxel,
+    with its fields. ``intensity_model`` as in :func:`simulate_scan`."""
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
         raise ConfigError(f"frames must be an integer >= 1, got {frames!r}")
     if not (np.isfinite(speed_mps) and 0 <= speed_mps <= 20):
@@ -104,17 +116,18 @@ def simulate_session(sensor: str | Sensor = "vlp16", scene: str = "tunnel", aero
         raise ConfigError(f"rate_hz must be within (0, 100] Hz, got {rate_hz}")
     if not (np.isfinite(map_voxel_m) and map_voxel_m > 0):
         raise ConfigError(f"map_voxel_m must be > 0, got {map_voxel_m}")
-    world = _World(sensor, scene, aerosol, seed)
+    world = _World(sensor, scene, aerosol, seed, intensity_model)
     times = np.arange(frames) / rate_hz
     distance = speed_mps * times
     reach = world.scene.main.u_max - world.scene.start_u - 15.0
     if distance[-1] > reach:
-        raise ConfigError(f"the trajectory ({distance[-1]:.0f} m) leaves the drift; keep "
+        raise ConfigError(f"the trajectory ({distance[-1]:.0f} m) leaves the scene; keep "
                           f"frames * speed / rate below {reach:.0f} m")
     u = world.scene.arc_to_u(distance)
-    poses = np.stack([world.scene.pose(float(ui), SENSOR_HEIGHT_M) for ui in u])
+    poses = np.stack([world.scene.pose(float(ui), world.scene.sensor_height_m) for ui in u])
     rngs = [np.random.default_rng(s) for s in world.beam_seq.spawn(frames)]
-    scans = [world.scan(p, float(t), r) for p, t, r in zip(poses, times, rngs)]
+    scans = [world.scan(p, float(t), r, k)
+             for k, (p, t, r) in enumerate(zip(poses, times, rngs))]
     return Session(world.sensor.name, scene, aerosol, _check_seed(seed), scans, poses, times,
                    accumulate_map(scans, poses, map_voxel_m))
 
