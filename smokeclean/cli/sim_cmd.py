@@ -124,4 +124,30 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
                f"aerosol, map {len(result.map)} points, {seconds:.2f} s")
 
 
+@sim.command("stats")
+@click.argument("clouds", nargs=-1, required=True,
+                type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--pool", is_flag=True, help="One column for all inputs together.")
+@guarded
+def stats(clouds: tuple[Path, ...], pool: bool) -> None:
+    """Print the intensity and range statistics of labelled clouds (real or simulated), the
+    figures the simulator's intensity models are matched to (label 1 aerosol, else
+    environment).
+
+    \b
+    Examples:
+      smokeclean sim stats ../shared/data/real-dust/*.pcd --pool
+      smokeclean sim stats data/hdl32_yard_dust.pcd data/vlp32c_road_snow.pcd
+    """
+    from smokeclean.io import load
+    from smokeclean.sim.stats import cloud_stats, stats_table
+
+    loaded = [load(path) for path in clouds]
+    if pool:
+        rows = [(f"{len(loaded)} pooled", cloud_stats(loaded))]
+    else:
+        rows = [(path.stem, cloud_stats([cloud])) for path, cloud in zip(clouds, loaded)]
+    click.echo(stats_table(rows))
+
+
 COMMANDS = [sim]

@@ -217,17 +217,17 @@ class AerosolModel:
         }
 
     def _make_plume(self, rng):
-        n = int(rng.integers(15, 30))
+        n = int(rng.integers(12, 25))
         heading = rng.uniform(0.5 * np.pi, 1.5 * np.pi)  # left, behind or right of the vehicle
-        sector = np.deg2rad(rng.uniform(30.0, 70.0))
+        sector = np.deg2rad(rng.uniform(25.0, 55.0))
         azimuth = heading + sector * (rng.random(n) - 0.5)
-        distance = rng.uniform(3.4, 6.0, n)
+        distance = rng.uniform(4.0, 6.6, n)
         height = 0.3 + 1.6 * rng.beta(1.5, 1.8, n) - self.scene.sensor_height_m
         return {
             "local": np.column_stack([distance * np.cos(azimuth), distance * np.sin(azimuth),
                                       height]),
             "size": rng.uniform(0.3, 0.6, n),
-            "peak": rng.uniform(0.4, 1.5, n),
+            "peak": rng.uniform(1.5, 4.0, n),
             "texture": WaveNoise(rng, 3, 0.3, 1.5, 10),
         }
 

@@ -43,6 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtri
 
 from smokeclean.errors import ConfigError
 from smokeclean.sim import codes
@@ -83,6 +84,9 @@ class LegacyModel:
 
     name = "legacy"
 
+    def return_threshold(self, e_return: np.ndarray) -> None:
+        """None: the aerosol return is drawn from the hazard, H(s) = e_return."""
+
     def draw(self, rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
         weibull_e = rng.standard_exponential(n)
         speckle = np.exp(SPECKLE_SIGMA * rng.standard_normal(n) - 0.5 * SPECKLE_SIGMA ** 2)
@@ -116,7 +120,7 @@ INCIDENCE_BASE = 0.3          # rho_eff = rho * (0.3 + 0.7 cos(theta))
 SPECKLE_SHAPE_SURFACE = 8.0   # unit-mean Gamma speckle of a surface return
 SPECKLE_SHAPE_AEROSOL = 4.0   # ... and of a volume or flake return (few speckle cells)
 PULSE_HALF_LENGTH_M = 0.75    # L: depth of aerosol that adds to one return
-LIDAR_RATIO_SR = {codes.SOURCE_SMOKE: 30.0, codes.SOURCE_HAZE: 50.0, codes.SOURCE_DUST: 20.0}
+LIDAR_RATIO_SR = {codes.SOURCE_SMOKE: 30.0, codes.SOURCE_HAZE: 50.0, codes.SOURCE_DUST: 30.0}
 SNOW_REFLECTIVITY = 0.8
 FLAKE_MEDIAN_M = 0.0008       # flake diameter: log-normal, median 0.8 mm,
 FLAKE_SIGMA_LN = 0.6          # sigma of ln(d) 0.6
@@ -124,7 +128,8 @@ FOOTPRINT_M = 0.008           # beam footprint D(s) = 8 mm + 3 mrad * s
 DIVERGENCE_RAD = 0.003
 DETECTION_REFLECTIVITY = 0.1  # P0: a 10 % target at half the maximum range ...
 DETECTION_SHAPE = 2.0         # ... seen with probability 1 - exp(-(P / P0)^2)
-VOLUME_DETECTION = 0.015      # a volume echo of rho_eq * T = 0.015 is seen with probability 63 %
+ECHO_THRESHOLD = 0.4          # 1/m: a volume echo sigma g exp(-2 tau) above it triggers a return
+ECHO_THRESHOLD_SPREAD = 0.25  # sigma of ln(threshold) from beam to beam
 
 
 def aerosol_reflectivity(ret: Returns, flake_z: np.ndarray) -> np.ndarray:
@@ -143,10 +148,16 @@ def aerosol_reflectivity(ret: Returns, flake_z: np.ndarray) -> np.ndarray:
 
 
 class _RealisticModel:
-    """Shared by the realistic models: effective reflectivity, speckle, surface detection."""
+    """Shared by the realistic models: echo threshold, effective reflectivity, speckle, surface
+    detection."""
 
     name = ""
     intensity_max = 0.0
+
+    def return_threshold(self, e_return: np.ndarray) -> np.ndarray:
+        """Per-beam echo threshold (1/m), log-normal about ECHO_THRESHOLD, from the beam's
+        exponential variate."""
+        return ECHO_THRESHOLD * np.exp(ECHO_THRESHOLD_SPREAD * ndtri(-np.expm1(-e_return)))
 
     def draw(self, rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
         return {
@@ -165,10 +176,8 @@ class _RealisticModel:
         signal = rho_eff * np.exp(-2.0 * ret.tau)
         range_m = np.where(ret.surface | ret.aerosol, ret.range_m, 1.0)
         power_ref = DETECTION_REFLECTIVITY / (0.5 * sensor.max_range_m) ** 2
-        volume = ret.aerosol & (ret.kind != codes.SOURCE_SNOW)
-        level = np.where(volume, signal / VOLUME_DETECTION, signal / range_m ** 2 / power_ref)
-        seen = -np.expm1(-level ** DETECTION_SHAPE)
-        keep = (ret.aerosol & ~volume) | ((ret.surface | volume) & (draws["detect_u"] < seen))
+        seen = -np.expm1(-(signal / range_m ** 2 / power_ref) ** DETECTION_SHAPE)
+        keep = ret.aerosol | (ret.surface & (draws["detect_u"] < seen))
         counts = self.counts(signal * speckle, range_m, draws, rng)
         return keep, np.clip(counts, 0.0, self.intensity_max)
 

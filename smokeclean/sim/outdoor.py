@@ -35,8 +35,8 @@ ROAD_SENSOR_HEIGHT_M = 1.9
 
 @dataclass
 class Route:
-    """A straight route along +x over the terrain z = ground(x, y): the outdoor counterpart of a
-    tunnel's centreline (u along x, v = y, w = z)."""
+    """A straight route along +x over the smooth terrain z = ground(x, y): the outdoor
+    counterpart of a tunnel's centreline (u along x, v = y, w = z)."""
     ground: Callable[[np.ndarray, np.ndarray], np.ndarray]
     u_min: float
     u_max: float
@@ -109,7 +109,7 @@ class _YardTerrain:
 
     def __init__(self, rng: np.random.Generator):
         self.undulation = WaveNoise(rng, 2, 8.0, 40.0, 12)
-        self.roughness = WaveNoise(rng, 2, 0.5, 2.0, 12)
+        self.roughness = WaveNoise(rng, 2, 1.0, 4.0, 16)
         self.patch = WaveNoise(rng, 2, 1.5, 8.0, 12)
         self.wet = WaveNoise(rng, 2, 2.0, 6.0, 12)
         # Windrows: (x0, y0, x1, y1, height, half width).
@@ -140,10 +140,14 @@ class _YardTerrain:
         z += 0.5 * wall * (_smoothstep(beyond / 4.0) + _smoothstep((beyond - 9.0) / 4.0))
         return z
 
+    def floor(self, x, y) -> np.ndarray:
+        """The yard floor without roughness, berms or pit wall: where the route runs."""
+        xy = np.stack(np.broadcast_arrays(x, y), -1)
+        return 0.12 * (self.undulation(xy) - self.undulation(np.zeros(2)))
+
     def __call__(self, x, y) -> np.ndarray:
         xy = np.stack(np.broadcast_arrays(x, y), -1)
-        floor = 0.12 * (self.undulation(xy) - self.undulation(np.zeros(2)))
-        return floor + 0.03 * self.roughness(xy) + self.relief(x, y)
+        return self.floor(x, y) + 0.1 * self.roughness(xy) + self.relief(x, y)
 
     def source(self, x, y) -> np.ndarray:
         return np.where(self.relief(x, y) > 0.3, codes.SOURCE_BERM, codes.SOURCE_GROUND)
@@ -175,6 +179,16 @@ def build_yard(rng: np.random.Generator) -> Scene:
     def z(x, y):
         return float(terrain(np.array(x), np.array(y)))
 
+    # Boulders and clods of spoil scattered over the yard, 0.2 to 0.9 m.
+    boulders = 0
+    while boulders < 80:
+        bx, by = rng.uniform(-45, 60), rng.uniform(-45, 45)
+        if np.hypot(bx - 15.0, by) > 42.0 or abs(by) < 3.0:
+            continue
+        size = rng.uniform(0.2, 0.9) * np.array([1.0, rng.uniform(0.6, 1.0), rng.uniform(0.5, 0.8)])
+        meshes.append(box([bx, by, z(bx, by) + 0.4 * size[2]], size, rng.uniform(0, np.pi),
+                          codes.SOURCE_BERM, 0.36 * np.exp(0.3 * rng.standard_normal())))
+        boulders += 1
     tx, ty = rng.uniform(12, 16), rng.uniform(-9, -7)
     meshes += vehicle(tx, ty, z(tx, ty), rng.uniform(-0.4, 0.4), 9.0, 5.0, 4.6, 1.3,
                       paint=0.55, axles=2)
@@ -182,7 +196,7 @@ def build_yard(rng: np.random.Generator) -> Scene:
     meshes += vehicle(px, py, z(px, py), rng.uniform(-0.3, 0.3), 5.2, 1.9, 1.9, 0.4, paint=0.6)
     meshes.append(_pole(22.0, 5.0, z(22.0, 5.0), 9.0, 0.12))
     meshes.append(_person(9.0, -4.0, z(9.0, -4.0)))
-    route = Route(terrain, -10.0, 60.0)
+    route = Route(terrain.floor, -10.0, 60.0)
     return Scene("yard", meshes, route, sensor_height_m=YARD_SENSOR_HEIGHT_M, outdoor=True)
 
 
@@ -217,12 +231,12 @@ class _RoadSurface:
 
     def reflectivity(self, x, y) -> np.ndarray:
         xy = np.stack([x, y], -1)
-        asphalt = 0.09 * np.exp(0.25 * self.wear(xy) + 0.6 * self.slush(xy))
+        asphalt = 0.12 * np.exp(0.25 * self.wear(xy) + 0.6 * self.slush(xy))
         paint = np.zeros(np.shape(x), bool)
         for line in LANE_LINES_Y:
             near = np.abs(y - line) < 0.07
             paint |= near & ((line != 1.75) | (np.mod(x, 9.0) < 3.0))
-        kerb = 0.22 * np.exp(0.3 * self.wear(xy * 0.5))
+        kerb = 0.45 * np.exp(0.3 * self.wear(xy * 0.5))
         value = np.where(paint, 0.45, asphalt)
         return np.clip(np.where(self.source(x, y) == codes.SOURCE_KERB, kerb, value), 0.02, 0.9)
 
@@ -265,7 +279,7 @@ def build_road(rng: np.random.Generator) -> Scene:
             length = rng.uniform(10.0, 30.0)
             setback = rng.uniform(0.0, 10.0)
             meshes += _facade(x, min(x + length, 150.0), front_y - facing * setback,
-                              rng.uniform(5.0, 15.0), rng.uniform(0.12, 0.4), facing, rng)
+                              rng.uniform(5.0, 15.0), rng.uniform(0.08, 0.25), facing, rng)
             x += length + rng.uniform(3.0, 20.0)
     car_paint = (0.08, 0.5, 0.3, 0.6)
     for x, paint in zip((9.0, 15.5, 29.0, 47.0), car_paint):

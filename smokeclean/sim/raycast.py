@@ -21,7 +21,8 @@ from smokeclean.sim.intensity import Returns
 
 DETECTION_RANGE_M = 10.0    # R_d of the aerosol detection efficiency g(s)
 
-# Range noise of aerosol returns along the beam (m): volume returns are smeared, flakes are not.
+# Range noise (m) of aerosol returns drawn inside the volume (the hazard rule): smeared along the
+# beam; flakes are not. Echoes that cross a threshold at a cloud's front get the sensor's noise.
 AEROSOL_RANGE_NOISE_M = {codes.SOURCE_SMOKE: 0.2, codes.SOURCE_HAZE: 0.3,
                          codes.SOURCE_DUST: 0.1, codes.SOURCE_SNOW: 0.03}
 
@@ -81,11 +82,15 @@ def _box_interval(origin, directions, lo, hi):
     return near, far
 
 
-def _march(origin, directions, s_a, s_b, fields, e_return, u_kind):
+def _march(origin, directions, s_a, s_b, fields, e_return, u_kind, threshold=None):
     """Aerosol interaction of every beam between s_a and s_b.
 
-    Returns tau (extinction integral to s_b), the aerosol return distance (nan when none),
-    the aerosol source code, the extinction at the return point and tau up to it.
+    The first return is where H(s) = integral of sigma g ds reaches the beam's exponential
+    variate ``e_return`` (``threshold`` None), or the first point where the echo
+    q(s) = sigma(s) g(s) exp(-2 tau(s)) reaches the beam's ``threshold`` (1/m), interpolated
+    within the step. Returns tau (extinction integral to s_b), the aerosol return distance
+    (nan when none), the aerosol source code, the extinction at the return point and tau up
+    to it.
     """
     n = len(directions)
     tau = np.zeros(n)
@@ -117,24 +122,33 @@ def _march(origin, directions, s_a, s_b, fields, e_return, u_kind):
             per_field = np.stack([f.sample(pts) for f in fields]).astype(np.float64)
             sigma = per_field.sum(axis=0)
             step_tau = sigma * ds
-            h = step_tau / (1.0 + (mid / DETECTION_RANGE_M) ** 2)
+            falloff = 1.0 + (mid / DETECTION_RANGE_M) ** 2   # 1 / g(s)
             tau[start:stop] = np.bincount(ray - start, step_tau, stop - start)
-            hc = np.cumsum(h)
             head = np.minimum(first, total - 1)  # beams with no samples repeat nothing
-            seg_before = np.repeat(hc[head] - h[head], c)
-            local = hc - seg_before
-            sel = np.flatnonzero(local >= e_return[ray])
+            tc = np.cumsum(step_tau)
+            tau_before = tc - step_tau - np.repeat(tc[head] - step_tau[head], c)
+            if threshold is None:
+                h = step_tau / falloff
+                hc = np.cumsum(h)
+                local = hc - np.repeat(hc[head] - h[head], c)
+                sel = np.flatnonzero(local >= e_return[ray])
+            else:
+                echo = sigma / falloff * np.exp(-2.0 * (tau_before + 0.5 * step_tau))
+                sel = np.flatnonzero(echo >= threshold[ray])
             if len(sel):
                 rays, idx = np.unique(ray[sel], return_index=True)
                 j = sel[idx]
-                before = local[j] - h[j]
-                frac = np.clip((e_return[rays] - before) / np.maximum(h[j], 1e-12), 0.0, 1.0)
+                if threshold is None:
+                    before = local[j] - h[j]
+                    frac = np.clip((e_return[rays] - before) / np.maximum(h[j], 1e-12), 0.0, 1.0)
+                else:
+                    starts_beam = j == first[rays - start]
+                    prev = np.where(starts_beam, 0.0, echo[np.maximum(j - 1, 0)])
+                    frac = np.clip((threshold[rays] - prev) / np.maximum(echo[j] - prev, 1e-12),
+                                   0.0, 1.0)
                 s_ret[rays] = lo[j] + frac * ds[j]
                 sigma_ret[rays] = sigma[j]
-                tc = np.cumsum(step_tau)
-                beam_head = head[rays - start]
-                tau_ret[rays] = (tc[j] - (tc[beam_head] - step_tau[beam_head])
-                                 - (1.0 - frac) * step_tau[j])
+                tau_ret[rays] = tau_before[j] + frac * step_tau[j]
                 # Which aerosol returned: drawn in proportion to each field's extinction there.
                 share = np.cumsum(per_field[:, j], axis=0) / np.maximum(sigma[j], 1e-12)
                 pick = (share < u_kind[rays][None, :]).sum(axis=0).clip(0, len(fields) - 1)
@@ -160,6 +174,8 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
     range_noise = rng.standard_normal(n)
     e_snow = rng.standard_exponential(n) if snow is not None else None
 
+    threshold = model.return_threshold(e_return)
+
     r_surf, reflectivity, source, cos = raycaster.cast(origin, d_world)
     s_end = np.minimum(r_surf, sensor.max_range_m)
     s_a = np.full(n, sensor.min_range_m)
@@ -175,7 +191,7 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
         s_end_march = s_end
     if fields:
         tau, s_ret, kind, sigma_ret, tau_ret = _march(origin, d_world, s_a, s_end_march, fields,
-                                                      e_return, u_kind)
+                                                      e_return, u_kind, threshold)
     else:
         tau, s_ret, kind, sigma_ret = np.zeros(n), np.full(n, np.nan), np.zeros(n, np.uint8), \
             np.zeros(n)
@@ -199,9 +215,10 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
                       tau=np.where(aerosol, tau_ret, tau), sigma=sigma_ret, kind=kind)
     keep, intensity = model.report(returns, draws, sensor, rng)
 
-    noise_a = np.zeros(n)
-    for code, sigma_m in AEROSOL_RANGE_NOISE_M.items():
-        noise_a[kind == code] = sigma_m
+    noise_a = np.full(n, sensor.range_noise_m)
+    if threshold is None:  # returns from within the volume: smeared along the beam
+        for code, sigma_m in AEROSOL_RANGE_NOISE_M.items():
+            noise_a[kind == code] = sigma_m
     rng_m = np.where(aerosol, s_safe + noise_a * range_noise,
                      np.where(surface, r_surf, 0.0) + sensor.range_noise_m * range_noise)
     rng_m = np.maximum(rng_m, sensor.min_range_m)
