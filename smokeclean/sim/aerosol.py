@@ -217,9 +217,9 @@ class AerosolModel:
         }
 
     def _make_plume(self, rng):
-        n = int(rng.integers(12, 25))
+        n = int(rng.integers(10, 22))
         heading = rng.uniform(0.5 * np.pi, 1.5 * np.pi)  # left, behind or right of the vehicle
-        sector = np.deg2rad(rng.uniform(25.0, 55.0))
+        sector = np.deg2rad(rng.uniform(20.0, 45.0))
         azimuth = heading + sector * (rng.random(n) - 0.5)
         distance = rng.uniform(4.0, 6.6, n)
         height = 0.3 + 1.6 * rng.beta(1.5, 1.8, n) - self.scene.sensor_height_m
