@@ -2,8 +2,9 @@
 
     python scripts/make_sample_data.py            # from the repository root
 
-Every file is a labelled binary PCD written by the simulator (smokeclean.sim) with a fixed seed,
-so rerunning gives the same files.
+Every file is a labelled binary PCD written by the simulator (smokeclean.sim) with a fixed seed
+and the sensor's own intensity model (velodyne counts for vlp16, hdl32 and vlp32c, ouster photon
+signal for os1-64 and os0-128), so rerunning gives the same files, byte for byte.
 """
 
 from __future__ import annotations
@@ -11,9 +12,8 @@ from __future__ import annotations
 import shutil
 import sys
 import time
-from pathlib import Path
-
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +31,8 @@ SCANS = [  # (sensor, scene, aerosol, seed, file name)
     ("os1-64", "tunnel", "smoke", 11, "os1-64_tunnel_smoke.pcd"),
     ("vlp16", "junction", "dust", 12, "vlp16_junction_dust.pcd"),
     (OS0_512, "tunnel", "haze", 13, "os0-128_tunnel_haze.pcd"),
+    ("hdl32", "yard", "dust", 15, "hdl32_yard_dust.pcd"),
+    ("vlp32c", "road", "snow", 16, "vlp32c_road_snow.pcd"),
 ]
 SESSION = (VLP16_20HZ, "tunnel", "smoke", 10, 14, "session_vlp16_tunnel_smoke")
 DEMO = ("os1-64", "tunnel", "smoke+dust", 7, "demo_os1-64_tunnel_smoke.pcd")
