@@ -19,9 +19,9 @@ code  name      label  what
 2     floor     0      wet drift floor (reflectivity ~0.12)
 3     ground    0      yard gravel (~0.48, darker wet patches)
 4     berm      0      yard berms, stockpile and pit wall (~0.36)
-5     road      0      asphalt (~0.09, slush patches) and lane markings (0.45)
-6     kerb      0      kerb stones and pavements (~0.22)
-7     building  0      building fronts (0.12-0.4) with glass windows (0.02)
+5     road      0      asphalt (~0.12, slush patches) and lane markings (0.45)
+6     kerb      0      kerb stones and snow-covered pavements (~0.45)
+7     building  0      building fronts (0.08-0.25) with glass windows (0.02)
 10    person    2      standing person, cylinder 0.22-0.25 m radius
 11    pole      2      poles, lamp posts, a lighting mast
 12    pipe      2      pipes along the drift walls, 16-20 cm diameter

@@ -9,7 +9,7 @@
   vehicle that carries the sensor: a dense plume 2 to 6 m away, from the ground to above the
   sensor, over a 40 to 100 degree sector. It moves with the sensor and is drawn anew every frame.
 * ``snow`` (outdoors only): falling flakes, each a point-like return on one beam. A beam meets a
-  flake with the hazard h(s) = rate * LogNormal(s; median 6.3 m, sigma_ln 0.36) per metre
+  flake with the hazard h(s) = rate * LogNormal(s; median 6.6 m, sigma_ln 0.36) per metre
   between 2 and 20 m (the beam's growing footprint meets more flakes, their echo weakens with
   range); flakes are drawn anew every frame.
 

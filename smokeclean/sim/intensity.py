@@ -1,41 +1,49 @@
-"""Intensity models: what a sensor reports for each return, and which weak returns it loses.
+"""Intensity models: how a sensor finds an aerosol echo, what it reports for each return, and
+which weak returns it loses.
 
 The geometry (:mod:`smokeclean.sim.raycast`) gives every beam its first return: a surface of
 reflectivity rho at range r with incidence cosine c, or an aerosol at range s with the extinction
 sigma there; tau is the one-way optical depth of the aerosol in front of the return. A model
 turns that into a detection and a reported intensity. Three models:
 
-``velodyne`` (calibrated reflectivity, integer counts 0-255): the value is range-compensated, so
-it does not fall with range; only the effective reflectivity counts,
+``velodyne`` (calibrated reflectivity, integer counts 0-255): range-compensated, so it does not
+fall with range; only the effective reflectivity counts,
 
     v = 100 * rho_eff * exp(-2 tau) * G + 0.3 N,    I = clip(floor(v), 0, 255),
 
 rho_eff = rho * (0.3 + 0.7 c) for a surface (rough surfaces stay visible at grazing angles),
-G a unit-mean Gamma speckle (shape 8 on surfaces, 3 on aerosols), N standard normal count noise.
-Truncation makes every return with v < 1 an exact 0: aerosols, dark rubber, glass, wet asphalt.
+G a unit-mean Gamma speckle (shape 8 on surfaces, 4 on aerosols), N standard normal count noise.
+Truncation makes every return with v < 1 an exact 0: snow, some dust, dark rubber, glass, slush.
 
 ``ouster`` (photon signal, 16-bit integers 0-65535): not range-compensated; it falls with the
 square of the range and carries shot noise,
 
     lambda = 5e4 * rho_eff * exp(-2 tau) * G / (r^2 + 1 m^2),    I = min(Poisson(lambda), 65535),
 
-so far and grazing surfaces and most aerosol returns come out at a few photons or exactly 0.
+so far and grazing surfaces and snow come out at a few photons or exactly 0, while an aerosol a
+few metres away is dim only next to the surfaces at its own range.
 
-Both realistic models lose a surface return with probability exp(-(P / P0)^2), P = rho_eff *
-exp(-2 tau) / r^2 the received power and P0 = 0.1 / (max_range / 2)^2: a 10 % target at half
-the sensor's maximum range is seen 63 % of the time, dark ground thins out with range. An aerosol
-return is always reported (its detection is in the return draw). Aerosol targets have an
-equivalent reflectivity (that of a white Lambertian plate returning the same power):
+Both realistic models find an aerosol echo where it first crosses a threshold: the first point
+along the beam where sigma(s) g(s) exp(-2 tau(s)) >= 0.4 /m (log-normal from beam to beam,
+sigma_ln 0.25; g the detection efficiency of :mod:`~smokeclean.sim.raycast`), so a dense cloud
+returns from its front and neighbouring beams see it at nearly the same range, and thin aerosol
+(haze) returns nothing. They lose a surface return with probability exp(-(P / P0)^2),
+P = rho_eff * exp(-2 tau) / r^2 the received power and P0 = 0.1 / (max_range / 2)^2: a 10 %
+target at half the sensor's maximum range is seen 63 % of the time, dark ground thins out with
+range. Aerosol targets have an equivalent reflectivity (that of a white Lambertian plate
+returning the same power):
 
 * volume aerosols (smoke, haze, dust): rho_eq = pi / (2 S) * (1 - exp(-2 sigma L)), with
-  the lidar ratio S (extinction over backscatter: 55 sr smoke, 50 haze, 40 dust) and the pulse
-  half-length L = 0.5 m: a dense cloud saturates at pi / (2 S), 2 to 4 counts of 100;
-* snow flakes: rho_eq = 0.8 * (d / D(s))^2, the flake (diameter d, log-normal, median 1 mm)
-  covering a small part of the beam footprint D(s) = 8 mm + 3 mrad * s.
+  the lidar ratio S (extinction over backscatter: 30 sr smoke and dust, 50 sr haze) and the
+  pulse half-length L = 0.75 m: a dense cloud saturates at pi / (2 S), about 5 counts of 100,
+  before the attenuation in front of the echo;
+* snow flakes: rho_eq = 0.8 * (d / D(s))^2, the flake (diameter d, log-normal, median 0.8 mm,
+  sigma_ln 0.6) covering a small part of the beam footprint D(s) = 8 mm + 3 mrad * s.
 
-``legacy`` is the earlier continuous model, kept for comparison: 100 * rho * (0.25 + 0.75 c) /
-(1 + (r / 15 m)^2) * exp(-2 tau) * speckle for surfaces, a Weibull draw of a few counts for
-aerosols, a detection floor of 0.35, times the sensor's ``intensity_scale``.
+``legacy`` is the earlier continuous model, kept for comparison and reproducing earlier data bit
+for bit: the aerosol return drawn from the hazard H(s) = e (exponential), 100 * rho *
+(0.25 + 0.75 c) / (1 + (r / 15 m)^2) * exp(-2 tau) * speckle for surfaces, a Weibull draw of a
+few counts for aerosols, a detection floor of 0.35, times the sensor's ``intensity_scale``.
 """
 
 from __future__ import annotations

@@ -212,7 +212,8 @@ LANE_LINES_Y = (-1.75, 1.75, 5.25)   # edge, centre (dashed), edge
 
 class _RoadSurface:
     """The carriageway (cross fall 2 % towards the kerbs), kerbs as 4 cm wide steps and the
-    pavements behind them. Asphalt 0.09, paint 0.45, kerb stone and pavement 0.22."""
+    pavements behind them. Asphalt 0.12 with slush patches, paint 0.45, kerb stones and
+    snow-covered pavements 0.45."""
 
     def __init__(self, rng: np.random.Generator):
         self.wear = WaveNoise(rng, 2, 1.0, 10.0, 12)

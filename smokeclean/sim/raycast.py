@@ -4,11 +4,14 @@ For each beam (origin o, unit direction d) the surface hit distance r_s comes fr
 ``RaycastingScene``. Along the beam, between the sensor's minimum range and the surface (or the
 maximum range), the extinction sigma(s) of every aerosol field is sampled at 0.1 m steps (0.25 m
 beyond 20 m, 0.5 m beyond 50 m). With a detection efficiency g(s) = 1 / (1 + (s / R_d)^2) for
-the weak aerosol backscatter, the probability that the first return comes from the aerosol
-before distance s is 1 - exp(-H(s)), H(s) = integral of sigma * g ds; the return distance is
-drawn by inverting H with an exponential variate. A beam that reaches the surface is attenuated
-by the two-way transmittance exp(-2 tau), tau = integral of sigma ds up to the surface.
-Everything is vectorised over beams and steps, in chunks that bound memory.
+the weak aerosol backscatter, the intensity model chooses the return rule: the realistic models
+return where the echo sigma g exp(-2 tau) first crosses a per-beam threshold; the legacy model
+draws the return from the hazard, P(return before s) = 1 - exp(-H(s)), H(s) = integral of
+sigma * g ds, by inverting H with an exponential variate. Falling snow adds its own flakes (see
+:class:`~smokeclean.sim.aerosol.SnowFall`); the nearer of flake and volume return wins. A beam
+that reaches the surface is attenuated by the two-way transmittance exp(-2 tau), tau = integral
+of sigma ds up to the surface. Everything is vectorised over beams and steps, in chunks that
+bound memory.
 """
 
 from __future__ import annotations
