@@ -74,8 +74,7 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
       smokeclean sim scan --sensor os1-64 --scene tunnel --aerosol smoke -o scan.pcd
       smokeclean sim scan --sensor vlp16 --aerosol smoke+dust --seed 3 -o dusty.pcd
       smokeclean sim scan --sensor vlp32c --scene road --aerosol snow -o snow.pcd
-      smokeclean sim scan --sensor hdl32 --scene yard --aerosol dust \
-          --intensity-model ouster -o yard-ouster.pcd
+      smokeclean sim scan --scene yard --aerosol dust --intensity-model velodyne -o yard.pcd
     """
     import smokeclean
     from smokeclean.sim import simulate_scan

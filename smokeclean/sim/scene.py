@@ -2,9 +2,9 @@
 numpy, and the outdoor ones of :mod:`smokeclean.sim.outdoor` (``yard``, ``road``).
 
 Coordinates are metres, z up. The main drift runs along +x from the origin; the sensor starts on
-its centreline at x = 0. A tunnel is described in its own frame (u along the axis, v to the left, w up); its cross
-section is a flat-floored, rounded box (a clamped superellipse) whose walls are displaced by
-smooth random fields to look like blasted rock.
+its centreline at x = 0. A tunnel is described in its own frame (u along the axis, v to the left,
+w up); its cross section is a flat-floored, rounded box (a clamped superellipse) whose walls are
+displaced by smooth random fields to look like blasted rock.
 """
 
 from __future__ import annotations
