@@ -3,11 +3,11 @@
 * ``smoke``: a few large ellipsoidal Gaussian puffs a few metres ahead of the sensor, each broken
   into smaller puffs and modulated by a smooth turbulence field, so dense smoke forms coherent
   patches with holes. Puffs drift with a slow draught along the route and spread out over time.
-* ``haze``: a thin, nearly uniform extinction along the whole tunnel (fog outdoors).
+* ``haze`` (drifts only): a thin, nearly uniform extinction along the whole tunnel.
 * ``dust``: underground, dust thrown up by a drone's propellers: a ragged ring of dense puffs
   0.5 to 3 m around the sensor, mostly below it. Outdoors, dust thrown up behind and beside the
   vehicle that carries the sensor: a dense plume 2 to 6 m away, from the ground to above the
-  sensor, over a 40 to 100 degree sector. It moves with the sensor and is drawn anew every frame.
+  sensor, over a 20 to 45 degree sector. It moves with the sensor and is drawn anew every frame.
 * ``snow`` (outdoors only): falling flakes, each a point-like return on one beam. A beam meets a
   flake with the hazard h(s) = rate * LogNormal(s; median 6.6 m, sigma_ln 0.36) per metre
   between 2 and 20 m (the beam's growing footprint meets more flakes, their echo weakens with
