@@ -4,11 +4,14 @@ For each beam (origin o, unit direction d) the surface hit distance r_s comes fr
 ``RaycastingScene``. Along the beam, between the sensor's minimum range and the surface (or the
 maximum range), the extinction sigma(s) of every aerosol field is sampled at 0.1 m steps (0.25 m
 beyond 20 m, 0.5 m beyond 50 m). With a detection efficiency g(s) = 1 / (1 + (s / R_d)^2) for
-the weak aerosol backscatter, the probability that the first return comes from the aerosol
-before distance s is 1 - exp(-H(s)), H(s) = integral of sigma * g ds; the return distance is
-drawn by inverting H with an exponential variate. A beam that reaches the surface is attenuated
-by the two-way transmittance exp(-2 tau), tau = integral of sigma ds up to the surface.
-Everything is vectorised over beams and steps, in chunks that bound memory.
+the weak aerosol backscatter, the intensity model chooses the return rule: the realistic models
+return where the echo sigma g exp(-2 tau) first crosses a per-beam threshold; the legacy model
+draws the return from the hazard, P(return before s) = 1 - exp(-H(s)), H(s) = integral of
+sigma * g ds, by inverting H with an exponential variate. Falling snow adds its own flakes (see
+:class:`~smokeclean.sim.aerosol.SnowFall`); the nearer of flake and volume return wins. A beam
+that reaches the surface is attenuated by the two-way transmittance exp(-2 tau), tau = integral
+of sigma ds up to the surface. Everything is vectorised over beams and steps, in chunks that
+bound memory.
 """
 
 from __future__ import annotations
@@ -17,20 +20,14 @@ import numpy as np
 
 from smokeclean._open3d import open3d
 from smokeclean.sim import codes
+from smokeclean.sim.intensity import Returns
 
-# Intensity model, on the reference 0-255 scale (multiplied by the sensor's intensity_scale).
-SURFACE_GAIN = 100.0        # counts for reflectivity 1 at normal incidence, near range
-FALLOFF_M = 15.0            # soft range falloff 1 / (1 + (r / FALLOFF_M)^2)
-INCIDENCE_FLOOR = 0.25      # incidence term 0.25 + 0.75 cos(theta): grazing walls stay visible
-DETECTION_FLOOR = 0.35      # returns weaker than this are not reported
-SPECKLE_SIGMA = 0.12        # log-normal multiplicative intensity noise
 DETECTION_RANGE_M = 10.0    # R_d of the aerosol detection efficiency g(s)
 
-# Aerosol returns: intensity Weibull(scale, shape) * density factor * falloff; range noise (m).
-AEROSOL_WEIBULL = {codes.SOURCE_SMOKE: (3.0, 2.2), codes.SOURCE_HAZE: (1.6, 2.0),
-                   codes.SOURCE_DUST: (2.5, 1.8)}
+# Range noise (m) of aerosol returns drawn inside the volume (the hazard rule): smeared along the
+# beam; flakes are not. Echoes that cross a threshold at a cloud's front get the sensor's noise.
 AEROSOL_RANGE_NOISE_M = {codes.SOURCE_SMOKE: 0.2, codes.SOURCE_HAZE: 0.3,
-                         codes.SOURCE_DUST: 0.1}
+                         codes.SOURCE_DUST: 0.1, codes.SOURCE_SNOW: 0.03}
 
 _EDGES = np.concatenate([np.arange(0.0, 20.0, 0.1), np.arange(20.0, 50.0, 0.25),
                          np.arange(50.0, 200.001, 0.5)])
@@ -88,14 +85,19 @@ def _box_interval(origin, directions, lo, hi):
     return near, far
 
 
-def _march(origin, directions, s_a, s_b, fields, e_return, u_kind):
+def _march(origin, directions, s_a, s_b, fields, e_return, u_kind, threshold=None):
     """Aerosol interaction of every beam between s_a and s_b.
 
-    Returns tau (extinction integral to s_b), the aerosol return distance (nan when none),
-    the aerosol source code and the extinction at the return point.
+    The first return is where H(s) = integral of sigma g ds reaches the beam's exponential
+    variate ``e_return`` (``threshold`` None), or the first point where the echo
+    q(s) = sigma(s) g(s) exp(-2 tau(s)) reaches the beam's ``threshold`` (1/m), interpolated
+    within the step. Returns tau (extinction integral to s_b), the aerosol return distance
+    (nan when none), the aerosol source code, the extinction at the return point and tau up
+    to it.
     """
     n = len(directions)
     tau = np.zeros(n)
+    tau_ret = np.zeros(n)
     s_ret = np.full(n, np.nan)
     kind = np.zeros(n, np.uint8)
     sigma_ret = np.zeros(n)
@@ -123,31 +125,47 @@ def _march(origin, directions, s_a, s_b, fields, e_return, u_kind):
             per_field = np.stack([f.sample(pts) for f in fields]).astype(np.float64)
             sigma = per_field.sum(axis=0)
             step_tau = sigma * ds
-            h = step_tau / (1.0 + (mid / DETECTION_RANGE_M) ** 2)
+            falloff = 1.0 + (mid / DETECTION_RANGE_M) ** 2   # 1 / g(s)
             tau[start:stop] = np.bincount(ray - start, step_tau, stop - start)
-            hc = np.cumsum(h)
             head = np.minimum(first, total - 1)  # beams with no samples repeat nothing
-            seg_before = np.repeat(hc[head] - h[head], c)
-            local = hc - seg_before
-            sel = np.flatnonzero(local >= e_return[ray])
+            tc = np.cumsum(step_tau)
+            tau_before = tc - step_tau - np.repeat(tc[head] - step_tau[head], c)
+            if threshold is None:
+                h = step_tau / falloff
+                hc = np.cumsum(h)
+                local = hc - np.repeat(hc[head] - h[head], c)
+                sel = np.flatnonzero(local >= e_return[ray])
+            else:
+                echo = sigma / falloff * np.exp(-2.0 * (tau_before + 0.5 * step_tau))
+                sel = np.flatnonzero(echo >= threshold[ray])
             if len(sel):
                 rays, idx = np.unique(ray[sel], return_index=True)
                 j = sel[idx]
-                before = local[j] - h[j]
-                frac = np.clip((e_return[rays] - before) / np.maximum(h[j], 1e-12), 0.0, 1.0)
+                if threshold is None:
+                    before = local[j] - h[j]
+                    frac = np.clip((e_return[rays] - before) / np.maximum(h[j], 1e-12), 0.0, 1.0)
+                else:
+                    starts_beam = j == first[rays - start]
+                    prev = np.where(starts_beam, 0.0, echo[np.maximum(j - 1, 0)])
+                    frac = np.clip((threshold[rays] - prev) / np.maximum(echo[j] - prev, 1e-12),
+                                   0.0, 1.0)
                 s_ret[rays] = lo[j] + frac * ds[j]
                 sigma_ret[rays] = sigma[j]
+                tau_ret[rays] = tau_before[j] + frac * step_tau[j]
                 # Which aerosol returned: drawn in proportion to each field's extinction there.
                 share = np.cumsum(per_field[:, j], axis=0) / np.maximum(sigma[j], 1e-12)
                 pick = (share < u_kind[rays][None, :]).sum(axis=0).clip(0, len(fields) - 1)
                 kind[rays] = np.array([f.source for f in fields], np.uint8)[pick]
         start = stop
-    return tau, s_ret, kind, sigma_ret
+    return tau, s_ret, kind, sigma_ret, tau_ret
 
 
 def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
-                   rng: np.random.Generator, time: float = 0.0) -> dict[str, np.ndarray]:
-    """One scan: the fields of a Cloud in the sensor frame (x y z intensity ring t label source)."""
+                   rng: np.random.Generator, model, snow=None) -> dict[str, np.ndarray]:
+    """One scan: the fields of a Cloud in the sensor frame (x y z intensity ring t label source).
+
+    ``model`` is an intensity model (:mod:`smokeclean.sim.intensity`); ``snow`` a
+    :class:`~smokeclean.sim.aerosol.SnowFall` or None."""
     d_sensor, ring, column = sensor.beam_directions()
     n = len(d_sensor)
     rotation, origin = pose[:3, :3], pose[:3, 3]
@@ -155,9 +173,11 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
     # Every random draw is made once per beam, so results do not depend on chunking.
     e_return = rng.standard_exponential(n)
     u_kind = rng.random(n)
-    weibull_e = rng.standard_exponential(n)
-    speckle = np.exp(SPECKLE_SIGMA * rng.standard_normal(n) - 0.5 * SPECKLE_SIGMA ** 2)
+    draws = model.draw(rng, n)
     range_noise = rng.standard_normal(n)
+    e_snow = rng.standard_exponential(n) if snow is not None else None
+
+    threshold = model.return_threshold(e_return)
 
     r_surf, reflectivity, source, cos = raycaster.cast(origin, d_world)
     s_end = np.minimum(r_surf, sensor.max_range_m)
@@ -173,39 +193,38 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
     else:
         s_end_march = s_end
     if fields:
-        tau, s_ret, kind, sigma_ret = _march(origin, d_world, s_a, s_end_march, fields,
-                                             e_return, u_kind)
+        tau, s_ret, kind, sigma_ret, tau_ret = _march(origin, d_world, s_a, s_end_march, fields,
+                                                      e_return, u_kind, threshold)
     else:
         tau, s_ret, kind, sigma_ret = np.zeros(n), np.full(n, np.nan), np.zeros(n, np.uint8), \
             np.zeros(n)
+        tau_ret = np.zeros(n)
+    if snow is not None:
+        s_flake = snow.first_return(np.full(n, sensor.min_range_m), s_end, e_snow)
+        first = s_flake < np.where(np.isfinite(s_ret), s_ret, np.inf)
+        s_ret = np.where(first, s_flake, s_ret)
+        kind = np.where(first, codes.SOURCE_SNOW, kind).astype(np.uint8)
+        sigma_ret = np.where(first, 0.0, sigma_ret)
+        # Flakes do not attenuate; what lies in front of a flake is the aerosol up to it.
+        tau_ret = np.where(first, np.minimum(tau_ret, tau), tau_ret)
 
     aerosol = np.isfinite(s_ret)
     surface = ~aerosol & np.isfinite(r_surf) & (r_surf >= sensor.min_range_m) & \
         (r_surf <= sensor.max_range_m)
-
-    falloff_s = 1.0 / (1.0 + (np.where(surface, r_surf, 0.0) / FALLOFF_M) ** 2)
-    i_surface = (SURFACE_GAIN * reflectivity * (INCIDENCE_FLOOR + (1 - INCIDENCE_FLOOR) * cos)
-                 * falloff_s * np.exp(-2.0 * tau) * speckle)
-
-    scale = np.ones(n)
-    shape = np.ones(n)
-    noise_a = np.zeros(n)
-    for code, (a, g) in AEROSOL_WEIBULL.items():
-        m = kind == code
-        scale[m], shape[m] = a, g
-        noise_a[m] = AEROSOL_RANGE_NOISE_M[code]
-    density_factor = 0.7 + 0.6 * np.minimum(sigma_ret, 1.0)
     s_safe = np.where(aerosol, s_ret, 0.0)
-    i_aerosol = (scale * weibull_e ** (1.0 / shape) * density_factor
-                 / (1.0 + (s_safe / FALLOFF_M) ** 2))
+    returns = Returns(surface=surface, aerosol=aerosol,
+                      range_m=np.where(aerosol, s_safe, np.where(surface, r_surf, 0.0)),
+                      reflectivity=reflectivity, cos_incidence=cos,
+                      tau=np.where(aerosol, tau_ret, tau), sigma=sigma_ret, kind=kind)
+    keep, intensity = model.report(returns, draws, sensor, rng)
 
-    keep_s = surface & (i_surface >= DETECTION_FLOOR)
-    keep_a = aerosol & (i_aerosol >= DETECTION_FLOOR)
-    keep = keep_s | keep_a
+    noise_a = np.full(n, sensor.range_noise_m)
+    if threshold is None:  # returns from within the volume: smeared along the beam
+        for code, sigma_m in AEROSOL_RANGE_NOISE_M.items():
+            noise_a[kind == code] = sigma_m
     rng_m = np.where(aerosol, s_safe + noise_a * range_noise,
                      np.where(surface, r_surf, 0.0) + sensor.range_noise_m * range_noise)
     rng_m = np.maximum(rng_m, sensor.min_range_m)
-    intensity = np.where(aerosol, i_aerosol, i_surface) * sensor.intensity_scale
     src = np.where(aerosol, kind, source).astype(np.uint8)
     label = np.full(n, codes.LABEL_ENVIRONMENT, np.uint8)
     label[np.isin(src, codes.OBJECT_SOURCES)] = codes.LABEL_OBJECT
@@ -216,7 +235,7 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
         "x": pts[:, 0].astype(np.float32),
         "y": pts[:, 1].astype(np.float32),
         "z": pts[:, 2].astype(np.float32),
-        "intensity": np.minimum(intensity[keep], sensor.intensity_max).astype(np.float32),
+        "intensity": intensity[keep].astype(np.float32),
         "ring": ring[keep],
         "t": (column[keep] / (sensor.columns * sensor.rate_hz)).astype(np.float32),
         "label": label[keep],
