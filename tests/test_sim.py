@@ -436,15 +436,12 @@ def test_write_session_layout_and_refusal(session, tmp_path):
     write_session(session, folder, overwrite=True)
 
 
-def test_quaternions_match_rotations(session):
-    from smokeclean.sim.session import _quaternion
+def test_session_poses_file_holds_the_poses(session, tmp_path):
+    from smokeclean.sessions.poses import read_poses
 
-    for pose in session.poses:
-        x, y, z, w = _quaternion(pose[:3, :3])
-        rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-        np.testing.assert_allclose(rot, pose[:3, :3], atol=1e-9)
+    back = read_poses(write_session(session, tmp_path / "s") / "poses.txt")
+    np.testing.assert_allclose(back.poses, session.poses, atol=1e-9)
+    np.testing.assert_allclose(back.times_s, session.times)
 
 
 # --------------------------------------------------------------------------------------------

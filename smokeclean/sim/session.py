@@ -151,35 +151,6 @@ def accumulate_map(scans: list[Cloud], poses: np.ndarray, voxel_m: float = MAP_V
     return Cloud.from_arrays(xyz[first].astype(np.float32), **fields)
 
 
-def _quaternion(rotation: np.ndarray) -> np.ndarray:
-    """(qx, qy, qz, qw) of a rotation matrix."""
-    m = rotation
-    tr = np.trace(m)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
-        q[i] = 0.25 * s
-        q[j] = (m[j, i] + m[i, j]) / s
-        q[k] = (m[k, i] + m[i, k]) / s
-    q = np.array(q)
-    return q / np.linalg.norm(q)
-
-
-def tum_lines(times: np.ndarray, poses: np.ndarray) -> list[str]:
-    """``t tx ty tz qx qy qz qw`` per pose."""
-    lines = []
-    for t, pose in zip(times, poses):
-        q = _quaternion(pose[:3, :3])
-        values = [t, *pose[:3, 3], *q]
-        lines.append(" ".join(f"{v:.9f}" for v in values))
-    return lines
-
-
 def check_session_folder(folder: str | os.PathLike, overwrite: bool = False) -> Path:
     """OutputError unless ``folder`` is missing, empty, or ``overwrite`` is set."""
     folder = Path(folder)
@@ -196,7 +167,7 @@ def write_session(session: Session, folder: str | os.PathLike, overwrite: bool =
     Refuses a folder that exists and is not empty unless ``overwrite``; every file is written
     atomically."""
     from smokeclean.io import save
-    from smokeclean.io.atomic import atomic_path
+    from smokeclean.sessions.poses import Trajectory, write_poses
 
     folder = check_session_folder(folder, overwrite)
     scans = folder / "scans"
@@ -210,7 +181,6 @@ def write_session(session: Session, folder: str | os.PathLike, overwrite: bool =
                 old.unlink()
     for i, scan in enumerate(session.scans):
         save(scan, scans / f"{i:06d}.pcd")
-    with atomic_path(folder / "poses.txt") as tmp:
-        tmp.write_text("\n".join(tum_lines(session.times, session.poses)) + "\n")
+    write_poses(Trajectory(session.poses, session.times), folder / "poses.txt", "tum")
     save(session.map, folder / "map.pcd")
     return folder

@@ -83,8 +83,9 @@ class StageFit:
 
     ``gather(scan, index, sample, settings, bound_m)`` runs on each tile: ``index`` holds the
     tile's candidates, ``sample`` the positions within ``index`` of the sampled points of its
-    core, ``bound_m`` how far a neighbour search may look (the tile's halo); it returns a part. ``combine(parts, settings)`` returns the option values that fix the
-    parameters (e.g. ``{"intensity_threshold": 2.0}``).
+    core, ``bound_m`` how far a neighbour search may look (the tile's halo); it returns a part.
+    ``combine(parts, settings)`` returns the option values that fix the parameters (e.g.
+    ``{"intensity_threshold": 2.0}``).
     """
 
     gather: Callable[[ScanView, np.ndarray, np.ndarray, Section, float], object]
