@@ -66,6 +66,11 @@ class Cloud:
         return Cloud({name: values[mask] for name, values in self.fields.items()},
                      viewpoint=self.viewpoint)
 
+    def take(self, indices: np.ndarray) -> Cloud:
+        """The points at ``indices`` (integer positions), in that order, every field kept."""
+        return Cloud({name: values[indices] for name, values in self.fields.items()},
+                     viewpoint=self.viewpoint)
+
     def with_field(self, name: str, values: np.ndarray) -> Cloud:
         """A copy with field ``name`` added or replaced."""
         return Cloud({**self.fields, name: np.asarray(values)}, self.width, self.height,

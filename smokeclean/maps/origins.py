@@ -19,25 +19,38 @@ MAX_MEDIAN_GAP_M = 150.0
 _CHUNK = 1 << 20
 
 
-def nearest_origins(positions: np.ndarray, trajectory_positions_m: np.ndarray) -> np.ndarray:
-    """(N, 3) the trajectory position nearest to each point (ties: the earlier pose)."""
+def nearest_origins(positions, trajectory_positions_m: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(index of the nearest trajectory position (int32), distance to it (float32)) per point;
+    non-finite points get index 0 and distance inf. ``positions``: (N, 3), or a Cloud (read in
+    chunks, so no (N, 3) float64 copy of a large map is made)."""
     tree = kdtree(np.asarray(trajectory_positions_m, dtype=np.float64))
-    out = np.empty((len(positions), 3))
-    for start in range(0, len(positions), _CHUNK):
-        chunk = positions[start:start + _CHUNK]
-        _, index = tree.query(chunk, k=1, workers=-1)
-        out[start:start + len(chunk)] = tree.data[index]
-    return out
+    count = len(positions)
+    index = np.zeros(count, dtype=np.int32)
+    distance = np.full(count, np.inf, dtype=np.float32)
+    for start in range(0, count, _CHUNK):
+        chunk = _chunk(positions, start, start + _CHUNK)
+        finite = np.isfinite(chunk).all(axis=1)
+        d, i = tree.query(chunk[finite], k=1, workers=-1)
+        index[start:start + len(chunk)][finite] = i
+        distance[start:start + len(chunk)][finite] = d
+    return index, distance
+
+
+def _chunk(positions, start: int, stop: int) -> np.ndarray:
+    if isinstance(positions, np.ndarray):
+        return positions[start:stop]
+    return np.column_stack([positions.fields[a][start:stop] for a in "xyz"]).astype(np.float64)
 
 
 def check_trajectory_covers(sample_positions: np.ndarray, trajectory_positions_m: np.ndarray,
                             source: str) -> None:
     """Refuse a trajectory that is not in the map's frame: most points farther than
     MAX_MEDIAN_GAP_M from every pose."""
-    finite = sample_positions[np.isfinite(sample_positions).all(axis=1)]
-    if not len(finite):
+    _, gaps = nearest_origins(sample_positions, trajectory_positions_m)
+    gaps = gaps[np.isfinite(gaps)]
+    if not len(gaps):
         return
-    gaps = np.linalg.norm(finite - nearest_origins(finite, trajectory_positions_m), axis=1)
     median = float(np.median(gaps))
     if median > MAX_MEDIAN_GAP_M:
         raise InputError(f"{source}: the map's points lie a median {median:.0f} m from the "

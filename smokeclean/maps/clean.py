@@ -1,0 +1,289 @@
+"""Cleaning a map in tiles: fit the stages' global parameters once, then test each tile.
+
+A map is in the world frame and has no sensor origin per point. With a trajectory, each point's
+origin is the nearest trajectory position (:mod:`.origins`), so the range split and the
+range-scaled tests work; without one, the stages that need an origin are skipped and said so.
+
+Two passes over tiles with halos (:mod:`.tiles`):
+
+1. **fit**: each stage with global parameters (an intensity threshold, the moments of a
+   statistic, a beam spacing; :class:`~smokeclean.stages.base.StageFit`) gathers them from the
+   sampled points of every tile's core (one point in ``stride`` by map index, so the sample does
+   not depend on the tiling) and combines them into fixed option values;
+2. **apply**: the pipeline runs on each tile (core and halo) with those fixed values; the core's
+   stage codes are kept.
+
+Every test then looks no farther than the halo (the sum of the stages' reaches), so the tiled
+result equals the untiled one. In a map the adaptive r_min has no scan to budget: r_min is
+``range.min_range_m`` or the top of ``range.min_range_bounds_m``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from smokeclean.cloud import Cloud
+from smokeclean.config import Config
+from smokeclean.errors import EmptyCloudError
+from smokeclean.maps.origins import RANGE_EDGES_M, nearest_origins, range_histogram
+from smokeclean.maps.tiles import Tile, make_tiles
+from smokeclean.stages import KEPT, REGISTRY, STAGE_NAMES
+from smokeclean.stages.base import Reach
+
+# Neighbour searches without a bound of their own (SOR's, DSOR's k nearest) look this far.
+KNN_BOUND_M = 1.0
+SAMPLE_POINTS = 1_000_000
+
+
+@dataclass
+class MapResult:
+    """A stage code per map point, the config with its fitted values, and what each stage did."""
+
+    cloud: Cloud
+    stage: np.ndarray
+    config: Config
+    fitted: dict[str, dict]
+    stages: list[dict]
+    warnings: list[str]
+    notes: list[str]
+    tiles: int
+    halo_m: float
+    origin_ranges: dict
+    milliseconds: float
+    trajectory: bool
+
+    @property
+    def smoke_mask(self) -> np.ndarray:
+        return self.stage != KEPT
+
+    @property
+    def clean(self) -> Cloud:
+        return self.cloud.select(~self.smoke_mask)
+
+    @property
+    def smoke(self) -> Cloud:
+        return self.cloud.select(self.smoke_mask)
+
+    def removed_by(self) -> dict[str, int]:
+        counts = np.bincount(self.stage, minlength=max(STAGE_NAMES) + 1)
+        return {name: int(counts[code]) for code, name in STAGE_NAMES.items() if code != KEPT}
+
+
+def map_config(config: Config) -> Config:
+    """The config as a map runs it: r_min fixed (no per-scan budget), k-nearest searches bounded
+    by :data:`KNN_BOUND_M`."""
+    r = config.range
+    changes = {"range": dataclasses.replace(
+        r, min_range_m=r.min_range_m if r.min_range_m is not None else r.min_range_bounds_m[1])}
+    for stage in REGISTRY:
+        section = getattr(config, stage.name)
+        if hasattr(section, "max_distance_m") and section.max_distance_m is None:
+            changes[stage.name] = dataclasses.replace(section, max_distance_m=KNN_BOUND_M)
+    return dataclasses.replace(config, **changes)
+
+
+def _reach_of(config: Config, reach: Reach) -> float:
+    """The halo: how far the tests of the enabled stages can look, added up (a stage's decision
+    about a point can depend on earlier stages' decisions about its neighbours)."""
+    total = 0.0
+    for stage in REGISTRY:
+        section = getattr(config, stage.name)
+        if section.enabled and stage.reach is not None:
+            total += stage.reach(section, reach)
+    return max(total, 1e-3)
+
+
+@dataclass
+class _State:
+    """What the tile tasks read; set before the worker processes start, so they share it.
+    ``origin_index``: each point's nearest trajectory pose (None without a trajectory)."""
+
+    cloud: Cloud
+    config: Config
+    trajectory_m: np.ndarray | None
+    origin_index: np.ndarray | None
+    stride: int
+    tiles: list[Tile] = field(default_factory=list)
+    halo_m: float = 0.0
+    fits: list[str] = field(default_factory=list)
+
+
+_STATE: _State | None = None
+
+
+def _tile_cloud(tile: Tile) -> tuple[Cloud, object]:
+    cloud = _STATE.cloud.take(tile.points)
+    if _STATE.origin_index is None:
+        return cloud, "unknown"
+    return cloud, _STATE.trajectory_m[_STATE.origin_index[tile.points]]
+
+
+def _gather_tile(number: int) -> dict[str, object]:
+    """Pass 1 on one tile: each fitting stage's part."""
+    from smokeclean.pipeline import prepare
+
+    tile = _STATE.tiles[number]
+    cloud, origins = _tile_cloud(tile)
+    prepared = prepare(cloud, _STATE.config, origins)
+    sampled = np.zeros(len(cloud), dtype=bool)
+    core = np.arange(len(tile.core))
+    sampled[core[tile.core % _STATE.stride == 0]] = True
+    parts = {}
+    for stage in prepared.stages:
+        if stage.name not in _STATE.fits:
+            continue
+        index = np.flatnonzero(prepared.split.bands[prepared.band(stage)])
+        sample = np.flatnonzero(sampled[index])
+        parts[stage.name] = stage.fit.gather(prepared.scan, index, sample,
+                                             getattr(_STATE.config, stage.name), _STATE.halo_m)
+    return parts
+
+
+def _apply_tile(number: int) -> tuple[np.ndarray, list[dict], list[str], list[str]]:
+    """Pass 2 on one tile: the core's stage codes, per-stage core counts, notes and warnings."""
+    from smokeclean.pipeline import run
+
+    tile = _STATE.tiles[number]
+    cloud, origins = _tile_cloud(tile)
+    result = run(cloud, _STATE.config, origins=origins, guard_all=False)
+    n_core = len(tile.core)
+    codes = result.stage[:n_core]
+    counts = [{"name": r.name, "code": r.code, "points_in": int((r.candidates < n_core).sum()),
+               "removed": int((codes == r.code).sum()), "milliseconds": r.milliseconds}
+              for r in result.stages[1:]]
+    return codes, counts, result.notes, result.warnings
+
+
+def _fitting_stages(config: Config, have_origin: bool) -> list[str]:
+    names = []
+    for stage in REGISTRY:
+        section = getattr(config, stage.name)
+        if section.enabled and stage.fit is not None and (have_origin or
+                                                         "origin" not in stage.needs):
+            names.append(stage.name)
+    return names
+
+
+def _pool_map(function: Callable, count: int, jobs: int, advance: Callable[[int], None]):
+    """function(i) for i < count, on ``jobs`` forked processes sharing the module state."""
+    if jobs <= 1 or count <= 1:
+        for i in range(count):
+            yield function(i)
+            advance(1)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+        for value in pool.map(function, range(count), chunksize=1):
+            yield value
+            advance(1)
+
+
+def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray | None = None,
+              *, tile_size_m: float = 50.0, jobs: int = 1,
+              advance: Callable[[int], None] = lambda n: None) -> MapResult:
+    """Clean ``cloud`` (a map, world frame) in tiles; see the module docstring.
+
+    ``advance(n)`` is called as tiles finish, two passes' worth when stages fit parameters.
+    """
+    global _STATE
+    started = time.perf_counter()
+    if len(cloud) == 0:
+        raise EmptyCloudError("the map holds no points; there is nothing to clean")
+    config = map_config(config)
+    have_origin = trajectory_positions_m is not None
+    xy = np.column_stack([cloud.fields["x"], cloud.fields["y"]]).astype(np.float64)
+    valid = np.isfinite(xy).all(axis=1) & np.isfinite(cloud.fields["z"])
+    origin_index, ranges = None, np.zeros(0)
+    if have_origin:
+        trajectory_positions_m = np.asarray(trajectory_positions_m, dtype=np.float64)
+        origin_index, ranges = nearest_origins(cloud, trajectory_positions_m)
+    max_range = float(ranges[np.isfinite(ranges)].max()) if len(ranges) else 0.0
+    if config.range.apply_max_range:
+        max_range = min(max_range, _r_max(config))
+    stride = max(1, int(valid.sum()) // SAMPLE_POINTS)
+    _STATE = _State(cloud, config, trajectory_positions_m, origin_index, stride,
+                    fits=_fitting_stages(config, have_origin))
+    fitted = {}
+    try:
+        if _STATE.fits:
+            _STATE.halo_m = KNN_BOUND_M
+            _STATE.tiles = make_tiles(xy, max(tile_size_m, KNN_BOUND_M), KNN_BOUND_M)
+            parts = list(_pool_map(_gather_tile, len(_STATE.tiles), jobs, advance))
+            for stage in REGISTRY:
+                if stage.name in _STATE.fits:
+                    section = getattr(config, stage.name)
+                    values = stage.fit.combine([p[stage.name] for p in parts
+                                                if stage.name in p], section)
+                    fitted[stage.name] = values
+                    config = dataclasses.replace(
+                        config, **{stage.name: dataclasses.replace(section, **values)})
+            _STATE.config = config
+        halo = max(_reach_of(config, Reach(max_range, np.deg2rad(0.2))), KNN_BOUND_M)
+        _STATE.halo_m = halo
+        _STATE.tiles = tiles = make_tiles(xy, max(tile_size_m, halo), halo)
+        codes = np.zeros(len(cloud), dtype=np.uint8)
+        per_stage: dict[str, dict] = {}
+        notes, warnings = [], []
+        for tile, (core_codes, counts, tile_notes, tile_warnings) in zip(
+                tiles, _pool_map(_apply_tile, len(tiles), jobs, advance)):
+            codes[tile.core] = core_codes
+            for entry in counts:
+                total = per_stage.setdefault(entry["name"], {**entry, "points_in": 0,
+                                                            "removed": 0, "milliseconds": 0.0})
+                for key in ("points_in", "removed", "milliseconds"):
+                    total[key] += entry[key]
+            notes += [n for n in tile_notes if n not in notes]
+            warnings += [w for w in tile_warnings if w not in warnings]
+    finally:
+        _STATE = None
+    if not have_origin:
+        skipped = [s.name for s in REGISTRY if getattr(config, s.name).enabled
+                   and s.needs & {"origin", "scan_lines"}]
+        if skipped:
+            warnings.insert(0, f"no trajectory: {', '.join(skipped)} not run (they need each "
+                               "point's sensor origin); pass --trajectory")
+    warnings += _guard_all(codes, per_stage)
+    origin_ranges = {"edges_m": [e if np.isfinite(e) else None for e in RANGE_EDGES_M],
+                     "points": range_histogram(ranges).tolist()}
+    return MapResult(cloud, codes, config, fitted, list(per_stage.values()), warnings, notes,
+                     len(tiles), halo, origin_ranges, (time.perf_counter() - started) * 1000,
+                     have_origin)
+
+
+def _r_max(config: Config) -> float:
+    """r_max of the range split (Eqs. 1-2), the farthest range a stage inspects."""
+    from smokeclean.filters.range import max_range_m, rss_safe_distance_m
+
+    r = config.range
+    if r.max_range_m is not None:
+        return r.max_range_m
+    d_lon = rss_safe_distance_m(r.velocity_mps, response_time_s=r.response_time_s,
+                                accel_mps2=r.accel_mps2, min_brake_mps2=r.min_brake_mps2,
+                                obstacle_max_brake_mps2=r.obstacle_max_brake_mps2,
+                                obstacle_velocity_mps=r.obstacle_velocity_mps)
+    return max_range_m(d_lon, tuple(r.max_range_bounds_m))
+
+
+def _guard_all(codes: np.ndarray, per_stage: dict[str, dict]) -> list[str]:
+    """A stage that removed every point it saw in the whole map is passed through (as a scan
+    run does), with a warning."""
+    out = []
+    for entry in per_stage.values():
+        if entry["points_in"] and entry["removed"] == entry["points_in"]:
+            codes[codes == entry["code"]] = KEPT
+            out.append(f"{entry['name']}: would remove all {entry['points_in']} points it saw; "
+                       "passed through (try a larger radius or fewer neighbours)")
+            entry["removed"] = 0
+    return out
+
+
+def default_jobs() -> int:
+    return os.cpu_count() or 1
