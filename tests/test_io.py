@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from smokeclean.cloud import Cloud
-from smokeclean.errors import (EmptyCloudError, InputError, MissingFieldError, OutputError,
-                               UnsupportedFormatError)
+from smokeclean.errors import InputError, MissingFieldError, OutputError, UnsupportedFormatError
 from smokeclean.io import FORMATS, READERS, WRITERS, guess_format, load, pcd, save
 
 PCD_MODES = ["binary", "binary_compressed", "ascii"]
@@ -252,10 +251,13 @@ def test_lzf_round_trip_and_corruption():
 # PLY and KITTI round trips
 # --------------------------------------------------------------------------------------------
 
-def test_ply_round_trip_every_dtype(tmp_path):
+@pytest.mark.parametrize("data", ["binary", "ascii"])
+def test_ply_round_trip_every_dtype(tmp_path, data):
     cloud = make_cloud(wide=False)
-    read = load(save(cloud, tmp_path / "scan.ply"))
-    assert_same(read, cloud)
+    path = save(cloud, tmp_path / "scan.ply", data=data)
+    assert f"format {'ascii' if data == 'ascii' else 'binary_little_endian'} 1.0" in \
+        path.read_bytes()[:40].decode()
+    assert_same(load(path), cloud)
 
 
 def test_ply_writer_conversions_and_limits(tmp_path):
@@ -381,7 +383,7 @@ def test_missing_directory_and_empty(tmp_path):
     (tmp_path / "folder.pcd").mkdir()
     with pytest.raises(InputError, match=r"folder\.pcd: is a directory"):
         load(tmp_path / "folder.pcd")
-    for ext in FORMATS:
+    for ext in set(FORMATS) - {"bin"}:  # a 0-byte KITTI scan is a valid empty cloud
         (tmp_path / f"empty.{ext}").write_bytes(b"")
         with pytest.raises(InputError, match=rf"empty\.{ext}: the file is empty \(0 bytes\)"):
             load(tmp_path / f"empty.{ext}")
@@ -466,19 +468,68 @@ def test_bad_pcd_headers(tmp_path):
             load(path)
 
 
-def test_zero_points_is_an_empty_cloud(tmp_path):
+ZERO_FILES = {
+    "binary.pcd": pcd_header("xyz", [4] * 3, "FFF", width=0),
+    "binary_compressed.pcd": pcd_header("xyz", [4] * 3, "FFF", width=0,
+                                        data="binary_compressed") + struct.pack("<II", 0, 0),
+    "no_size_header.pcd": pcd_header("xyz", [4] * 3, "FFF", width=0, data="binary_compressed"),
+    "ascii.pcd": pcd_header("xyz", [4] * 3, "FFF", width=0, data="ascii") + b"\n",
+    "ascii.ply": b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\n"
+                 b"property float y\nproperty float z\nend_header\n",
+    "binary.ply": b"ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\n"
+                  b"property float y\nproperty float z\nend_header\n",
+    "000000.bin": b"",
+}
+
+
+@pytest.mark.parametrize("name", ZERO_FILES)
+def test_zero_point_files_are_empty_clouds(tmp_path, name):
+    path = tmp_path / name
+    path.write_bytes(ZERO_FILES[name])
+    cloud = load(path)
+    assert len(cloud) == 0
+    expected = ["x", "y", "z", "intensity"] if name.endswith(".bin") else ["x", "y", "z"]
+    assert cloud.field_names == expected
+    assert all(v.dtype == np.float32 and v.shape == (0,) for v in cloud.fields.values())
+    assert cloud.positions.shape == (0, 3)
+
+
+def test_zero_point_pcd_keeps_field_shapes_and_padding_rules(tmp_path):
     path = tmp_path / "zero.pcd"
-    path.write_bytes(pcd_header("xyz", [4] * 3, "FFF", width=0))
-    with pytest.raises(EmptyCloudError, match=r"zero\.pcd: PCD header declares 0 points"):
+    for data in PCD_MODES:
+        path.write_bytes(pcd_header(["x", "y", "z", "_", "normal", "ring"], [8, 8, 8, 1, 4, 2],
+                                    "FFFUFU", [1, 1, 1, 3, 3, 1], width=0, data=data))
+        cloud = load(path)
+        assert cloud.field_names == ["x", "y", "z", "normal", "ring"]
+        assert cloud.fields["normal"].shape == (0, 3)
+        assert cloud.fields["normal"].dtype == np.float32
+        assert cloud.fields["ring"].dtype == np.uint16 and cloud.fields["x"].dtype == np.float64
+
+
+WRITES = [("scan.pcd", {"data": "binary"}), ("scan.pcd", {"data": "binary_compressed"}),
+          ("scan.pcd", {"data": "ascii"}), ("scan.ply", {"data": "binary"}),
+          ("scan.ply", {"data": "ascii"}), ("000000.bin", {})]
+
+
+@pytest.mark.parametrize("name, options", WRITES)
+def test_every_writer_writes_an_empty_cloud_that_reads_back(tmp_path, name, options):
+    cloud = make_cloud(n=0, wide=name.endswith(".pcd"))
+    if name.endswith(".bin"):
+        cloud = Cloud({k: cloud.fields[k] for k in ("x", "y", "z", "intensity")})
+    read = load(save(cloud, tmp_path / name, **options))
+    assert len(read) == 0
+    assert_same(read, cloud)
+
+
+def test_empty_files_with_data_after_them_are_refused(tmp_path):
+    path = tmp_path / "zero.pcd"
+    path.write_bytes(pcd_header("xyz", [4] * 3, "FFF", width=0, data="ascii") + b"1 2 3\n")
+    with pytest.raises(InputError, match=r"declares 0 points but the ascii data goes on at line 10"):
         load(path)
-    save(Cloud.from_arrays(np.zeros((0, 3), np.float32)), tmp_path / "zero2.pcd")
-    with pytest.raises(EmptyCloudError):
-        load(tmp_path / "zero2.pcd")
-    ply = tmp_path / "zero.ply"
-    ply.write_text("ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\n"
-                   "property float y\nproperty float z\nend_header\n")
-    with pytest.raises(EmptyCloudError, match=r"zero\.ply: PLY header declares 0 vertices"):
-        load(ply)
+    path.write_bytes(pcd_header("xyz", [4] * 3, "FFF", width=0, data="binary_compressed")
+                     + struct.pack("<II", 4, 12) + b"\x02abc")
+    with pytest.raises(InputError, match=r"declares 0 points \(0 bytes\).*expands to 12"):
+        load(path)
 
 
 @pytest.mark.parametrize("row, match", [
@@ -581,8 +632,10 @@ def test_save_refuses_directory_and_file_parent(tmp_path):
 
 
 def test_save_rejects_options_of_other_formats(tmp_path):
-    with pytest.raises(TypeError, match="no option data"):
-        save(make_cloud(n=5, wide=False), tmp_path / "scan.ply", data="ascii")
+    with pytest.raises(TypeError, match="no option drop_fields"):
+        save(make_cloud(n=5, wide=False), tmp_path / "scan.ply", drop_fields=True)
+    with pytest.raises(OutputError, match="PLY data mode 'binary_compressed'"):
+        save(make_cloud(n=5, wide=False), tmp_path / "scan.ply", data="binary_compressed")
 
 
 class _FailingFile:

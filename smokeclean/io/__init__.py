@@ -4,11 +4,12 @@
 >>> io.FORMATS
 ['bin', 'pcd', 'ply']
 
-``load`` and ``save`` check the path first (missing, a directory, an empty file; a target that is a
-directory or under a file), then hand over to the format's reader or writer. Every writer is
+``load`` and ``save`` check the path first (missing, a directory, a 0-byte file of a format with a
+header; a target that is a directory or under a file), then hand over to the format's reader or
+writer. A valid file of 0 points reads as an empty cloud with its fields. Every writer is
 atomic: a failure leaves neither a partial file under the final name nor a temporary file.
 Extra keywords of ``save`` go to the writer: ``data="binary" | "binary_compressed" | "ascii"`` for
-PCD, ``drop_fields=True`` for KITTI ``.bin``.
+PCD, ``data="binary" | "ascii"`` for PLY, ``drop_fields=True`` for KITTI ``.bin``.
 """
 
 from __future__ import annotations
@@ -34,8 +35,10 @@ WRITERS: dict[str, Callable[..., Path]] = {
 FORMATS = sorted(READERS)
 # File extension -> format name.
 EXTENSIONS = {".pcd": "pcd", ".ply": "ply", ".bin": "bin"}
+# Formats without a header, whose 0-byte file is a valid cloud of 0 points.
+_HEADERLESS = {"bin"}
 # Writer keywords each format accepts.
-_WRITER_OPTIONS = {"pcd": {"data"}, "ply": set(), "bin": {"drop_fields"}}
+_WRITER_OPTIONS = {"pcd": {"data"}, "ply": {"data"}, "bin": {"drop_fields"}}
 
 
 def guess_format(path: str | os.PathLike, format: str | None = None) -> str:
@@ -57,9 +60,9 @@ def guess_format(path: str | os.PathLike, format: str | None = None) -> str:
 def load(path: str | os.PathLike, format: str | None = None) -> Cloud:
     """Read a point cloud file into a :class:`~smokeclean.cloud.Cloud`.
 
-    Raises InputError for a missing path, a directory, an empty file or a file that is not a valid
-    cloud of its format, UnsupportedFormatError for an unknown extension, and EmptyCloudError for a
-    valid file that holds 0 points.
+    Raises InputError for a missing path, a directory, a 0-byte file (but for KITTI ``.bin``,
+    which has no header) or a file that is not a valid cloud of its format, and
+    UnsupportedFormatError for an unknown extension. A valid file of 0 points gives an empty cloud.
     """
     path = Path(path)
     fmt = guess_format(path, format)
@@ -68,7 +71,7 @@ def load(path: str | os.PathLike, format: str | None = None) -> Cloud:
     if path.is_dir():
         raise InputError(f"{path}: is a directory; give a point cloud file")
     try:
-        if path.stat().st_size == 0:
+        if path.stat().st_size == 0 and fmt not in _HEADERLESS:
             raise InputError(f"{path}: the file is empty (0 bytes); it holds no point cloud")
         return READERS[fmt](path)
     except OSError as error:

@@ -1,5 +1,7 @@
 """KITTI Velodyne ``.bin`` scans: little-endian float32 ``x y z intensity`` records, no header.
 
+Having no header, a 0-byte file is a valid scan of 0 points.
+
 The format holds exactly those four fields. Writing a cloud with other fields raises OutputError
 (nothing is dropped silently) unless ``drop_fields=True``; x, y, z and intensity are stored as
 float32 whatever their dtype.
@@ -13,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from smokeclean.cloud import Cloud
-from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError, OutputError
+from smokeclean.errors import InputError, MissingFieldError, OutputError
 from smokeclean.io.atomic import atomic_path
 
 FIELDS = ("x", "y", "z", "intensity")
@@ -27,8 +29,6 @@ def read(path: str | os.PathLike) -> Cloud:
     if size % _RECORD:
         raise InputError(f"{path}: {size} bytes is not a multiple of 16 (4 float32 per point: "
                          f"x y z intensity); the file is truncated or not a KITTI .bin scan")
-    if size == 0:
-        raise EmptyCloudError(f"{path}: the KITTI scan holds 0 points")
     data = np.fromfile(path, dtype="<f4").reshape(-1, 4)
     return Cloud({name: np.ascontiguousarray(data[:, i]) for i, name in enumerate(FIELDS)})
 

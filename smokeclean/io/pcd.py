@@ -22,6 +22,7 @@ Decisions:
 from __future__ import annotations
 
 import io
+import itertools
 import os
 import struct
 from pathlib import Path
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from smokeclean.cloud import Cloud
-from smokeclean.errors import EmptyCloudError, InputError, OutputError
+from smokeclean.errors import InputError, OutputError
 from smokeclean.io.atomic import atomic_path
 
 DATA_MODES = ("binary", "binary_compressed", "ascii")
@@ -38,6 +39,7 @@ _KEYWORDS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "V
              "POINTS", "DATA")
 _MAX_HEADER_LINES = 256
 _MAX_LINE = 1 << 16
+_MAX_POINT_BYTES = 2**31 - 1  # numpy's limit for one record
 _DEFAULT_VIEWPOINT = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
 _PAD = "_"
 
@@ -289,6 +291,9 @@ def _check_header(header: _Header, name: str) -> np.dtype:
             formats.append(dtype if count == 1 else (dtype, (count,)))
             offsets.append(offset)
         offset += size * count
+    if offset > _MAX_POINT_BYTES:
+        raise InputError(f"{name}: PCD header declares points of {offset} bytes each (SIZE x "
+                         f"COUNT summed), more than {_MAX_POINT_BYTES}; the header is corrupt")
     for axis in "xyz":
         if axis not in names:
             raise InputError(f"{name}: PCD has no '{axis}' field (fields: {' '.join(names)}); "
@@ -320,8 +325,6 @@ def read(path: str | os.PathLike) -> Cloud:
         header = _read_header(f, name)
         record = _check_header(header, name)
         n = header.points
-        if n == 0:
-            raise EmptyCloudError(f"{name}: PCD header declares 0 points; the cloud is empty")
         available = os.fstat(f.fileno()).st_size - header.data_offset
         if header.data == "binary":
             fields = _read_binary(f, record, n, available, name)
@@ -352,6 +355,9 @@ def _read_binary(f, record: np.dtype, n: int, available: int, name: str) -> dict
 
 def _read_compressed(f, header: _Header, record: np.dtype, n: int, available: int,
                      name: str) -> dict:
+    if n == 0 and available == 0:  # an empty cloud may end with its header
+        return {field: np.empty((0, *record[field].shape), record[field].base)
+                for field in record.names}
     if available < 8:
         raise InputError(f"{name}: binary_compressed PCD holds {available} bytes after the "
                          f"header, too few for the 8-byte size header; the file is truncated")
@@ -383,13 +389,11 @@ def _read_compressed(f, header: _Header, record: np.dtype, n: int, available: in
 
 
 def _read_ascii(f, header: _Header, record: np.dtype, n: int, name: str) -> dict:
-    columns = []
-    for field, size, typ, count in zip(header.fields, header.sizes, header.types, header.counts):
-        columns.extend([(field, _DTYPES[(typ, size)])] * count)
     # Padding columns are parsed too (as their own type) and dropped afterwards.
-    table_dtype = _ascii_dtype(header)
+    columns = [(field, _DTYPES[(typ, size)], count) for field, size, typ, count
+               in zip(header.fields, header.sizes, header.types, header.counts)]
     text = f.read().decode("latin-1")
-    table = read_ascii_table(text, table_dtype, columns, name, header.lines + 1,
+    table = read_ascii_table(text, _ascii_dtype(header), columns, name, header.lines + 1,
                              rows=n, exact=True)
     return {field: np.ascontiguousarray(table[field]) for field in record.names}
 
@@ -404,11 +408,12 @@ def _ascii_dtype(header: _Header) -> np.dtype:
     return np.dtype({"names": names, "formats": formats})
 
 
-def read_ascii_table(text: str, dtype: np.dtype, columns: list[tuple[str, np.dtype]], name: str,
-                     first_line: int, rows: int, exact: bool) -> np.ndarray:
+def read_ascii_table(text: str, dtype: np.dtype, columns: list[tuple[str, np.dtype, int]],
+                     name: str, first_line: int, rows: int, exact: bool) -> np.ndarray:
     """Parse ``rows`` whitespace-separated rows of ``text`` into a structured array.
 
-    ``columns`` lists (field, dtype) per text column; ``first_line`` is the file's line number of
+    ``columns`` lists (field, dtype, count) per field, a field taking ``count`` text columns;
+    ``first_line`` is the file's line number of
     the text's first line, so an error names the line to fix. With ``exact`` the text must hold
     exactly ``rows`` rows, otherwise only the first ``rows`` are read (PLY: faces follow).
     """
@@ -416,6 +421,15 @@ def read_ascii_table(text: str, dtype: np.dtype, columns: list[tuple[str, np.dty
     if rows > lines:  # checked before numpy sizes anything by ``rows``
         raise InputError(f"{name}: header declares {rows} points but the ascii data has only "
                          f"{lines} lines; the file is truncated")
+    per_row = sum(count for _, _, count in columns)
+    if rows * per_row > (len(text) + 1) // 2:  # a value takes a character and a separator
+        _raise_ascii_error(text, columns, name, first_line, rows, exact)
+        raise InputError(f"{name}: header declares {rows} points of {per_row} values but the "
+                         f"ascii data has only {len(text)} characters; the file is truncated")
+    if rows == 0:
+        if exact and text.strip():
+            _raise_ascii_error(text, columns, name, first_line, rows, exact)
+        return np.empty(0, dtype)
     try:
         table = np.loadtxt(io.StringIO(text), dtype=dtype, comments=None, ndmin=1,
                            max_rows=min(rows + 1, lines) if exact else rows)
@@ -435,7 +449,7 @@ def read_ascii_table(text: str, dtype: np.dtype, columns: list[tuple[str, np.dty
 def _raise_ascii_error(text: str, columns, name: str, first_line: int, rows: int,
                        exact: bool) -> None:
     """Find the first bad row and raise an InputError naming its line number."""
-    ncols = len(columns)
+    ncols = sum(count for _, _, count in columns)
     row = 0
     for index, line in enumerate(text.splitlines()):
         tokens = line.split()
@@ -448,9 +462,13 @@ def _raise_ascii_error(text: str, columns, name: str, first_line: int, rows: int
                                  f"goes on at line {number}; fix POINTS (and WIDTH/HEIGHT)")
             return
         if len(tokens) != ncols:
+            names = " ".join(field if count == 1 else f"{field}[{count}]"
+                             for field, _, count in columns)
             raise InputError(f"{name}: line {number} has {len(tokens)} values, expected {ncols} "
-                             f"({' '.join(c[0] for c in columns)}); fix or remove that line")
-        for token, (field, dtype) in zip(tokens, columns):
+                             f"({names}); fix or remove that line")
+        expanded = itertools.chain.from_iterable(itertools.repeat((field, dtype), count)
+                                                 for field, dtype, count in columns)
+        for token, (field, dtype) in zip(tokens, expanded):
             try:
                 np.array([token]).astype(dtype)
             except (ValueError, OverflowError):
@@ -487,7 +505,7 @@ def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Pat
             f.write(struct.pack("<II", len(packed), len(columns)))
             f.write(packed)
         else:
-            _write_ascii(f, fields, n)
+            write_ascii_table(f, fields)
     return path
 
 
@@ -548,12 +566,17 @@ def _write_binary(f, fields: dict[str, np.ndarray], n: int) -> None:
     f.write(records.tobytes())
 
 
-def _write_ascii(f, fields: dict[str, np.ndarray], n: int) -> None:
-    # numpy's str() of a float is the shortest text that parses back to the same value.
+def write_ascii_table(f, fields: dict[str, np.ndarray]) -> None:
+    """Write one text row per point: every field's values (all k columns of an (N, k) field).
+
+    numpy's ``str`` of a float is the shortest text that parses back to the same value, so every
+    finite float and +-inf reads back bit-exact; NaN is written as ``nan``.
+    """
     columns = []
     for values in fields.values():
-        values = values.reshape(n, -1)
+        values = values if values.ndim == 2 else values[:, None]
         columns.extend(values[:, j].astype(str) for j in range(values.shape[1]))
+    n = len(columns[0]) if columns else 0
     chunk = 65536
     for start in range(0, n, chunk):
         rows = zip(*(c[start:start + chunk] for c in columns))

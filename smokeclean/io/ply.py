@@ -10,7 +10,8 @@ Limits, decided here:
 * Elements before ``vertex`` are skipped when all their properties are scalar; elements after it
   (faces, edges) are ignored. The vertex data itself must be complete: a header that declares more
   vertices than the file holds is an error, never a cloud of uninitialised points.
-* The writer writes ``binary_little_endian`` with every field. bool becomes ``uchar``; int64 and
+* The writer writes ``binary_little_endian`` (or ``ascii``, with the shortest decimal form of
+  every float that reads back to the same value) with every field. bool becomes ``uchar``; int64 and
   uint64 are stored as ``int``/``uint`` when every value fits, otherwise OutputError (use PCD,
   which holds 64-bit integers). Multi-column (N, k) fields are refused with OutputError pointing
   to PCD: PLY has no per-property count, and splitting them into ``name_0..`` would not read back
@@ -26,9 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from smokeclean.cloud import Cloud
-from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError, OutputError
+from smokeclean.errors import InputError, MissingFieldError, OutputError
 from smokeclean.io.atomic import atomic_path
-from smokeclean.io.pcd import read_ascii_table
+from smokeclean.io.pcd import read_ascii_table, write_ascii_table
 
 _TYPES = {
     "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
@@ -39,6 +40,7 @@ _TYPES = {
 _WRITE_NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int",
                 "u4": "uint", "f4": "float", "f8": "double"}
 _FORMATS = {"ascii": "", "binary_little_endian": "<", "binary_big_endian": ">"}
+DATA_MODES = ("binary", "ascii")
 _MAX_HEADER_LINES = 4096
 _MAX_LINE = 1 << 16
 
@@ -132,8 +134,6 @@ def read(path: str | os.PathLike) -> Cloud:
                 raise InputError(f"{name}: element {before.name!r} comes before 'vertex' and has "
                                  f"list properties; put the vertex element first")
         n = vertex.count
-        if n == 0:
-            raise EmptyCloudError(f"{name}: PLY header declares 0 vertices; the cloud is empty")
         available = os.fstat(f.fileno()).st_size - data_offset
         if fmt == "ascii":
             skip = sum(e.count for e in elements[:index])
@@ -167,20 +167,24 @@ def _read_ascii(f, vertex: _Element, n: int, skip: int, header_lines: int, name:
         raise InputError(f"{name}: PLY ascii data ends before the vertex rows; "
                          f"the file is truncated")
     record = _record(vertex, "")
-    columns = [(p, np.dtype(code)) for p, code in vertex.properties]
+    columns = [(p, np.dtype(code), 1) for p, code in vertex.properties]
     table = read_ascii_table(lines[-1], record, columns, name, header_lines + skip + 1,
                              rows=n, exact=False)
     return {p: np.ascontiguousarray(table[p]) for p in record.names}
 
 
-def write(cloud: Cloud, path: str | os.PathLike) -> Path:
-    """Write ``cloud`` as binary little-endian PLY (atomically) and return the path.
+def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Path:
+    """Write ``cloud`` as PLY (atomically) and return the path.
 
+    ``data`` is ``"binary"`` (binary little-endian, the default) or ``"ascii"``.
     Raises OutputError for a field PLY cannot hold: (N, k) fields, 64-bit integers with values
     outside 32 bits, other dtypes (float16, complex, strings), names that are empty or have spaces.
     """
     path = Path(path)
-    props = []
+    if data not in DATA_MODES:
+        raise OutputError(f"{path}: PLY data mode {data!r} is unknown; use one of "
+                          f"{', '.join(DATA_MODES)}")
+    props = {}
     for field, values in cloud.fields.items():
         values = np.asarray(values)
         if not field or any(c.isspace() for c in field):
@@ -189,19 +193,21 @@ def write(cloud: Cloud, path: str | os.PathLike) -> Path:
         if values.ndim != 1:
             raise OutputError(f"{path}: field {field!r} has shape {values.shape}; PLY holds one "
                               f"value per property, save as .pcd to keep multi-column fields")
-        values = _narrow(values, field, path)
-        props.append((field, values))
+        props[field] = _narrow(values, field, path)
     n = len(cloud)
-    header = ["ply", "format binary_little_endian 1.0", f"element vertex {n}"]
-    header += [f"property {_WRITE_NAMES[v.dtype.str[1:]]} {p}" for p, v in props]
+    fmt = "binary_little_endian" if data == "binary" else "ascii"
+    header = ["ply", f"format {fmt} 1.0", f"element vertex {n}"]
+    header += [f"property {_WRITE_NAMES[v.dtype.str[1:]]} {p}" for p, v in props.items()]
     header.append("end_header")
-    record = np.dtype([(p, "<" + v.dtype.str[1:]) for p, v in props])
-    records = np.empty(n, dtype=record)
-    for p, v in props:
-        records[p] = v
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         f.write(("\n".join(header) + "\n").encode("ascii"))
-        f.write(records.tobytes())
+        if data == "ascii":
+            write_ascii_table(f, props)
+        else:
+            records = np.empty(n, dtype=[(p, "<" + v.dtype.str[1:]) for p, v in props.items()])
+            for p, v in props.items():
+                records[p] = v
+            f.write(records.tobytes())
     return path
 
 
