@@ -22,6 +22,9 @@ class Cloud:
     height: int | None = None
     # PCD VIEWPOINT (tx ty tz qw qx qy qz); written back unchanged.
     viewpoint: tuple[float, ...] | None = field(default=None)
+    # The laspy.LasHeader of a cloud read from LAS/LAZ (point format, version, scales, offsets,
+    # VLRs); the LAS writer starts from it. Never modified in place.
+    las_header: object | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for axis in "xyz":
@@ -58,12 +61,12 @@ class Cloud:
         if mask.shape != (len(self),):
             raise ValueError(f"mask has shape {mask.shape}, expected ({len(self)},)")
         return Cloud({name: values[mask] for name, values in self.fields.items()},
-                     viewpoint=self.viewpoint)
+                     viewpoint=self.viewpoint, las_header=self.las_header)
 
     def with_field(self, name: str, values: np.ndarray) -> "Cloud":
         """A copy with field ``name`` added or replaced."""
         return Cloud({**self.fields, name: np.asarray(values)}, self.width, self.height,
-                     self.viewpoint)
+                     self.viewpoint, self.las_header)
 
     @classmethod
     def from_arrays(cls, positions: np.ndarray, **fields: np.ndarray) -> "Cloud":

@@ -7,6 +7,7 @@ import struct
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,7 +106,7 @@ def o3d_cloud(o3d, cloud: Cloud):
 # --------------------------------------------------------------------------------------------
 
 def test_registry_is_explicit():
-    assert FORMATS == ["bin", "pcd", "ply"]
+    assert FORMATS == ["bin", "las", "laz", "pcd", "ply"]
     assert set(READERS) == set(WRITERS) == set(FORMATS)
 
 
@@ -113,11 +114,12 @@ def test_guess_format(tmp_path):
     assert guess_format("a/scan.PCD") == "pcd"
     assert guess_format("scan.ply") == "ply"
     assert guess_format("000000.bin") == "bin"
+    assert guess_format("map.LAZ") == "laz" and guess_format("map.las") == "las"
     assert guess_format("scan.xyz", format="pcd") == "pcd"
-    with pytest.raises(UnsupportedFormatError, match=r"scan\.las.*\.bin, \.pcd, \.ply"):
-        guess_format("scan.las")
-    with pytest.raises(UnsupportedFormatError, match="use one of bin, pcd, ply"):
-        guess_format("scan.pcd", format="las")
+    with pytest.raises(UnsupportedFormatError, match=r"scan\.e57.*\.bin, \.las, \.laz, \.pcd, \.ply"):
+        guess_format("scan.e57")
+    with pytest.raises(UnsupportedFormatError, match="use one of bin, las, laz, pcd, ply"):
+        guess_format("scan.pcd", format="e57")
 
 
 def test_importing_io_does_not_import_open3d():
@@ -390,9 +392,9 @@ def test_missing_directory_and_empty(tmp_path):
 
 
 def test_unknown_extension(tmp_path):
-    (tmp_path / "scan.las").write_bytes(b"LASF")
-    with pytest.raises(UnsupportedFormatError, match=r"scan\.las.*known extensions"):
-        load(tmp_path / "scan.las")
+    (tmp_path / "scan.e57").write_bytes(b"ASTM-E57")
+    with pytest.raises(UnsupportedFormatError, match=r"scan\.e57.*known extensions"):
+        load(tmp_path / "scan.e57")
 
 
 @pytest.mark.parametrize("ext, match", [("pcd", "not a PCD file"), ("ply", "not a PLY file")])
@@ -720,3 +722,278 @@ def test_ply_ascii_skips_scalar_elements_before_vertex(tmp_path):
 def test_format_override(tmp_path):
     path = save(make_cloud(n=10), tmp_path / "scan.dat", format="pcd")
     assert_same(load(path, format="pcd"), make_cloud(n=10))
+
+
+# --------------------------------------------------------------------------------------------
+# LAS and LAZ
+# --------------------------------------------------------------------------------------------
+
+LAS_EXTRA_TYPES = ["u1", "i1", "u2", "i2", "u4", "i4", "u8", "i8", "f4", "f8", "3f8", "2i2"]
+
+
+def random_dimension(rng, dimension, n: int) -> np.ndarray:
+    """Random values over the whole range of a laspy dimension (NaN and inf among floats)."""
+    shape = (n, dimension.num_elements) if dimension.num_elements > 1 else (n,)
+    dtype = np.dtype(dimension.dtype).base if dimension.dtype is not None else np.dtype("u1")
+    if dtype.kind == "f":
+        values = rng.normal(0, 1e6, shape).astype(dtype)
+        values.reshape(-1)[:3] = [np.nan, np.inf, -0.0]
+        return values
+    if dimension.kind.name == "BitField":
+        return rng.integers(0, 2**dimension.num_bits, shape, dtype=dtype)
+    info = np.iinfo(dtype)
+    return rng.integers(info.min, info.max, shape, dtype=dtype, endpoint=True)
+
+
+def write_laspy_file(path, point_format: int = 3, n: int = 200, seed: int = 0):
+    """A LAS/LAZ file written by laspy itself: every standard dimension random, every extra-bytes
+    type, a scaled extra dimension, a WKT CRS and a custom VLR. Returns the LasData."""
+    import laspy
+
+    rng = np.random.default_rng(seed)
+    header = laspy.LasHeader(point_format=point_format)
+    header.scales = np.array([0.001, 0.001, 0.01])
+    header.offsets = np.array([412000.0, 6.5e6, -20.0])
+    header.add_extra_dims([laspy.ExtraBytesParams(f"e_{t}", t, f"a {t} field")
+                           for t in LAS_EXTRA_TYPES])
+    header.add_extra_dims([laspy.ExtraBytesParams("range_m", "u4", "range", offsets=[0.0],
+                                                  scales=[0.004])])
+    header.vlrs.append(laspy.vlrs.known.WktCoordinateSystemVlr('PROJCS["WGS 84 / UTM 33N"]'))
+    header.vlrs.append(laspy.VLR("smokeclean-test", 42, "a custom record", b"\x01\x02\x03"))
+    data = laspy.LasData(header)
+    data.points = laspy.ScaleAwarePointRecord.zeros(n, header=header)
+    for name in header.point_format.dimension_names:
+        dimension = header.point_format.dimension_by_name(name)
+        if name in ("X", "Y", "Z"):
+            data[name] = rng.integers(-2**31, 2**31, n, dtype=np.int32)
+        elif name == "range_m":
+            data[name] = rng.integers(0, 2**32, n, dtype=np.uint32).astype(np.float64) * 0.004
+        else:
+            data[name] = random_dimension(rng, dimension, n)
+    data.write(str(path))
+    return laspy.read(str(path))
+
+
+def assert_las_dimensions_equal(ours_path, theirs) -> None:
+    """Every dimension of the file at ``ours_path`` equals that of LasData ``theirs``, bitwise."""
+    import laspy
+
+    ours = laspy.read(str(ours_path))
+    assert list(ours.point_format.dimension_names) == list(theirs.point_format.dimension_names)
+    for name in theirs.point_format.dimension_names:
+        assert np.asarray(ours[name]).tobytes() == np.asarray(theirs[name]).tobytes(), name
+    assert ours.header.point_format.id == theirs.header.point_format.id
+    assert ours.header.version == theirs.header.version
+    np.testing.assert_array_equal(ours.header.scales, theirs.header.scales)
+    np.testing.assert_array_equal(ours.header.offsets, theirs.header.offsets)
+    assert [(v.user_id, v.record_id) for v in ours.header.vlrs] == \
+        [(v.user_id, v.record_id) for v in theirs.header.vlrs]
+
+
+@pytest.mark.parametrize("point_format", [0, 3, 6, 8])
+@pytest.mark.parametrize("ext", ["las", "laz"])
+def test_las_round_trip_keeps_every_dimension(tmp_path, point_format, ext):
+    source = write_laspy_file(tmp_path / f"in.{ext}", point_format, seed=point_format)
+    cloud = load(tmp_path / f"in.{ext}")
+    assert cloud.field_names[:4] == ["x", "y", "z", "intensity"]
+    assert cloud.fields["x"].dtype == np.float64
+    np.testing.assert_array_equal(cloud.fields["x"], np.asarray(source.x))
+    np.testing.assert_array_equal(cloud.fields["intensity"], np.asarray(source.intensity))
+    assert cloud.fields["e_3f8"].shape == (len(cloud), 3)
+    assert cloud.fields["range_m"].dtype == np.float64
+    assert cloud.las_header.point_format.id == point_format
+    out = save(cloud, tmp_path / f"out.{ext}")
+    assert out.read_bytes()[104] & 0x80 == (0x80 if ext == "laz" else 0)  # LAZ flag of the id
+    assert_las_dimensions_equal(out, source)
+    again = load(out)
+    assert_same(again, cloud)
+    wkt = [v for v in again.las_header.vlrs if v.record_id == 2112]
+    assert wkt and "UTM 33N" in wkt[0].string
+
+
+def test_las_subset_keeps_the_header_and_updates_counts(tmp_path):
+    import laspy
+
+    source = write_laspy_file(tmp_path / "in.las", 6)
+    cloud = load(tmp_path / "in.las")
+    keep = np.arange(len(cloud)) % 3 == 0
+    out = save(cloud.select(keep), tmp_path / "subset.laz")
+    read = laspy.read(str(out))
+    assert read.header.point_count == keep.sum()
+    np.testing.assert_array_equal(read.x, np.asarray(source.x)[keep])
+    np.testing.assert_allclose(read.header.mins, [np.min(read.x), np.min(read.y), np.min(read.z)])
+    np.testing.assert_array_equal(read.header.offsets, source.header.offsets)
+
+
+def test_non_las_cloud_written_as_las(tmp_path):
+    import laspy
+
+    n = 300
+    rng = np.random.default_rng(7)
+    cloud = Cloud({
+        "x": rng.normal(0, 30, n).astype(np.float32), "y": rng.normal(5e3, 30, n),
+        "z": rng.normal(0, 2, n).astype(np.float32),
+        "intensity": rng.integers(0, 256, n).astype(np.float32),  # whole counts: LAS intensity
+        "ring": rng.integers(0, 128, n).astype(np.uint16),
+        "t": rng.integers(0, 2**32, n, dtype=np.uint64).astype(np.uint32),
+        "stamp": rng.integers(-2**62, 2**62, n), "id": rng.integers(0, 2**64, n, np.uint64),
+        "tag": rng.integers(-128, 128, n).astype(np.int8),
+        "range": np.r_[np.nan, np.inf, rng.uniform(0, 1e3, n - 2)],
+        "normal": rng.normal(size=(n, 3)).astype(np.float32), "smoke": rng.random(n) < 0.1,
+    })
+    for ext in ("las", "laz"):
+        path = save(cloud, tmp_path / f"cloud.{ext}")
+        header = laspy.read(str(path)).header
+        assert header.point_format.id == 0
+        np.testing.assert_array_equal(header.scales, [1e-4] * 3)
+        np.testing.assert_array_equal(header.offsets, np.round((cloud.positions.min(0)
+                                                                + cloud.positions.max(0)) / 2))
+        read = load(path)
+        assert np.abs(read.positions - cloud.positions).max() <= 0.5e-4 + 1e-9
+        np.testing.assert_array_equal(read.fields["intensity"], cloud.fields["intensity"])
+        assert read.fields["intensity"].dtype == np.uint16
+        for name in ("ring", "t", "stamp", "id", "tag", "range", "normal"):
+            assert read.fields[name].dtype == cloud.fields[name].dtype, name
+            assert read.fields[name].tobytes() == cloud.fields[name].tobytes(), name
+        np.testing.assert_array_equal(read.fields["smoke"], cloud.fields["smoke"])
+        assert not read.fields["classification"].any() and not read.fields["user_data"].any()
+        assert_same(load(save(read, tmp_path / f"again.{ext}")), read)  # a fixed point
+
+
+@pytest.mark.parametrize("fields, point_format", [
+    ({"gps_time": np.array([1.5, 2.5])}, 1),
+    ({"red": np.array([1, 65535], np.uint16)}, 2),
+    ({"classification": np.array([2, 200], np.uint8)}, 6),  # > 31: not in formats 0 to 5
+    ({"nir": np.array([3, 4], np.uint16), "gps_time": np.array([0.0, 1.0])}, 8),
+])
+def test_las_point_format_follows_the_fields(tmp_path, fields, point_format):
+    cloud = Cloud({"x": np.zeros(2), "y": np.ones(2), "z": np.zeros(2), **fields})
+    read = load(save(cloud, tmp_path / "f.las"))
+    assert read.las_header.point_format.id == point_format
+    for name, values in fields.items():
+        np.testing.assert_array_equal(read.fields[name], values)
+
+
+def test_las_source_format_grows_to_hold_new_fields(tmp_path):
+    write_laspy_file(tmp_path / "in.las", 6)
+    cloud = load(tmp_path / "in.las")
+    colour = np.arange(len(cloud), dtype=np.uint16)
+    coloured = cloud.with_field("red", colour).with_field("green", colour)
+    read = load(save(coloured, tmp_path / "out.las"))
+    assert read.las_header.point_format.id == 7 and str(read.las_header.version) == "1.4"
+    np.testing.assert_array_equal(read.fields["red"], colour)
+    assert not read.fields["blue"].any()
+    for name in cloud.field_names:
+        assert read.fields[name].tobytes() == cloud.fields[name].tobytes(), name
+    np.testing.assert_array_equal(read.las_header.scales, cloud.las_header.scales)
+    write_laspy_file(tmp_path / "legacy.las", 3)
+    legacy = load(tmp_path / "legacy.las")
+    with pytest.raises(OutputError, match=r"classification no longer fit the source's LAS point "
+                                          r"format 3"):
+        save(legacy.with_field("classification", np.full(len(legacy), 64)), tmp_path / "x.las")
+
+
+@pytest.mark.parametrize("point_format", [3, 6])
+def test_mark_low_noise_sets_classification_7_only(tmp_path, point_format):
+    from smokeclean.io.las import LOW_NOISE, mark_low_noise
+
+    write_laspy_file(tmp_path / "map.laz", point_format)
+    cloud = load(tmp_path / "map.laz")
+    removed = np.random.default_rng(3).random(len(cloud)) < 0.3
+    marked = load(save(mark_low_noise(cloud, removed), tmp_path / "map.marked.laz"))
+    assert LOW_NOISE == 7
+    np.testing.assert_array_equal(marked.fields["classification"][removed], 7)
+    np.testing.assert_array_equal(marked.fields["classification"][~removed],
+                                  cloud.fields["classification"][~removed])
+    for name in cloud.field_names:
+        if name != "classification":
+            assert marked.fields[name].tobytes() == cloud.fields[name].tobytes(), name
+    assert marked.las_header.point_format.id == point_format
+    plain = mark_low_noise(Cloud.from_arrays(np.ones((4, 3))), np.array([1, 0, 0, 1], bool))
+    np.testing.assert_array_equal(load(save(plain, tmp_path / "p.las")).fields["classification"],
+                                  [7, 0, 0, 7])
+    with pytest.raises(ValueError, match="shape"):
+        mark_low_noise(cloud, removed[:-1])
+
+
+@pytest.mark.parametrize("ext", ["las", "laz"])
+def test_empty_las_round_trip(tmp_path, ext):
+    write_laspy_file(tmp_path / f"in.{ext}", 6)
+    cloud = load(tmp_path / f"in.{ext}")
+    empty = load(save(cloud.select(np.zeros(len(cloud), bool)), tmp_path / f"empty.{ext}"))
+    assert len(empty) == 0
+    assert empty.field_names == cloud.field_names
+    assert all(empty.fields[k].dtype == v.dtype for k, v in cloud.fields.items())
+    assert empty.fields["e_3f8"].shape == (0, 3)
+    fresh = load(save(Cloud.from_arrays(np.zeros((0, 3), np.float32)), tmp_path / f"e2.{ext}"))
+    assert len(fresh) == 0 and fresh.las_header.point_format.id == 0
+
+
+def test_las_writer_refusals(tmp_path):
+    base = Cloud.from_arrays(np.ones((3, 3)))
+    cases = [
+        (Cloud.from_arrays(np.array([[0, 0, np.nan], [1, 1, 1]])), "1 points have NaN or inf"),
+        (base.with_field("half", np.ones(3, np.float16)), "'half' .*float16.* no LAS"),
+        (base.with_field("wide", np.ones((3, 4))), "'wide' .*shape \\(3, 4\\)"),
+        (base.with_field("n" * 33, np.ones(3)), "cannot be a LAS extra-bytes name"),
+        (base.with_field("X", np.ones(3)), "'X' cannot be a LAS extra-bytes name"),
+        (base.with_field("intensity", np.array([0.5, 1, 2])),
+         "'intensity' holds values LAS intensity cannot hold exactly"),
+        (base.with_field("intensity", np.array([-1, 1, 2])), r"in \[0, 65535\]"),
+        (base.with_field("scan_angle_rank", np.ones(3, np.int8)).with_field(
+            "overlap", np.ones(3, np.uint8)), "no LAS point format has all of"),
+        (Cloud.from_arrays(np.array([[0, 0, 0], [1e6, 0, 0]]) * 1e4), "too wide|more than LAS"),
+    ]
+    for cloud, match in cases:
+        with pytest.raises(OutputError, match=match):
+            save(cloud, tmp_path / "bad.las")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_las_writer_failing_mid_way_leaves_nothing(tmp_path, monkeypatch):
+    import laspy
+
+    def half_then_fail(self, destination, do_compress=None, laz_backend=None):
+        Path(destination).write_bytes(b"LASF" + bytes(100))
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(laspy.LasData, "write", half_then_fail)
+    with pytest.raises(OutputError, match=r"scan\.laz: cannot be written \(No space left"):
+        save(Cloud.from_arrays(np.ones((3, 3))), tmp_path / "out" / "scan.laz")
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+@pytest.mark.parametrize("ext", ["las", "laz"])
+def test_truncated_and_corrupt_las(tmp_path, ext):
+    write_laspy_file(tmp_path / f"in.{ext}", 3, n=2000)
+    data = (tmp_path / f"in.{ext}").read_bytes()
+    path = tmp_path / f"bad.{ext}"
+    corrupt = [data[:len(data) // 2], data[:len(data) - 7], data[:300], data[:50], b"LASF",
+               b"not a las file at all" * 20, data[:104] + b"\x63" + data[105:]]
+    for content in corrupt:
+        path.write_bytes(content)
+        with pytest.raises(InputError) as error:
+            load(path)
+        message = str(error.value)
+        assert message.startswith(f"{path}: ") and "\n" not in message
+        assert any(word in message for word in ("truncated", "not a valid LAS", "point format"))
+
+
+@pytest.mark.parametrize("ext", ["las", "laz"])
+def test_las_header_declaring_4e9_points_fails_without_allocating(tmp_path, ext):
+    import tracemalloc
+
+    write_laspy_file(tmp_path / f"in.{ext}", 6, n=100)
+    data = bytearray((tmp_path / f"in.{ext}").read_bytes())
+    data[107:111] = struct.pack("<I", 0)  # legacy count 0, as LAS 1.4 allows
+    data[247:255] = struct.pack("<Q", 4 * 10**9)
+    path = tmp_path / f"bomb.{ext}"
+    path.write_bytes(bytes(data))
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match=rf"bomb\.{ext}: .*(4000000000 points|not a valid)"):
+            load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 300 * 2**20

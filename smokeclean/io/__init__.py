@@ -2,7 +2,7 @@
 
 >>> from smokeclean import io
 >>> io.FORMATS
-['bin', 'pcd', 'ply']
+['bin', 'las', 'laz', 'pcd', 'ply']
 
 ``load`` and ``save`` check the path first (missing, a directory, a 0-byte file of a format with a
 header; a target that is a directory or under a file), then hand over to the format's reader or
@@ -14,31 +14,37 @@ PCD, ``data="binary" | "ascii"`` for PLY, ``drop_fields=True`` for KITTI ``.bin`
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
 
 from smokeclean.cloud import Cloud
 from smokeclean.errors import InputError, OutputError, UnsupportedFormatError
-from smokeclean.io import kitti, pcd, ply
+from smokeclean.io import kitti, las, pcd, ply
 
 READERS: dict[str, Callable[[Path], Cloud]] = {
     "pcd": pcd.read,
     "ply": ply.read,
     "bin": kitti.read,
+    "las": las.read,
+    "laz": las.read,  # laspy tells LAZ from LAS by the header, not the name
 }
 WRITERS: dict[str, Callable[..., Path]] = {
     "pcd": pcd.write,
     "ply": ply.write,
     "bin": kitti.write,
+    "las": las.write,
+    "laz": functools.partial(las.write, compress=True),
 }
 FORMATS = sorted(READERS)
 # File extension -> format name.
-EXTENSIONS = {".pcd": "pcd", ".ply": "ply", ".bin": "bin"}
+EXTENSIONS = {".pcd": "pcd", ".ply": "ply", ".bin": "bin", ".las": "las", ".laz": "laz"}
 # Formats without a header, whose 0-byte file is a valid cloud of 0 points.
 _HEADERLESS = {"bin"}
 # Writer keywords each format accepts.
-_WRITER_OPTIONS = {"pcd": {"data"}, "ply": {"data"}, "bin": {"drop_fields"}}
+_WRITER_OPTIONS = {"pcd": {"data"}, "ply": {"data"}, "bin": {"drop_fields"}, "las": set(),
+                   "laz": set()}
 
 
 def guess_format(path: str | os.PathLike, format: str | None = None) -> str:

@@ -1,0 +1,347 @@
+"""LAS and LAZ files (ASPRS LiDAR exchange format), read and written through laspy.
+
+Reading keeps every point dimension: ``x``, ``y``, ``z`` as float64 from the scaled integers
+(x = X * scale + offset), then every other standard dimension under laspy's name and dtype (bit
+fields such as ``return_number`` or ``synthetic`` as uint8; ``intensity`` is the LAS intensity,
+uint16 counts), then the extra-bytes dimensions (scaled ones as float64, arrays of 2 or 3 as
+(N, k) fields). The header (point format, version, scales, offsets, VLRs and EVLRs such as the
+CRS) rides along as ``Cloud.las_header``, so a cloud read, filtered and written back has the
+same point format, scales, offsets and VLRs. LAZ is decompressed by lazrs, in chunks, so a header
+that declares more points than the file holds costs no memory.
+
+Writing starts from ``cloud.las_header`` when there is one, else from a fresh header:
+
+* point format: the source's if it holds every field named like a LAS dimension, else the first
+  of 0, 1, 2, 3, 6, 7, 8, 4, 5, 9, 10 that does; a field holds only when its values fit the
+  dimension exactly (whole numbers in range for integer dimensions: ``classification`` 32 to 255
+  needs format 6 or above). Dimensions without a field are written as 0.
+* scales 0.0001 m per axis (0.001 m when an axis spans more than +-214 km), offsets the middle of
+  each axis' range in whole metres; a source header's scales and offsets are kept (offsets are
+  moved only when the points no longer fit them).
+* every other field becomes an extra-bytes dimension of its own dtype (bool as uint8; (N, 2) and
+  (N, 3) fields as arrays); a source's extra-bytes description, scale and offset are kept.
+* refused with OutputError: NaN or infinite x/y/z (LAS coordinates are integers), float16 and
+  other dtypes LAS has no type for, (N, k) fields with k > 3, names that are not ASCII or longer
+  than 32 characters.
+
+Classification 7 is ASPRS "low point (noise)": :func:`mark_low_noise` sets it on removed points
+and leaves every other dimension alone, for a map that keeps all its points.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from smokeclean.cloud import Cloud
+from smokeclean.errors import InputError, OutputError
+from smokeclean.io.atomic import atomic_path
+
+LOW_NOISE = 7  # ASPRS classification "low point (noise)"
+FORMAT_ORDER = (0, 1, 2, 3, 6, 7, 8, 4, 5, 9, 10)  # simplest first
+_CHUNK_POINTS = 1 << 20
+_FINE_SCALE_M, _COARSE_SCALE_M = 1e-4, 1e-3
+_INT32_MAX = 2**31 - 1
+_MAX_NAME = 32  # bytes in an extra-bytes name
+_AXES = ("x", "y", "z")  # scaled coordinates, float64
+_RAW = ("X", "Y", "Z")  # the int32 records they come from
+
+
+def _laspy():
+    import laspy
+
+    return laspy
+
+
+class _BoundedFile(io.RawIOBase):
+    """A read-only view of an open file whose ``read(n)`` never asks for more than is left.
+
+    laspy reads some header-declared sizes in one ``read`` call; capping them keeps a corrupt
+    header from allocating gigabytes.
+    """
+
+    def __init__(self, f) -> None:
+        super().__init__()
+        self._file = f
+        self.size = os.fstat(f.fileno()).st_size
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._file.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def readinto(self, buffer) -> int:
+        return self._file.readinto(buffer)
+
+    def read(self, size: int = -1) -> bytes:
+        left = max(self.size - self._file.tell(), 0)
+        return self._file.read(left if size is None or size < 0 else min(size, left))
+
+
+def _read_errors() -> tuple[type[BaseException], ...]:
+    """What laspy and lazrs raise on a file that is not valid LAS/LAZ."""
+    import lazrs
+
+    return _laspy().errors.LaspyException, lazrs.LazrsError, ValueError
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------------
+
+def read(path: str | os.PathLike) -> Cloud:
+    """Read a LAS or LAZ file into a :class:`Cloud` (see the module docstring)."""
+    laspy = _laspy()
+    path = Path(path)
+    with open(path, "rb") as f:
+        bounded = _BoundedFile(f)
+        try:
+            with laspy.open(bounded, closefd=False) as reader:
+                header = reader.header
+                _check_point_bytes(header, bounded.size, path)
+                chunks = []
+                left = header.point_count
+                while True:
+                    points = reader.read_points(min(left, _CHUNK_POINTS))
+                    if left and not len(points):
+                        raise InputError(f"{path}: header declares {header.point_count} points "
+                                         f"but the file ends after {header.point_count - left}; "
+                                         f"the file is truncated")
+                    chunks.append(_point_fields(points, path))
+                    left -= len(points)
+                    if left <= 0:
+                        break
+        except laspy.errors.PointFormatNotSupported as error:
+            raise InputError(f"{path}: LAS point format {error} is unknown (LAS has 0 to 10); "
+                             f"the file is corrupt or not LAS/LAZ") from None
+        except _read_errors() as error:
+            text = " ".join(str(error).split())[:120] or type(error).__name__
+            raise InputError(f"{path}: not a valid LAS/LAZ file ({text}); the file is "
+                             f"truncated, corrupt or of another format") from None
+    fields = chunks[0] if len(chunks) == 1 else {
+        name: np.concatenate([chunk[name] for chunk in chunks]) for name in chunks[0]}
+    return Cloud(fields, las_header=header)
+
+
+def _check_point_bytes(header, file_size: int, path: Path) -> None:
+    """Uncompressed points must all be in the file before any is read."""
+    if header.are_points_compressed:
+        return
+    need = header.point_count * header.point_format.size
+    available = file_size - header.offset_to_point_data
+    if need > available:
+        raise InputError(f"{path}: header declares {header.point_count} points ({need} bytes) "
+                         f"but the file holds {max(available, 0)} bytes of point data; the file "
+                         f"is truncated")
+
+
+def _point_fields(points, path: Path) -> dict[str, np.ndarray]:
+    fields = {axis: np.array(getattr(points, axis), dtype=np.float64) for axis in _AXES}
+    for name in points.point_format.dimension_names:
+        if name in _RAW:
+            continue
+        if name in fields:
+            raise InputError(f"{path}: LAS point format names dimension {name!r} twice; "
+                             f"the extra-bytes description is corrupt")
+        fields[name] = np.array(points[name])
+    return fields
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+# --------------------------------------------------------------------------------------------
+
+def write(cloud: Cloud, path: str | os.PathLike, *, compress: bool = False) -> Path:
+    """Write ``cloud`` as LAS (``compress=False``) or LAZ (atomically) and return the path."""
+    laspy = _laspy()
+    path = Path(path)
+    header = _header_for(cloud, path)
+    data = laspy.LasData(header)
+    data.points = laspy.ScaleAwarePointRecord.zeros(len(cloud), header=header)
+    for name, values in cloud.fields.items():
+        values = np.asarray(values)
+        dimension = header.point_format.dimension_by_name(name) if name not in _AXES else None
+        if values.dtype == np.bool_ or (dimension is not None and dimension.is_standard):
+            values = values.astype(dimension.dtype or np.uint8)  # bit fields take uint8
+        data[name] = values
+    with atomic_path(path) as tmp:
+        data.write(tmp, do_compress=compress)
+    return path
+
+
+def _header_for(cloud: Cloud, path: Path):
+    """The header to write ``cloud`` with: the cloud's own LAS header adapted, or a new one."""
+    laspy = _laspy()
+    positions = cloud.positions
+    bad = ~np.isfinite(positions).all(axis=1)
+    if bad.any():
+        raise OutputError(f"{path}: {int(bad.sum())} points have NaN or infinite x/y/z, which LAS "
+                          f"cannot store (its coordinates are scaled integers); drop them first "
+                          f"or save as .pcd")
+    source = cloud.las_header if isinstance(cloud.las_header, laspy.LasHeader) else None
+    fmt = _point_format_id(cloud, source.point_format.id if source else None, path)
+    standard = set(laspy.PointFormat(fmt).standard_dimension_names) - set(_RAW)
+    extras = [_extra_bytes(name, np.asarray(values), source, path)
+              for name, values in cloud.fields.items()
+              if name not in _AXES and name not in standard]
+    if source is None:
+        header = laspy.LasHeader(point_format=fmt)
+    else:
+        header = source.copy()
+        if fmt != header.point_format.id:  # a new point format starts without extra bytes
+            version = str(header.version)
+            if not laspy.point.dims.is_point_fmt_compatible_with_version(fmt, version):
+                version = laspy.point.dims.preferred_file_version_for_point_format(fmt)
+            header.set_version_and_point_format(laspy.header.Version.from_str(version),
+                                                laspy.PointFormat(fmt))
+    current = list(header.point_format.extra_dimension_names)
+    if [params.name for params, _ in extras] != current or not all(kept for _, kept in extras):
+        header.remove_extra_dims(current)  # rebuilt only when they change: VLR order stays
+        header.add_extra_dims([params for params, _ in extras])
+    axes = [_scale_offset_m(positions[:, i], None if source is None else
+                            (header.scales[i], header.offsets[i]), path) for i in range(3)]
+    header.scales = np.array([scale for scale, _ in axes])
+    header.offsets = np.array([offset for _, offset in axes])
+    return header
+
+
+def _scale_offset_m(values: np.ndarray, kept: tuple[float, float] | None,
+                    path: Path) -> tuple[float, float]:
+    """(scale, offset) for one axis so that every (value - offset) / scale fits an int32.
+
+    With ``kept`` (a source header's pair) the scale stays and so does the offset when the values
+    fit it; otherwise the offset is the middle of the range in whole metres.
+    """
+    lo, hi = (float(values.min()), float(values.max())) if len(values) else (0.0, 0.0)
+
+    def fits(scale: float, offset: float) -> bool:
+        return max(abs(hi - offset), abs(lo - offset)) / scale < _INT32_MAX
+
+    middle = float(np.round((lo + hi) / 2))
+    if kept is not None:
+        scale, offset = float(kept[0]), float(kept[1])
+        if fits(scale, offset):
+            return scale, offset
+        if fits(scale, middle):
+            return scale, middle
+        raise OutputError(f"{path}: the points span [{lo}, {hi}] m, too wide for the source "
+                          f"header's scale {scale} m; save as .pcd")
+    for scale in (_FINE_SCALE_M, _COARSE_SCALE_M):
+        if fits(scale, middle):
+            return scale, middle
+    raise OutputError(f"{path}: the points span [{lo}, {hi}] m, more than LAS holds at "
+                      f"{_COARSE_SCALE_M} m resolution; save as .pcd")
+
+
+@functools.cache
+def _standard_dimensions() -> dict[str, set[int]]:
+    """Standard dimension name -> the point formats that have it (X, Y, Z left out)."""
+    laspy = _laspy()
+    formats: dict[str, set[int]] = {}
+    for fmt in FORMAT_ORDER:
+        for name in laspy.PointFormat(fmt).standard_dimension_names:
+            if name not in _RAW:
+                formats.setdefault(name, set()).add(fmt)
+    return formats
+
+
+def _fits(values: np.ndarray, dimension) -> bool:
+    """True when every value is exactly representable in the LAS dimension."""
+    if values.ndim != 1:
+        return False
+    if values.dtype == np.bool_:
+        values = values.astype(np.uint8)
+    if values.dtype.kind not in "iuf":
+        return False
+    if dimension.kind.name == "FloatingPoint":
+        return values.dtype.kind == "f" or (not len(values) or int(np.abs(values).max()) <= 2**53)
+    if values.dtype.kind == "f" and not (np.isfinite(values).all()
+                                         and (values == np.floor(values)).all()):
+        return False
+    return not len(values) or (dimension.min <= values.min() and values.max() <= dimension.max)
+
+
+def _point_format_id(cloud: Cloud, preferred: int | None, path: Path) -> int:
+    """The first point format (``preferred`` first) that holds every LAS-named field exactly."""
+    laspy = _laspy()
+    named = [name for name in cloud.fields if name in _standard_dimensions()]
+    candidates = ((preferred,) if preferred is not None else ()) + FORMAT_ORDER
+    for fmt in candidates:
+        point_format = laspy.PointFormat(fmt)
+        dims = set(point_format.standard_dimension_names)
+        if all(name in dims and _fits(np.asarray(cloud.fields[name]),
+                                      point_format.dimension_by_name(name)) for name in named):
+            return fmt
+    for name in named:
+        if not any(_fits(np.asarray(cloud.fields[name]),
+                         laspy.PointFormat(fmt).dimension_by_name(name))
+                   for fmt in _standard_dimensions()[name]):
+            dimension = laspy.PointFormat(max(_standard_dimensions()[name])
+                                          ).dimension_by_name(name)
+            raise OutputError(f"{path}: field {name!r} holds values LAS {name} cannot hold "
+                              f"exactly (whole numbers in [{dimension.min}, {dimension.max}]); "
+                              f"convert or rename it, or save as .pcd")
+    if preferred is not None:
+        point_format = laspy.PointFormat(preferred)
+        misfits = [name for name in named if name in point_format.standard_dimension_names
+                   and not _fits(np.asarray(cloud.fields[name]),
+                                 point_format.dimension_by_name(name))]
+        if misfits:
+            raise OutputError(f"{path}: {', '.join(misfits)} no longer fit the source's LAS "
+                              f"point format {preferred}, and no other point format holds all "
+                              f"its fields; keep the values in range or save as .pcd")
+    raise OutputError(f"{path}: no LAS point format has all of {', '.join(named)}; rename one "
+                      f"of them or save as .pcd")
+
+
+def _extra_bytes(name: str, values: np.ndarray, source, path: Path):
+    """(ExtraBytesParams for field ``name``, whether they are the source's): the source's when
+    they still match the field's dtype and shape, else new ones from the field."""
+    laspy = _laspy()
+    if name in _RAW or not name.isascii() or not 0 < len(name) <= _MAX_NAME \
+            or "\0" in name:
+        raise OutputError(f"{path}: field name {name!r} cannot be a LAS extra-bytes name (1 to "
+                          f"{_MAX_NAME} ASCII characters, not X, Y or Z); rename the field")
+    if values.dtype == np.bool_:
+        values = values.astype(np.uint8)
+    count = 1 if values.ndim == 1 else (values.shape[1] if values.ndim == 2 else 0)
+    if values.dtype.kind not in "iuf" or values.dtype == np.float16 or not 1 <= count <= 3:
+        raise OutputError(f"{path}: field {name!r} ({values.dtype}, shape {values.shape}) has no "
+                          f"LAS extra-bytes type (integers, float32, float64; 1 to 3 values per "
+                          f"point); convert it or save as .pcd")
+    type_str = values.dtype.str[1:] if count == 1 else f"{count}{values.dtype.str[1:]}"
+    if source is not None and name in source.point_format.extra_dimension_names:
+        kept = source.point_format.dimension_by_name(name)
+        read_dtype = np.dtype(np.float64) if kept.is_scaled else np.dtype(kept.dtype).base
+        if kept.num_elements == count and values.dtype == read_dtype:
+            return laspy.ExtraBytesParams(name, kept.type_str(), kept.description,
+                                          kept.offsets, kept.scales, kept.no_data), True
+    return laspy.ExtraBytesParams(name, type_str), False
+
+
+def mark_low_noise(cloud: Cloud, removed: np.ndarray) -> Cloud:
+    """``cloud`` with ``classification`` = 7 (ASPRS low point, noise) where ``removed`` is True.
+
+    Other points keep their classification (0, "never classified", when the cloud has none);
+    every other field is unchanged. Saved as .las/.laz, the field is the LAS Classification.
+    """
+    removed = np.asarray(removed, dtype=bool)
+    if removed.shape != (len(cloud),):
+        raise ValueError(f"removed has shape {removed.shape}, expected ({len(cloud)},)")
+    if "classification" in cloud.fields:
+        classification = np.array(cloud.fields["classification"])
+    else:
+        classification = np.zeros(len(cloud), np.uint8)
+    classification[removed] = LOW_NOISE
+    return cloud.with_field("classification", classification)
