@@ -31,8 +31,8 @@ and leaves every other dimension alone, for a map that keeps all its points.
 from __future__ import annotations
 
 import functools
-import io
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +43,8 @@ from smokeclean.io.atomic import atomic_path
 
 LOW_NOISE = 7  # ASPRS classification "low point (noise)"
 FORMAT_ORDER = (0, 1, 2, 3, 6, 7, 8, 4, 5, 9, 10)  # simplest first
-_CHUNK_POINTS = 1 << 20
+_CHUNK_BYTES = 64 << 20
+_LAS12_HEADER, _LAS14_HEADER = 227, 375  # bytes in the public header block
 _FINE_SCALE_M, _COARSE_SCALE_M = 1e-4, 1e-3
 _INT32_MAX = 2**31 - 1
 _MAX_NAME = 32  # bytes in an extra-bytes name
@@ -55,38 +56,6 @@ def _laspy():
     import laspy
 
     return laspy
-
-
-class _BoundedFile(io.RawIOBase):
-    """A read-only view of an open file whose ``read(n)`` never asks for more than is left.
-
-    laspy reads some header-declared sizes in one ``read`` call; capping them keeps a corrupt
-    header from allocating gigabytes.
-    """
-
-    def __init__(self, f) -> None:
-        super().__init__()
-        self._file = f
-        self.size = os.fstat(f.fileno()).st_size
-
-    def readable(self) -> bool:
-        return True
-
-    def seekable(self) -> bool:
-        return True
-
-    def seek(self, offset: int, whence: int = 0) -> int:
-        return self._file.seek(offset, whence)
-
-    def tell(self) -> int:
-        return self._file.tell()
-
-    def readinto(self, buffer) -> int:
-        return self._file.readinto(buffer)
-
-    def read(self, size: int = -1) -> bytes:
-        left = max(self.size - self._file.tell(), 0)
-        return self._file.read(left if size is None or size < 0 else min(size, left))
 
 
 def _read_errors() -> tuple[type[BaseException], ...]:
@@ -105,23 +74,14 @@ def read(path: str | os.PathLike) -> Cloud:
     laspy = _laspy()
     path = Path(path)
     with open(path, "rb") as f:
-        bounded = _BoundedFile(f)
+        file_size = os.fstat(f.fileno()).st_size
+        _check_records(f, file_size, path)
+        f.seek(0)
         try:
-            with laspy.open(bounded, closefd=False) as reader:
+            with laspy.open(f, closefd=False) as reader:
                 header = reader.header
-                _check_point_bytes(header, bounded.size, path)
-                chunks = []
-                left = header.point_count
-                while True:
-                    points = reader.read_points(min(left, _CHUNK_POINTS))
-                    if left and not len(points):
-                        raise InputError(f"{path}: header declares {header.point_count} points "
-                                         f"but the file ends after {header.point_count - left}; "
-                                         f"the file is truncated")
-                    chunks.append(_point_fields(points, path))
-                    left -= len(points)
-                    if left <= 0:
-                        break
+                _check_point_bytes(header, file_size, path)
+                chunks = [_point_fields(points, path) for points in _point_chunks(reader, path)]
         except laspy.errors.PointFormatNotSupported as error:
             raise InputError(f"{path}: LAS point format {error} is unknown (LAS has 0 to 10); "
                              f"the file is corrupt or not LAS/LAZ") from None
@@ -134,8 +94,70 @@ def read(path: str | os.PathLike) -> Cloud:
     return Cloud(fields, las_header=header)
 
 
+def _point_chunks(reader, path: Path):
+    """The points in chunks that start small and double (up to 64 MiB), so that a header
+    declaring more points than a LAZ file holds fails before much is allocated. Always yields
+    at least one chunk (an empty one for 0 points)."""
+    declared = reader.header.point_count
+    left = declared
+    chunk_points = 4096
+    most = max(1, _CHUNK_BYTES // reader.header.point_format.size)
+    while True:
+        points = reader.read_points(min(left, chunk_points))
+        if left and not len(points):
+            raise InputError(f"{path}: header declares {declared} points but the file ends "
+                             f"after {declared - left}; the file is truncated")
+        yield points
+        left -= len(points)
+        if left <= 0:
+            return
+        chunk_points = min(2 * chunk_points, most)
+
+
+def _check_records(f, file_size: int, path: Path) -> None:
+    """Walk the VLR and EVLR headers before laspy reads them.
+
+    laspy reads as many records as the header declares, past the end of the file if need be
+    (a corrupt count of 4 x 10^9 VLRs takes hours). Records must lie between the header and the
+    point data (VLRs) or within the file (EVLRs). Files too short for a LAS header, or without
+    its signature, are left to laspy to describe.
+    """
+    head = f.read(_LAS14_HEADER)
+    if len(head) < _LAS12_HEADER or head[:4] != b"LASF":
+        return
+    header_size, point_offset, vlr_count = struct.unpack_from("<HII", head, 94)
+    if point_offset > file_size:
+        raise InputError(f"{path}: header says the points start at byte {point_offset} but the "
+                         f"file has {file_size} bytes; the file is truncated or corrupt")
+    _walk_records(f, header_size, vlr_count, point_offset, 54, "<H", "VLRs", path)
+    if head[25] >= 4 and len(head) >= 247:  # LAS 1.4: EVLRs after the points
+        evlr_start, evlr_count = struct.unpack_from("<QI", head, 235)
+        _walk_records(f, evlr_start, evlr_count, file_size, 60, "<Q", "EVLRs", path)
+
+
+def _walk_records(f, start: int, count: int, end: int, record_header: int, length_format: str,
+                  what: str, path: Path) -> None:
+    """Follow ``count`` (E)VLR headers from ``start``; each must end by byte ``end``."""
+    position = start
+    for index in range(count):
+        f.seek(position)
+        raw = f.read(record_header)
+        length = struct.unpack_from(length_format, raw, 20)[0] if len(raw) == record_header \
+            else None
+        if length is None or position + record_header + length > end:
+            raise InputError(f"{path}: header declares {count} {what} but only {index} fit in "
+                             f"the file; the file is truncated or corrupt")
+        position += record_header + length
+
+
 def _check_point_bytes(header, file_size: int, path: Path) -> None:
-    """Uncompressed points must all be in the file before any is read."""
+    """Scales must be finite and not 0, offsets finite; uncompressed points must all be in the
+    file before any is read."""
+    if not (np.isfinite(header.scales).all() and np.isfinite(header.offsets).all()
+            and header.scales.all()):
+        raise InputError(f"{path}: header scales {list(header.scales)} and offsets "
+                         f"{list(header.offsets)} must be finite (scales not 0); the file is "
+                         f"corrupt")
     if header.are_points_compressed:
         return
     need = header.point_count * header.point_format.size
@@ -147,7 +169,8 @@ def _check_point_bytes(header, file_size: int, path: Path) -> None:
 
 
 def _point_fields(points, path: Path) -> dict[str, np.ndarray]:
-    fields = {axis: np.array(getattr(points, axis), dtype=np.float64) for axis in _AXES}
+    with np.errstate(over="ignore"):  # a huge scale gives inf: a no-return for the pipeline
+        fields = {axis: np.array(getattr(points, axis), dtype=np.float64) for axis in _AXES}
     for name in points.point_format.dimension_names:
         if name in _RAW:
             continue
@@ -175,8 +198,8 @@ def write(cloud: Cloud, path: str | os.PathLike, *, compress: bool = False) -> P
         if values.dtype == np.bool_ or (dimension is not None and dimension.is_standard):
             values = values.astype(dimension.dtype or np.uint8)  # bit fields take uint8
         data[name] = values
-    with atomic_path(path) as tmp:
-        data.write(tmp, do_compress=compress)
+    with atomic_path(path) as tmp, np.errstate(invalid="ignore"):  # NaN in the extra-bytes
+        data.write(tmp, do_compress=compress)                       # statistics laspy writes
     return path
 
 
@@ -256,6 +279,15 @@ def _standard_dimensions() -> dict[str, set[int]]:
     return formats
 
 
+@functools.cache
+def _reserved_names() -> set[str]:
+    """Names an extra-bytes dimension cannot take: the raw X, Y, Z, laspy's packed bytes
+    (``bit_fields``, ``raw_classification``, ...) and its old aliases (``return_num``, ...)."""
+    dims = _laspy().point.dims
+    packed = {name for fmt in FORMAT_ORDER for name in dims.COMPOSED_FIELDS[fmt]}
+    return set(_RAW) | packed | set(dims.OLD_LASPY_NAMES)
+
+
 def _fits(values: np.ndarray, dimension) -> bool:
     """True when every value is exactly representable in the LAS dimension."""
     if values.ndim != 1:
@@ -309,10 +341,11 @@ def _extra_bytes(name: str, values: np.ndarray, source, path: Path):
     """(ExtraBytesParams for field ``name``, whether they are the source's): the source's when
     they still match the field's dtype and shape, else new ones from the field."""
     laspy = _laspy()
-    if name in _RAW or not name.isascii() or not 0 < len(name) <= _MAX_NAME \
+    if name in _reserved_names() or not name.isascii() or not 0 < len(name) <= _MAX_NAME \
             or "\0" in name:
         raise OutputError(f"{path}: field name {name!r} cannot be a LAS extra-bytes name (1 to "
-                          f"{_MAX_NAME} ASCII characters, not X, Y or Z); rename the field")
+                          f"{_MAX_NAME} ASCII characters, not X, Y, Z or a name laspy reserves); "
+                          f"rename the field")
     if values.dtype == np.bool_:
         values = values.astype(np.uint8)
     count = 1 if values.ndim == 1 else (values.shape[1] if values.ndim == 2 else 0)
