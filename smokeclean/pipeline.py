@@ -151,7 +151,7 @@ def prepare(cloud: Cloud, config: Config, origins: Origins = "sensor") -> Prepar
     """Check the cloud, compute the spherical coordinates around the origins, split the ranges
     (stage 1): everything :func:`run` and a map's fitting pass share."""
     if len(cloud) == 0:
-        raise EmptyCloudError("the cloud holds no points; there is nothing to clean")
+        raise EmptyCloudError("the cloud holds 0 points; there is nothing to clean")
     positions = cloud.positions
     valid = _valid_points(positions)
     if not valid.any():

@@ -1,8 +1,9 @@
-"""The output files of one cleaned scan: their names, the checks before any work, the writing.
+"""The output files of one cleaned scan or map: their names, the checks before any work, the
+writing of a set.
 
-This is the single place that decides output names: ``<stem>.clean.pcd``, ``<stem>.smoke.pcd``,
-``<stem>.weibull.png``, ``<stem>.report.json`` and, when asked, ``<stem>.marked.pcd`` and
-``<stem>.png``.
+This is the single place that decides output names: ``<stem>.clean.<ext>``,
+``<stem>.smoke.<ext>``, ``<stem>.weibull.png``, ``<stem>.report.json`` and, when asked,
+``<stem>.marked.<ext>`` and ``<stem>.png`` (``ext`` is ``pcd`` unless a map asks for another).
 """
 
 from __future__ import annotations
@@ -15,16 +16,16 @@ from smokeclean.errors import OutputError
 from smokeclean.pipeline import Result
 from smokeclean.stages import STAGE_NAMES
 
-SUFFIXES = {"clean": ".clean.pcd", "smoke": ".smoke.pcd", "weibull": ".weibull.png",
-            "report": ".report.json", "marked": ".marked.pcd", "screenshot": ".png"}
+SUFFIXES = {"clean": ".clean.{ext}", "smoke": ".smoke.{ext}", "weibull": ".weibull.png",
+            "report": ".report.json", "marked": ".marked.{ext}", "screenshot": ".png"}
 
 
 def output_paths(input_path: Path, out_dir: Path, marked: bool = False,
-                 screenshot: bool = False) -> dict[str, Path]:
+                 screenshot: bool = False, ext: str = "pcd") -> dict[str, Path]:
     stem = input_path.name.rsplit(".", 1)[0] if "." in input_path.name else input_path.name
     wanted = {k: v for k, v in SUFFIXES.items()
               if (k != "marked" or marked) and (k != "screenshot" or screenshot)}
-    return {kind: out_dir / f"{stem}{suffix}" for kind, suffix in wanted.items()}
+    return {kind: out_dir / f"{stem}{suffix.format(ext=ext)}" for kind, suffix in wanted.items()}
 
 
 def check_outputs(inputs: list[Path], out_dir: Path) -> None:
@@ -77,35 +78,54 @@ def complete_report(report_path: Path, checksums: bool = True) -> dict | None:
     return report
 
 
+def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
+              pictures: dict | None = None) -> dict[str, Path]:
+    """Write one set of outputs atomically, the report last.
+
+    ``clouds``: kind -> Cloud; ``pictures``: kind -> a function writing that picture to a path.
+    The old report goes first, so an interrupted rewrite never leaves a report beside files it
+    does not describe; ``report`` gets ``outputs``, every file of the set with its size and
+    checksum (:func:`complete_report`).
+    """
+    from smokeclean.io import save
+    from smokeclean.io.atomic import atomic_path
+    from smokeclean.outputs.tables import json_safe
+
+    paths["report"].unlink(missing_ok=True)
+    for kind, cloud in clouds.items():
+        save(cloud, paths[kind])
+    for kind, draw in (pictures or {}).items():
+        draw(paths[kind])
+    report = {**report, "outputs": {kind: file_record(paths[kind])
+                                    for kind in [*clouds, *(pictures or {})]}}
+    with atomic_path(paths["report"]) as tmp:
+        tmp.write_text(json.dumps(json_safe(report), indent=2) + "\n")
+    return paths
+
+
 def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bool = False,
                   screenshot: bool = False, figure: bool = True, made_from: dict | None = None,
                   extra: dict | None = None) -> dict[str, Path]:
-    """Write every output of one scan atomically, the report last; returns kind -> path.
-
-    The old report goes first, so an interrupted rewrite never leaves a report beside files it
-    does not describe; the new report lists every file of the set with its size and checksum
-    (:func:`complete_report`), ``made_from`` (what the set was made from, for resuming) and the
-    ``extra`` entries. ``figure=False`` leaves out the Weibull figure.
-    """
-    from smokeclean.io import save
-    from smokeclean.outputs.report import write_report
+    """Write every output of one scan (:func:`write_set`); returns kind -> path. The report also
+    holds ``made_from`` (what the set was made from, for resuming) and the ``extra`` entries;
+    ``figure=False`` leaves out the Weibull figure."""
+    from smokeclean.outputs.report import report_dict
     from smokeclean.outputs.weibull_figure import write_weibull_figure
 
     paths = output_paths(input_path, out_dir, marked, screenshot)
     if not figure:
         del paths["weibull"]
-    paths["report"].unlink(missing_ok=True)
-    save(result.clean, paths["clean"])
-    save(result.smoke, paths["smoke"])
+    clouds = {"clean": result.clean, "smoke": result.smoke}
     if marked:
-        save(result.cloud.with_field("stage", result.stage), paths["marked"])
+        clouds["marked"] = result.cloud.with_field("stage", result.stage)
+    pictures = {}
     if figure:
-        write_weibull_figure(result, paths["weibull"], title=input_path.name)
+        pictures["weibull"] = lambda path: write_weibull_figure(result, path,
+                                                                title=input_path.name)
     if screenshot:
         from smokeclean.render import render_comparison
 
-        render_comparison(result.cloud.positions, result.stage, STAGE_NAMES,
-                          paths["screenshot"])
-    records = {kind: file_record(path) for kind, path in paths.items() if kind != "report"}
-    write_report(result, paths["report"], input_path, records, made_from, extra)
-    return paths
+        pictures["screenshot"] = lambda path: render_comparison(
+            result.cloud.positions, result.stage, STAGE_NAMES, path)
+    report = report_dict(result, input_path, None, made_from, extra)
+    return write_set(paths, clouds, report, pictures=pictures)

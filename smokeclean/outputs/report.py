@@ -4,11 +4,9 @@ details, the Weibull fit, totals, notes and warnings, and the files written with
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 from smokeclean import __version__
-from smokeclean.io.atomic import atomic_path
 from smokeclean.outputs.tables import json_safe
 from smokeclean.pipeline import Result, StageReport
 
@@ -68,9 +66,4 @@ def report_dict(result: Result, input_path: str | Path | None = None,
     })
 
 
-def write_report(result: Result, path: str | Path, input_path=None, outputs=None,
-                 made_from=None, extra=None) -> Path:
-    report = report_dict(result, input_path, outputs, made_from, extra)
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(report, indent=2) + "\n")
-    return Path(path)
+
