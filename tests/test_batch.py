@@ -17,7 +17,7 @@ from smokeclean.cli import cli
 from smokeclean.config import preset_config
 from smokeclean.sessions.batch import plan_session
 from smokeclean.sessions.discovery import discover_session
-from smokeclean.sessions.poses import Trajectory, write_poses
+from smokeclean.sessions.poses import Trajectory, read_poses, write_poses
 from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
 from conftest import box_tunnel_scan
@@ -121,6 +121,8 @@ def test_batch_writes_the_session_and_a_rerun_changes_nothing(tmp_path):
         smoke = smokeclean.load(session_out / "scans" / f"{row['scan']}.smoke.pcd")
         assert len(clean) + len(smoke) == row["points"] and len(smoke) == row["removed"]
     assert (session_out / "weibull.png").exists() and (session_out / "summary.csv").exists()
+    np.testing.assert_allclose(read_poses(session_out / "poses.txt").poses,
+                               read_poses(folder / "poses.txt").poses)
     assert not list((session_out / "scans").glob("*.weibull.png"))
     before = {p: p.stat().st_mtime_ns for p in session_out.rglob("*")}
     again = invoke(folder, "-o", out, "-j", "1", "--preset", "paper")
@@ -246,6 +248,9 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
             np.testing.assert_array_equal(np.sort(merged), np.sort(values))
     others = {"/odom", "/chatter"}
     assert raw_messages(dst, others) == raw_messages(src, others)
+    poses = read_poses(session_out / "poses.txt")  # the odometry at each scan's stamp
+    np.testing.assert_allclose(poses.positions_m[:, 0], 2.0 * np.arange(SCANS) / RATE_HZ,
+                               atol=1e-6)
     mtimes = {p: p.stat().st_mtime_ns for p in session_out.rglob("*")}
     again = invoke(src, "-o", out, "-j", "1")
     assert again.exit_code == 0 and f"up to date {SCANS}" in again.output

@@ -131,3 +131,13 @@ def test_runner_on_a_process_pool_gives_the_same_outcomes():
         pooled = sorted(run_each(range(6), partial(_task), executor=pool), key=lambda o: o.item)
     assert [(o.item, o.value, o.error) for o in pooled] == \
         [(o.item, o.value, o.error) for o in run_each(range(6), _task)]
+
+
+def test_trajectory_interpolates_translation_and_rotation():
+    poses = np.tile(np.eye(4), (2, 1, 1))
+    poses[1, :3, 3] = [2, 0, 0]
+    poses[1, :3, :3] = quaternion_matrix(0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4))  # 90 deg
+    middle = Trajectory(poses, np.array([0.0, 1.0])).at(np.array([0.5, 2.0]))
+    np.testing.assert_allclose(middle.positions_m, [[1, 0, 0], [2, 0, 0]])
+    np.testing.assert_allclose(middle.rotations[0] @ [1, 0, 0],
+                               [np.cos(np.pi / 4), np.sin(np.pi / 4), 0], atol=1e-9)

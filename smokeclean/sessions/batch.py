@@ -291,9 +291,29 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
                 run.failed[scan.item] = scan.error
         advance(len(task.plans))
     _write_summary(run, config)
+    _write_scan_poses(run)
     if session.kind == "bag" and not run.failed:
         _write_bag(run)
     return run
+
+
+def _write_scan_poses(run: SessionRun) -> None:
+    """``poses.txt`` beside the scans: each scan's pose (TUM with times, else KITTI), so the
+    cleaned scans can be accumulated into a map (``smokeclean map --session``)."""
+    from smokeclean.outputs.session_summary import write_if_changed
+    from smokeclean.sessions.poses import format_kitti, format_tum
+
+    session = run.session
+    trajectory = session.trajectory
+    if trajectory is None:
+        return
+    times = [r.time_s for r in session.scans]
+    if len(trajectory) != len(session.scans) or session.kind == "bag":
+        if trajectory.times_s is None or None in times:
+            return
+        trajectory = trajectory.at(np.asarray(times, dtype=np.float64))
+    text = format_tum(trajectory) if trajectory.times_s is not None else format_kitti(trajectory)
+    write_if_changed(run.out_dir / "poses.txt", text)
 
 
 def _write_summary(run: SessionRun, config: Config) -> None:

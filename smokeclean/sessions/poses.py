@@ -36,6 +36,25 @@ class Trajectory:
     def rotations(self) -> np.ndarray:
         return self.poses[:, :3, :3]
 
+    def at(self, times_s: np.ndarray) -> Trajectory:
+        """The poses at ``times_s``: translations interpolated linearly, rotations by slerp,
+        held at the first / last pose outside the trajectory's times."""
+        from scipy.spatial.transform import Rotation, Slerp
+
+        if self.times_s is None:
+            raise InputError("the trajectory has no times to interpolate at")
+        times_s = np.clip(np.asarray(times_s, dtype=np.float64), self.times_s[0],
+                          self.times_s[-1])
+        poses = np.tile(np.eye(4), (len(times_s), 1, 1))
+        for axis in range(3):
+            poses[:, axis, 3] = np.interp(times_s, self.times_s, self.poses[:, axis, 3])
+        if len(self) == 1:
+            poses[:, :3, :3] = self.poses[0, :3, :3]
+        else:
+            slerp = Slerp(self.times_s, Rotation.from_matrix(self.poses[:, :3, :3]))
+            poses[:, :3, :3] = slerp(times_s).as_matrix()
+        return Trajectory(poses, times_s)
+
     def with_times(self, times_s: np.ndarray) -> Trajectory:
         times_s = np.asarray(times_s, dtype=np.float64)
         if times_s.shape != (len(self),):
