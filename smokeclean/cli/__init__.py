@@ -21,6 +21,7 @@ def cli() -> None:
       smokeclean demo                         # clean the bundled sample
       smokeclean filter scan.pcd -o out/      # clean one scan
       smokeclean batch session/ -o out/       # clean a whole session (folder or bag)
+      smokeclean map map.pcd --trajectory poses.txt -o out/   # clean a SLAM map
       smokeclean presets                      # list the filter presets
     """
 
@@ -33,12 +34,13 @@ def _register() -> None:
         demo_cmd,
         eval_cmd,
         filter_cmd,
+        map_cmd,
         sim_cmd,
         view_cmd,
     )
 
-    for module in (demo_cmd, filter_cmd, batch_cmd, config_cmd, eval_cmd, apf_cmd, sim_cmd,
-                   view_cmd):
+    for module in (demo_cmd, filter_cmd, batch_cmd, map_cmd, config_cmd, eval_cmd, apf_cmd,
+                   sim_cmd, view_cmd):
         for command in module.COMMANDS:
             cli.add_command(command)
 

@@ -57,6 +57,7 @@ class MapResult:
     origin_ranges: dict
     milliseconds: float
     trajectory: bool
+    sample: np.ndarray  # indices of the points the fits sampled
 
     @property
     def smoke_mask(self) -> np.ndarray:
@@ -253,9 +254,10 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     warnings += _guard_all(codes, per_stage)
     origin_ranges = {"edges_m": [e if np.isfinite(e) else None for e in RANGE_EDGES_M],
                      "points": range_histogram(ranges).tolist()}
+    sample = np.flatnonzero(valid & (np.arange(len(cloud)) % stride == 0))
     return MapResult(cloud, codes, config, fitted, list(per_stage.values()), warnings, notes,
                      len(tiles), halo, origin_ranges, (time.perf_counter() - started) * 1000,
-                     have_origin)
+                     have_origin, sample)
 
 
 def _r_max(config: Config) -> float:

@@ -129,3 +129,31 @@ def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bo
             result.cloud.positions, result.stage, STAGE_NAMES, path)
     report = report_dict(result, input_path, None, made_from, extra)
     return write_set(paths, clouds, report, pictures=pictures)
+
+
+def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",
+                      marked: bool = False, trajectory: dict | None = None) -> dict[str, Path]:
+    """Write a map run's outputs (:func:`write_set`) as ``ext`` clouds. ``marked`` adds every
+    point with its ``stage`` field; as LAS/LAZ its removed points also get Classification 7
+    (low noise), as PDAL and CloudCompare users expect."""
+    from smokeclean.outputs.report import map_report_dict
+    from smokeclean.outputs.weibull_figure import write_intensity_figure
+
+    paths = output_paths(input_path, out_dir, marked, ext=ext)
+    clouds = {"clean": result.clean, "smoke": result.smoke}
+    if marked:
+        cloud = result.cloud.with_field("stage", result.stage)
+        if ext in ("las", "laz"):
+            from smokeclean.io.las import mark_low_noise
+
+            cloud = mark_low_noise(cloud, result.smoke_mask)
+        clouds["marked"] = cloud
+    sample = result.sample
+    intensity = result.cloud.column("intensity").astype("float64")[sample] \
+        if result.cloud.has("intensity") else None
+    threshold = result.fitted.get("intensity", {}).get("threshold")
+    pictures = {"weibull": lambda path: write_intensity_figure(
+        path, intensity, intensity, result.smoke_mask[sample], threshold=threshold,
+        title=f"{input_path.name} ({len(sample)} sampled points)")}
+    report = map_report_dict(result, input_path, trajectory)
+    return write_set(paths, clouds, report, pictures=pictures)

@@ -67,3 +67,32 @@ def report_dict(result: Result, input_path: str | Path | None = None,
 
 
 
+
+
+def map_report_dict(result, input_path: str | Path | None, trajectory: dict | None) -> dict:
+    """The report of a map run (:class:`smokeclean.maps.clean.MapResult`): as a scan's, plus
+    the tiling, the fitted parameters, the trajectory and the point-to-origin ranges."""
+    cloud = result.cloud
+    removed = int(result.smoke_mask.sum())
+    return {
+        "smokeclean_version": __version__,
+        "input": str(input_path) if input_path is not None else None,
+        "points": len(cloud),
+        "fields": {name: str(values.dtype) + ("" if values.ndim == 1 else f"x{values.shape[1]}")
+                   for name, values in cloud.fields.items()},
+        "preset": result.config.base,
+        "preset_modified": result.config.modified(),
+        "config": result.config.to_dict(),
+        "trajectory": trajectory,
+        "fitted": result.fitted,
+        "tiles": result.tiles,
+        "halo_m": result.halo_m,
+        "origin_ranges": result.origin_ranges,
+        "stages": result.stages,
+        "removed_by": {k: v for k, v in result.removed_by().items() if v},
+        "totals": {"points": len(cloud), "kept": len(cloud) - removed, "removed": removed,
+                   "removed_fraction": removed / len(cloud) if len(cloud) else 0.0,
+                   "milliseconds": round(result.milliseconds, 3)},
+        "notes": result.notes,
+        "warnings": result.warnings,
+    }

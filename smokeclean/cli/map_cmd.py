@@ -1,0 +1,124 @@
+"""`smokeclean map`: clean an accumulated SLAM map in tiles, or build one from a cleaned session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from smokeclean.cli.common import (
+    config_options,
+    guarded,
+    info_line,
+    progress,
+    resolve_config,
+    warning_line,
+)
+from smokeclean.errors import SmokecleanError
+
+MAP_FORMATS = ("pcd", "ply", "las", "laz")
+
+
+def _print_result(name: str, result, paths: dict) -> None:
+    removed = int(result.smoke_mask.sum())
+    by_stage = ", ".join(f"{k} {v}" for k, v in result.removed_by().items() if v) or "none"
+    share = 100 * removed / len(result.cloud)
+    info_line(f"{name}: {len(result.cloud)} points, removed {removed} ({share:.2f} %: "
+              f"{by_stage}) in {result.tiles} tiles, {result.milliseconds / 1000:.1f} s -> "
+              f"{paths['clean']}")
+    for warning in result.warnings:
+        warning_line(f"{name}: {warning}")
+
+
+@click.command("map")
+@click.argument("map_path", required=False, type=click.Path(path_type=Path), metavar="MAP")
+@click.option("-o", "--out", "out_dir", type=click.Path(path_type=Path), default=Path("."),
+              show_default=True, help="Output folder (created if missing).")
+@click.option("--trajectory", "trajectory_path", type=click.Path(path_type=Path),
+              help="Sensor trajectory: TUM, KITTI (DLO's kitti_traj.txt) or LIO-SAM's "
+                   "transformations.pcd. Without it, the stages that need a sensor origin "
+                   "are skipped.")
+@click.option("--tile-size", "tile_size_m", type=click.FloatRange(1, 10000), default=50.0,
+              show_default=True, help="Tile edge (m) in the XY plane.")
+@click.option("-j", "--jobs", type=click.IntRange(1, 512), default=None,
+              help="Worker processes for the tiles [default: all cores].")
+@config_options
+@click.option("--marked", is_flag=True,
+              help="Also write <stem>.marked.<ext>: every point with a 'stage' field (LAS/LAZ: "
+                   "removed points get Classification 7, low noise).")
+@click.option("--format", "fmt", type=click.Choice(MAP_FORMATS), default=None,
+              help="Output format [default: the map's own when it is one of these, else pcd].")
+@click.option("--session", "session_dir", type=click.Path(path_type=Path),
+              help="Build the map from a session cleaned by `smokeclean batch` "
+                   "(OUTDIR/<session>) instead of cleaning MAP.")
+@click.option("--voxel", "voxel_m", type=click.FloatRange(0, 100, min_open=True),
+              help="With --session: keep the first point of each voxel of this size (m).")
+@guarded
+def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, config_path,
+                velocity_mps, sets, marked, fmt, session_dir, voxel_m):
+    """Clean an accumulated SLAM map (DLO's dlo_map.pcd, DLIO's dlio_map.pcd, LIO-SAM's
+    GlobalMap.pcd, FAST-LIO's scans.pcd, any PCD/PLY/LAS/LAZ), or build the map of a cleaned
+    session.
+
+    Each map point's sensor origin is the nearest trajectory position, so the range split and
+    the range-scaled tests work in the map. The map is cleaned in tiles with halos (the result
+    equals an untiled run) on all cores. Writes <stem>.clean.<ext>, <stem>.smoke.<ext>,
+    <stem>.weibull.png and <stem>.report.json (with --marked also <stem>.marked.<ext>).
+
+    \b
+    Examples:
+      smokeclean map dlo_map.pcd --trajectory kitti_traj.txt -o cleaned/
+      smokeclean map GlobalMap.pcd --trajectory transformations.pcd -o cleaned/ --marked
+      smokeclean map survey.laz --trajectory poses_tum.txt -o cleaned/ --format laz --marked
+      smokeclean map --session cleaned/run1 --voxel 0.1 -o maps/
+    """
+    if session_dir is not None:
+        if map_path is not None:
+            raise SmokecleanError("give either MAP or --session, not both")
+        return _session_map(session_dir, out_dir, voxel_m, fmt or "pcd")
+    if map_path is None:
+        raise SmokecleanError("give the MAP to clean (or --session OUTDIR/<session>)")
+    from smokeclean.io import load
+    from smokeclean.io.atomic import remove_stale_temporaries
+    from smokeclean.maps.clean import clean_map, default_jobs
+    from smokeclean.maps.origins import check_trajectory_covers
+    from smokeclean.maps.trajectory import read_trajectory
+    from smokeclean.outputs.files import check_outputs, write_map_outputs
+
+    if voxel_m is not None:
+        raise SmokecleanError("--voxel applies to --session maps only")
+    _, config = resolve_config(preset, config_path, velocity_mps, sets)
+    ext = fmt or (map_path.suffix.lower().lstrip(".") if map_path.suffix.lower().lstrip(".")
+                  in MAP_FORMATS else "pcd")
+    check_outputs([map_path], out_dir)
+    trajectory = read_trajectory(trajectory_path) if trajectory_path is not None else None
+    cloud = load(map_path)
+    positions = None
+    trajectory_info = None
+    if trajectory is not None:
+        positions = trajectory.positions_m
+        sample = cloud.take(slice(None, None, max(1, len(cloud) // 100_000)))
+        check_trajectory_covers(sample.positions, positions, str(trajectory_path))
+        trajectory_info = {"path": str(trajectory_path), "poses": len(trajectory)}
+    remove_stale_temporaries(out_dir)
+    with progress(range(1), unit=" tiles", total=None) as bar:
+        result = clean_map(cloud, config, positions, tile_size_m=tile_size_m,
+                           jobs=jobs or default_jobs(), advance=bar.update)
+    paths = write_map_outputs(result, map_path, out_dir, ext=ext, marked=marked,
+                              trajectory=trajectory_info)
+    _print_result(map_path.name, result, paths)
+
+
+def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: str) -> None:
+    from smokeclean.io import save
+    from smokeclean.maps.accumulate import accumulate, session_scans
+
+    files, trajectory = session_scans(session_dir)
+    cloud = accumulate(files, trajectory.poses, voxel_m)
+    target = out_dir / f"{Path(session_dir).name}.map.{ext}"
+    save(cloud, target)
+    info_line(f"{Path(session_dir).name}: {len(files)} cleaned scans -> {len(cloud)} map points "
+              f"-> {target}")
+
+
+COMMANDS = [map_command]

@@ -1,0 +1,83 @@
+"""Maps from cleaned sessions: the cleaned scans of a ``smokeclean batch`` output, moved into
+the world frame by their poses and put together, the map SLAM would have built without the
+aerosol.
+
+``voxel_m`` thins the map to one point per cube of that size: the first point (in scan order)
+of each voxel is kept as it is, so no coordinate or field value is invented.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from smokeclean.cloud import Cloud
+from smokeclean.errors import InputError
+from smokeclean.sessions.poses import Trajectory, read_poses
+
+# World coordinates farther than this from the origin are kept as float64 (float32 would lose
+# centimetres).
+FLOAT32_LIMIT_M = 10_000.0
+
+
+def session_scans(session_dir: Path, kind: str = "clean") -> tuple[list[Path], Trajectory]:
+    """The ``<stem>.<kind>.pcd`` files of a batch output session, in its summary's order, with
+    the poses batch wrote for them."""
+    session_dir = Path(session_dir)
+    summary, poses = session_dir / "summary.json", session_dir / "poses.txt"
+    if not summary.is_file():
+        raise InputError(f"{session_dir} is not a session cleaned by `smokeclean batch` (no "
+                         "summary.json); run batch first")
+    if not poses.is_file():
+        raise InputError(f"{session_dir} has no poses.txt: the session was cleaned without "
+                         "poses, so its scans cannot be put into one frame")
+    rows = json.loads(summary.read_text())["scans"]
+    trajectory = read_poses(poses)
+    if len(trajectory) != len(rows):
+        raise InputError(f"{poses}: {len(trajectory)} poses for {len(rows)} scans")
+    ok = [i for i, row in enumerate(rows) if row["status"] == "ok"]
+    if not ok:
+        raise InputError(f"{session_dir}: no scan was cleaned")
+    files = [session_dir / "scans" / f"{rows[i]['scan']}.{kind}.pcd" for i in ok]
+    return files, Trajectory(trajectory.poses[ok],
+                             None if trajectory.times_s is None else trajectory.times_s[ok])
+
+
+def to_world(cloud: Cloud, pose: np.ndarray) -> np.ndarray:
+    """(N, 3) float64 world coordinates of a sensor-frame cloud: R p + t."""
+    return cloud.positions @ pose[:3, :3].T + pose[:3, 3]
+
+
+def first_per_voxel(positions: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Indices (ascending) of the first point in each voxel of size ``voxel_m``."""
+    keys = np.floor(positions / voxel_m).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def accumulate(files: list[Path], poses: np.ndarray, voxel_m: float | None = None) -> Cloud:
+    """One cloud of every scan in ``files`` moved by its pose (sensor to world), every field
+    kept; x y z as float32 unless the map reaches beyond :data:`FLOAT32_LIMIT_M`."""
+    from smokeclean.io import load
+
+    parts, fields = [], None
+    for path, pose in zip(files, poses):
+        cloud = load(path)
+        if fields is None:
+            fields = {name: values.dtype for name, values in cloud.fields.items()}
+        elif list(cloud.fields) != list(fields):
+            raise InputError(f"{path} has fields {list(cloud.fields)}, the scans before it "
+                             f"{list(fields)}; a map needs one layout")
+        world = to_world(cloud, pose)
+        rest = {n: v for n, v in cloud.fields.items() if n not in ("x", "y", "z")}
+        parts.append((rest, world))
+    world = np.concatenate([w for _, w in parts])
+    keep = first_per_voxel(world, voxel_m) if voxel_m else np.arange(len(world))
+    dtype = np.float64 if np.abs(world).max(initial=0) > FLOAT32_LIMIT_M else np.float32
+    out = {axis: world[keep, i].astype(dtype) for i, axis in enumerate("xyz")}
+    for name in fields:
+        if name not in ("x", "y", "z"):
+            out[name] = np.concatenate([f[name] for f, _ in parts])[keep]
+    return Cloud(out)
