@@ -1,0 +1,161 @@
+#!/usr/bin/env python
+"""Map cleaning: throughput and peak memory of ``smokeclean map`` on a large map, whole process
+(start, reading, cleaning, writing), against Open3D and PCL on the same file; and quality on a
+labelled simulated session map against every classic preset.
+
+The large map: a simulated OS1-64 session (tunnel, smoke and dust, realistic intensities) whose
+raw scans are put into the world frame by their poses, as FAST-LIO's dense ``scans.pcd`` holds
+them, repeated side by side (each copy 40 m apart, with its own copy of the trajectory) until
+it holds ``--points`` points. Binary PCD, x y z intensity (float32) and label (uint8).
+
+    python scripts/bench_map.py                        # 10 million points
+    python scripts/bench_map.py --points 2000000 --frames 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+PEER_OPEN3D = """
+import sys
+from smokeclean._open3d import open3d
+o3d = open3d()
+cloud = o3d.t.io.read_point_cloud(sys.argv[1])
+_, kept = cloud.to_legacy().remove_radius_outlier(nb_points=6, radius=0.15)
+o3d.t.io.write_point_cloud(sys.argv[2], cloud.select_by_index(kept))
+"""
+CLASSIC = ("ror", "sor", "dror", "dsor", "lior", "lidror")
+
+
+def session_map(frames: int, seed: int = 0):
+    """(labelled dense map Cloud, trajectory positions (S, 3)) of one simulated session."""
+    from smokeclean.cloud import Cloud
+    from smokeclean.maps.accumulate import to_world
+    from smokeclean.sim import simulate_session
+
+    session = simulate_session("os1-64", "tunnel", "smoke+dust", frames=frames, seed=seed)
+    world = np.concatenate([to_world(scan, pose) for scan, pose in zip(session.scans,
+                                                                       session.poses)])
+    fields = {name: np.concatenate([s.fields[name] for s in session.scans])
+              for name in ("intensity", "label")}
+    cloud = Cloud.from_arrays(world.astype(np.float32), **fields)
+    return cloud, session.poses[:, :3, 3]
+
+
+def big_map(folder: Path, points: int, frames: int) -> tuple[Path, Path]:
+    import smokeclean
+    from smokeclean.cloud import Cloud
+    from smokeclean.sessions.poses import Trajectory, write_poses
+
+    cloud, trajectory = session_map(frames)
+    copies = int(np.ceil(points / len(cloud)))
+    positions, traj = [], []
+    for k in range(copies):
+        shift = np.array([0.0, 40.0 * k, 0.0])
+        positions.append(cloud.positions + shift)
+        traj.append(trajectory + shift)
+    positions = np.concatenate(positions)[:points].astype(np.float32)
+    fields = {name: np.tile(cloud.fields[name], copies)[:points] for name in ("intensity",
+                                                                             "label")}
+    path = folder / "big_map.pcd"
+    smokeclean.save(Cloud.from_arrays(positions, **fields), path)
+    traj = np.concatenate(traj)
+    poses = np.tile(np.eye(4), (len(traj), 1, 1))
+    poses[:, :3, 3] = traj
+    trajectory_path = folder / "trajectory.txt"
+    write_poses(Trajectory(poses, np.arange(len(traj)) * 0.1), trajectory_path, "tum")
+    return path, trajectory_path
+
+
+def timed(command: list[str]) -> tuple[float, float]:
+    """(seconds, peak resident MB) of a subprocess, from GNU time when present."""
+    gnu_time = shutil.which("time") or "/usr/bin/time"
+    wrapped = [gnu_time, "-v", *command] if Path(gnu_time).exists() else command
+    started = time.perf_counter()
+    done = subprocess.run(wrapped, capture_output=True, text=True)
+    seconds = time.perf_counter() - started
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(command)} failed:\n{done.stderr[-2000:]}")
+    peak = re.search(r"Maximum resident set size \(kbytes\): (\d+)", done.stderr)
+    return seconds, int(peak.group(1)) / 1024 if peak else float("nan")
+
+
+def quality(frames: int) -> list[list[str]]:
+    """Pooled scores of every preset on one labelled session map (tiles of 20 m)."""
+    from smokeclean.analysis.metrics import count
+    from smokeclean.config import preset_config
+    from smokeclean.maps.clean import clean_map
+
+    cloud, trajectory = session_map(frames, seed=7)
+    labels = cloud.column("label")
+    rows = []
+    for preset in ("default", "paper", *CLASSIC):
+        started = time.perf_counter()
+        result = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=20.0, jobs=2)
+        seconds = time.perf_counter() - started
+        ranges = np.linalg.norm(cloud.positions[:, None, :] - trajectory[None, ::5, :],
+                                axis=2).min(axis=1)
+        c = count(labels, result.smoke_mask, None)
+        env = labels != 1
+        near = env & (ranges < 5.0)
+        rows.append([preset, f"{c.precision:.3f}", f"{c.recall:.3f}", f"{c.f1:.3f}",
+                     f"{100 * c.env_kept:.2f}",
+                     f"{100 * (~result.smoke_mask[near]).mean():.2f}",
+                     f"{100 * c.objects_kept_frac:.2f}", f"{seconds:.1f}"])
+    return rows
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--points", type=int, default=10_000_000)
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--skip-quality", action="store_true")
+    args = parser.parse_args(argv)
+
+    from smokeclean.outputs.tables import markdown_table
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        path, trajectory = big_map(folder, args.points, args.frames)
+        size_mb = path.stat().st_size / 2**20
+        runs = [("smokeclean map (default, all cores)",
+                 [sys.executable, "-m", "smokeclean", "map", str(path), "--trajectory",
+                  str(trajectory), "-o", str(folder / "out")]),
+                ("smokeclean map --preset ror",
+                 [sys.executable, "-m", "smokeclean", "map", str(path), "--trajectory",
+                  str(trajectory), "-o", str(folder / "out-ror"), "--preset", "ror"]),
+                ("Open3D read + remove_radius_outlier(6, 0.15) + write",
+                 [sys.executable, "-c", PEER_OPEN3D, str(path), str(folder / "o3d.pcd")])]
+        if shutil.which("pcl_outlier_removal"):
+            runs.append(("PCL pcl_outlier_removal -method radius -radius 0.15 -min_pts 6",
+                         ["pcl_outlier_removal", str(path), str(folder / "pcl.pcd"),
+                          "-method", "radius", "-radius", "0.15", "-min_pts", "6"]))
+        for name, command in runs:
+            seconds, peak_mb = timed(command)
+            rows.append([name, f"{args.points / seconds / 1e6:.2f}", f"{seconds:.1f}",
+                         f"{peak_mb:.0f}", f"{peak_mb / size_mb:.1f}"])
+    print(f"Map cleaning, {args.points / 1e6:.1f} million points ({size_mb:.0f} MB binary PCD),"
+          " whole process\n")
+    print(markdown_table(["run", "M points/s", "seconds", "peak MB", "peak / file size"],
+                         rows, [False, True, True, True, True]))
+    if not args.skip_quality:
+        print(f"\nQuality on a labelled simulated session map ({args.frames} OS1-64 frames, "
+              "tunnel, smoke and dust, raw scans accumulated)\n")
+        print(markdown_table(["preset", "P", "R", "F1", "env kept %", "env <5 m kept %",
+                              "objects kept %", "seconds"], quality(args.frames),
+                             [False] + [True] * 7))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
