@@ -59,7 +59,7 @@ class Cloud:
         """The first component of field ``name`` as an (N,) array (a MissingFieldError if absent).
         """
         values = np.asarray(self.field(name, hint))
-        return values.reshape(len(self), -1)[:, 0]
+        return values if values.ndim == 1 else values.reshape(len(values), -1)[:, 0]
 
     def select(self, mask: np.ndarray) -> Cloud:
         """The points where ``mask`` is True (a bool array of length N), every field kept."""

@@ -103,13 +103,21 @@ def clean(cloud: Cloud, preset: str | None = None, config=None, **overrides) -> 
 
 
 def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor",
-        guard_all: bool = True) -> Result:
+        guard_all: bool = True, empty_ok: bool = False) -> Result:
     """Run the pipeline of ``config`` on ``cloud``; see the module docstring and :data:`Origins`.
 
     ``guard_all``: a stage that would remove every point of its band is passed through. A tile
     of a map is run without it (a tile sees only part of the band); the map checks it once.
+    ``empty_ok``: a cloud of 0 points gives an empty result (a session's empty scan) instead of
+    an EmptyCloudError (what ``filter`` says).
     """
     started = time.perf_counter()
+    if empty_ok and len(cloud) == 0:
+        nothing = np.zeros(0, dtype=bool)
+        split = RangeSplit({"close": nothing, "long": nothing, "all": nothing}, nothing, None,
+                           None, float("nan"))
+        return Result(cloud, np.zeros(0, np.uint8), split, [], config, [],
+                      ["the cloud holds 0 points; nothing was tested"], 0.0, 0)
     prepared = prepare(cloud, config, origins)
     scan, valid, have = prepared.scan, prepared.valid, prepared.have
     stage = np.zeros(len(cloud), dtype=np.uint8)

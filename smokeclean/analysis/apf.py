@@ -176,7 +176,7 @@ def scan_forces(cloud, config, params: ApfParams, *, label_field: str = "label",
     kw = dict(radius_m=params.radius_m, gain=params.gain, form=params.form,
               min_range_m=params.min_range_m)
     positions = cloud.positions
-    keep = ~run(cloud, config).smoke_mask
+    keep = ~run(cloud, config).smoke_mask if len(cloud) else np.zeros(0, dtype=bool)
     reference = reference_points = None
     if cloud.has(label_field):
         env = ~np.isin(cloud.column(label_field), np.asarray(aerosol_labels))

@@ -69,6 +69,8 @@ def score_cloud(file_name: str, cloud, methods: Sequence[tuple[str, object]], *,
         from smokeclean.pipeline import run
     labels = cloud.column(label_field, "pass --label-field with the name of the ground-truth "
                           "field")
+    if len(cloud) == 0:  # an empty cloud counts nothing and removes nothing
+        return [Score(name, file_name, Counts(), []) for name, _ in methods]
     positions = cloud.positions
     scores = []
     for name, config in methods:

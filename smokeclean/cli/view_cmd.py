@@ -142,6 +142,13 @@ def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names,
         target.append((path, smokeclean.load(path)))
     for path in smoke_paths:
         smoke_clouds.append((path, smokeclean.load(path)))
+    empty = [str(p) for p, c in environment + smoke_clouds if len(c) == 0]
+    if len(empty) == len(environment) + len(smoke_clouds):
+        raise InputError(f"every cloud is empty (0 points): {', '.join(empty)}; nothing to draw")
+    for name in empty:
+        click.echo(f"{name} is empty (0 points); drawing the others", err=True)
+    environment = [(p, c) for p, c in environment if len(c)]
+    smoke_clouds = [(p, c) for p, c in smoke_clouds if len(c)]
     layers, legend = _layers(environment, smoke_clouds, color, stage_names)
     positions = np.vstack([p for p, _ in layers])
     colours = np.vstack([c for _, c in layers])

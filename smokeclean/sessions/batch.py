@@ -241,7 +241,7 @@ def run_task(task: ScanTask) -> list[Outcome]:
             outcomes.append(Outcome(name, error=str(cloud)))
             continue
         try:
-            result = run(cloud, plan.config)
+            result = run(cloud, plan.config, empty_ok=True)
             write_outputs(result, Path(f"{name}.pcd"), task.out_dir, figure=task.histograms,
                           made_from=plan.made_from,
                           extra={"velocity_from": plan.velocity_from,
