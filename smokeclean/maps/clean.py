@@ -227,7 +227,8 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
                     config = dataclasses.replace(
                         config, **{stage.name: dataclasses.replace(section, **values)})
             _STATE.config = config
-        halo = max(_reach_of(config, Reach(max_range, np.deg2rad(0.2))), KNN_BOUND_M)
+        r_min = config.range.min_range_m if config.range.split else None
+        halo = max(_reach_of(config, Reach(max_range, np.deg2rad(0.2), r_min)), KNN_BOUND_M)
         _STATE.halo_m = halo
         _STATE.tiles = tiles = make_tiles(xy, max(tile_size_m, halo), halo)
         codes = np.zeros(len(cloud), dtype=np.uint8)

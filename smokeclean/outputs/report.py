@@ -93,6 +93,19 @@ def map_report_dict(result, input_path: str | Path | None, trajectory: dict | No
         "totals": {"points": len(cloud), "kept": len(cloud) - removed, "removed": removed,
                    "removed_fraction": removed / len(cloud) if len(cloud) else 0.0,
                    "milliseconds": round(result.milliseconds, 3)},
+        "scores": _scores(cloud, result.smoke_mask),
         "notes": result.notes,
         "warnings": result.warnings,
     }
+
+
+def _scores(cloud, removed) -> dict | None:
+    """Aerosol P/R/F1 and what was kept, when the cloud carries ground truth (``label``)."""
+    if not cloud.has("label"):
+        return None
+    from dataclasses import asdict
+
+    from smokeclean.analysis.metrics import count
+
+    counts = count(cloud.column("label"), removed)
+    return {**asdict(counts), **counts.metrics()}

@@ -74,6 +74,12 @@ class Reach:
 
     max_range_m: float
     beam_spacing_rad: float
+    r_min_m: float | None = None
+
+    def band_range_m(self, band: str) -> float:
+        """The largest range a stage on ``band`` inspects (the close band ends at r_min)."""
+        return min(self.max_range_m, self.r_min_m) if band == "close" and self.r_min_m \
+            else self.max_range_m
 
 
 @dataclass(frozen=True)

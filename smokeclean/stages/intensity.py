@@ -10,11 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smokeclean.filters.intensity import WeibullFit, intensity_threshold
+from smokeclean.filters.intensity import IntensityThreshold, WeibullFit, intensity_threshold
 from smokeclean.filters.neighbors import kdtree
-from smokeclean.filters.radius import azimuth_resolution_rad, sparse_candidates
+from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad, sparse_candidates
 from smokeclean.options import Section, band_option, option
-from smokeclean.stages.base import ScanView, Stage, StageOutput
+from smokeclean.stages.base import Reach, ScanView, Stage, StageFit, StageOutput
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,11 @@ class IntensityConfig(Section):
                                  "dark points among the points still kept", lo=1, hi=10)
     confirm_radius_scale: float = option(3.0, "with confirm_density: ball radius = scale x "
                                          "range x beam spacing", lo=0.1, hi=50, lo_open=True)
+    threshold: float | None = option(None, "fixed I_th on the sensor's scale (null: fitted per "
+                                     "run; maps: fitted once)", nullable=True)
+    beam_spacing_rad: float = option(0.0, "with confirm_density: the beam spacing alpha (0: "
+                                     "measured from the cloud; maps: fitted once)", unit="rad",
+                                     lo=0, hi=0.2)
 
 
 @dataclass(frozen=True)
@@ -63,13 +68,19 @@ class IntensityDetails:
     kept_as_dense: int = 0
 
 
+def _threshold(values: np.ndarray, cfg: IntensityConfig) -> IntensityThreshold:
+    if cfg.threshold is not None:
+        return IntensityThreshold(cfg.threshold, None, None, "fixed")
+    return intensity_threshold(values, model=cfg.model, quantile=cfg.quantile,
+                               fallback_quantile=cfg.fallback_quantile, mode_cap=cfg.mode_cap)
+
+
 def apply(scan: ScanView, index: np.ndarray, cfg: IntensityConfig, earlier) -> StageOutput:
     values = scan.intensity[index]
-    if len(values) < cfg.min_points:
+    if len(values) < cfg.min_points and cfg.threshold is None:
         return StageOutput.keep_all(len(index), f"{len(values)} points < min_points "
                                     f"{cfg.min_points}; no fit", IntensityDetails("no fit"))
-    found = intensity_threshold(values, model=cfg.model, quantile=cfg.quantile,
-                                fallback_quantile=cfg.fallback_quantile, mode_cap=cfg.mode_cap)
+    found = _threshold(values, cfg)
     if found.threshold is None:
         return StageOutput.keep_all(len(index), found.note,
                                     IntensityDetails("no fit",
@@ -89,11 +100,37 @@ def _sparse_dark(scan: ScanView, index: np.ndarray, dark: np.ndarray,
     points within confirm_radius_scale x r x alpha, alpha the scan's measured resolution."""
     points = scan.positions[index]
     tree = kdtree(points)
-    alpha = azimuth_resolution_rad(points, np.hypot(points[:, 0], points[:, 1]), tree=tree)
+    alpha = cfg.beam_spacing_rad or azimuth_resolution_rad(points, scan.ranges_xy_m[index],
+                                                           tree=tree)
     radius_m = cfg.confirm_radius_scale * alpha * scan.ranges_m[index][dark]
     return sparse_candidates(points, dark, radius_m, cfg.confirm_neighbors, cfg.confirm_passes,
                              tree)
 
 
+def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: IntensityConfig,
+            bound_m: float) -> tuple[np.ndarray, np.ndarray]:
+    ratios = (azimuth_ratios(scan.positions[index], scan.ranges_xy_m[index], sample,
+                             max_distance_m=bound_m) if cfg.confirm_density else np.zeros(0))
+    return scan.intensity[index][sample], ratios
+
+
+def _combine(parts: list, cfg: IntensityConfig) -> dict:
+    values = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
+    ratios = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
+    found = _threshold(values, cfg) if len(values) >= cfg.min_points else None
+    out = {} if found is None or found.threshold is None else {"threshold": found.threshold}
+    if cfg.confirm_density:
+        out["beam_spacing_rad"] = float(np.median(ratios)) if len(ratios) else np.deg2rad(0.2)
+    return out
+
+
+def _reach(cfg: IntensityConfig, reach: Reach) -> float:
+    if not cfg.confirm_density:
+        return 0.0
+    alpha = cfg.beam_spacing_rad or reach.beam_spacing_rad
+    return cfg.confirm_passes * cfg.confirm_radius_scale * alpha * reach.band_range_m(cfg.band)
+
+
 STAGE = Stage(2, "Stage 2, Weibull intensity threshold (Sec. III-B)", IntensityConfig, apply,
-              needs=frozenset({"intensity"}))
+              needs=frozenset({"intensity", "origin"}), fit=StageFit(_gather, _combine),
+              reach=_reach)

@@ -1,0 +1,176 @@
+"""`smokeclean map`: tiled == untiled, trajectories, origins, LAS, bad inputs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import smokeclean
+from smokeclean.cli import cli
+from smokeclean.cloud import Cloud
+from smokeclean.config import preset_config
+from smokeclean.errors import InputError
+from smokeclean.maps.clean import clean_map
+from smokeclean.maps.origins import nearest_origins
+from smokeclean.maps.tiles import make_tiles
+from smokeclean.maps.trajectory import read_trajectory, rpy_matrices
+from smokeclean.sessions.poses import Trajectory, write_poses
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "session_vlp16_tunnel_smoke"
+
+
+@pytest.fixture(scope="module")
+def big_map() -> tuple[Cloud, np.ndarray]:
+    """The bundled session map repeated on a 3 x 3 grid 30 m apart (larger than a 20 m tile in
+    every direction), with the trajectory repeated likewise."""
+    cloud = smokeclean.load(DATA / "map.pcd")
+    trajectory = read_trajectory(DATA / "poses.txt").positions_m
+    shifts = [np.array([30.0 * i, 30.0 * j, 0.0]) for i in range(3) for j in range(3)]
+    positions = np.concatenate([cloud.positions + s for s in shifts]).astype(np.float32)
+    fields = {n: np.tile(v, len(shifts)) for n, v in cloud.fields.items() if n not in "xyz"}
+    return (Cloud.from_arrays(positions, **fields),
+            np.concatenate([trajectory + s for s in shifts]))
+
+
+def test_tiles_cover_every_point_once_and_halos_reach_far_enough():
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 100, (5000, 2))
+    tiles = make_tiles(xy, 20.0, 2.0)
+    cores = np.concatenate([t.core for t in tiles])
+    assert np.array_equal(np.sort(cores), np.arange(5000))
+    for tile in tiles:
+        core_xy = xy[tile.core]
+        inside = set(tile.points.tolist())
+        near = np.flatnonzero((np.abs(xy[:, None, :] - core_xy[None, :, :]).max(axis=2)
+                               <= 2.0).any(axis=1))
+        assert set(near.tolist()) <= inside
+
+
+@pytest.mark.parametrize("preset", ["default", "paper", "ror", "sor", "dror", "dsor", "lior",
+                                    "lidror"])
+def test_tiled_equals_untiled(big_map, preset):
+    cloud, trajectory = big_map
+    tiled = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=20.0)
+    whole = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=10_000.0)
+    assert tiled.tiles >= 9 and whole.tiles == 1
+    assert np.array_equal(tiled.stage, whole.stage)
+    assert tiled.fitted == whole.fitted
+
+
+def test_tiles_on_two_processes_equal_one(big_map):
+    cloud, trajectory = big_map
+    one = clean_map(cloud, preset_config("dror"), trajectory, tile_size_m=20.0, jobs=1)
+    two = clean_map(cloud, preset_config("dror"), trajectory, tile_size_m=20.0, jobs=2)
+    assert np.array_equal(one.stage, two.stage)
+
+
+def test_nearest_pose_origins_match_a_hand_computation():
+    trajectory = np.array([[0.0, 0, 0], [10, 0, 0], [20, 0, 0]])
+    points = np.array([[4.9, 1, 0], [5.1, -1, 0], [30, 0, 0], [np.nan, 0, 0]])
+    index, distance = nearest_origins(points, trajectory)
+    assert index[:3].tolist() == [0, 1, 2]
+    np.testing.assert_allclose(distance[:3], [np.hypot(4.9, 1), np.hypot(4.9, 1), 10.0],
+                               rtol=1e-6)
+    assert np.isinf(distance[3])
+
+
+def _poses(n=4):
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = np.arange(n) * 1.5
+    poses[:, :3, :3] = rpy_matrices(np.zeros(n), np.zeros(n), np.linspace(0, 1, n))
+    return poses
+
+
+@pytest.mark.parametrize("fmt", ["tum", "kitti", "liosam"])
+def test_every_trajectory_format(tmp_path, fmt):
+    poses = _poses()
+    path = tmp_path / ("transformations.pcd" if fmt == "liosam" else f"traj.{fmt}.txt")
+    if fmt == "liosam":
+        yaw = np.linspace(0, 1, 4)
+        smokeclean.save(Cloud.from_arrays(poses[:, :3, 3].astype(np.float32),
+                                          intensity=np.arange(4, dtype=np.float32),
+                                          roll=np.zeros(4, np.float32),
+                                          pitch=np.zeros(4, np.float32),
+                                          yaw=yaw.astype(np.float32),
+                                          time=np.arange(4, dtype=np.float64) * 0.1), path)
+    else:
+        write_poses(Trajectory(poses, np.arange(4) * 0.1), path, fmt)
+    trajectory = read_trajectory(path)
+    np.testing.assert_allclose(trajectory.poses, poses, atol=1e-6)
+    if fmt != "kitti":
+        np.testing.assert_allclose(trajectory.times_s, np.arange(4) * 0.1)
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, ["map", *map(str, args)], catch_exceptions=False)
+
+
+def test_map_without_a_trajectory_skips_what_needs_an_origin(tmp_path):
+    result = invoke(DATA / "map.pcd", "-o", tmp_path, "--preset", "lidror")
+    assert result.exit_code == 0
+    assert "no trajectory: lidror not run" in result.stderr
+    report = json.loads((tmp_path / "map.report.json").read_text())
+    assert report["totals"]["removed"] == 0 and report["trajectory"] is None
+    assert any("no trajectory" in w for w in report["warnings"])
+    ror = invoke(DATA / "map.pcd", "-o", tmp_path / "ror", "--preset", "ror")
+    assert ror.exit_code == 0 and "warning" not in ror.stderr
+
+
+def test_map_round_trip_with_labels_and_las_classification(tmp_path):
+    result = invoke(DATA / "map.pcd", "--trajectory", DATA / "poses.txt", "-o", tmp_path,
+                    "--preset", "dror", "--format", "laz", "--marked")
+    assert result.exit_code == 0, result.output
+    original = smokeclean.load(DATA / "map.pcd")
+    clean = smokeclean.load(tmp_path / "map.clean.laz")
+    smoke = smokeclean.load(tmp_path / "map.smoke.laz")
+    marked = smokeclean.load(tmp_path / "map.marked.laz")
+    assert len(clean) + len(smoke) == len(original) == len(marked)
+    for name in original.fields:
+        assert name in clean.fields and name in marked.fields
+    removed = marked.fields["stage"] != 0
+    assert removed.sum() == len(smoke)
+    assert (marked.fields["classification"][removed] == 7).all()
+    assert (marked.fields["classification"][~removed] != 7).all()
+    report = json.loads((tmp_path / "map.report.json").read_text())
+    assert report["scores"]["f1"] is not None and report["origin_ranges"]["points"]
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("0 0 0 0 0 0 0 1\n0.1 nan 0 0 0 0 0 1\n", "NaN"),
+    ("0.2 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 1\n", "times must increase"),
+    ("0 5000 5000 0 0 0 0 1\n", "median"),
+])
+def test_bad_trajectories_are_one_line_and_leave_no_output(tmp_path, text, fragment):
+    trajectory = tmp_path / "bad.txt"
+    trajectory.write_text(text)
+    result = invoke(DATA / "map.pcd", "--trajectory", trajectory, "-o", tmp_path / "out")
+    assert result.exit_code == 1 and fragment in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
+
+
+def test_an_empty_map_is_one_line(tmp_path):
+    empty = tmp_path / "empty.pcd"
+    smokeclean.save(Cloud.from_arrays(np.zeros((0, 3), np.float32),
+                                      intensity=np.zeros(0, np.float32)), empty)
+    result = invoke(empty, "-o", tmp_path / "out")
+    assert result.exit_code == 1 and "0 points" in result.stderr
+    with pytest.raises(InputError):
+        read_trajectory(tmp_path / "missing.txt")
+
+
+def test_a_session_map_from_batch_outputs(tmp_path):
+    runner = CliRunner()
+    out = tmp_path / "cleaned"
+    assert runner.invoke(cli, ["batch", str(DATA), "-o", str(out), "-j", "1"]).exit_code == 0
+    result = invoke("--session", out / DATA.name, "--voxel", "0.1", "-o", tmp_path / "maps")
+    assert result.exit_code == 0, result.output
+    built = smokeclean.load(tmp_path / "maps" / f"{DATA.name}.map.pcd")
+    assert set(smokeclean.load(DATA / "map.pcd").fields) <= set(built.fields)
+    labels = built.fields["label"]
+    reference = smokeclean.load(DATA / "map.pcd").fields["label"]
+    assert (labels == 1).mean() < (reference == 1).mean()  # the cleaned scans hold less aerosol
