@@ -1,20 +1,20 @@
 #!/usr/bin/env python
-"""Quality of every method on a simulated, labelled benchmark set, split into tuning and held-out.
+"""Quality of every preset on labelled data the default was not tuned on.
 
-TUNING: seeds 0-2 on six sensor / scene / aerosol combinations. HELD-OUT: seeds 10-11 on the
-same combinations (new aerosol clouds, new scene variation) plus three combinations never in
-tuning (VLP-16 in tunnel haze, OS1-64 and OS0-128 in a junction with smoke+dust). Tune on the
-first, report the second.
+Held-out simulator variants: the ``default`` preset's parameters were chosen on the tuning
+halves of the real frames (falling snow seq13, mine dust 024) and on simulated scans with the
+``legacy`` intensity model of VLP-16 / OS1-64 / OS0-128 sensors in tunnels and junctions (the
+TUNING variants below). Every HELD_OUT variant has at least one factor never seen there: the
+realistic ``velodyne`` or ``ouster`` intensity model, the ``yard`` or ``road`` scene, or the
+``hdl32`` or ``vlp32c`` sensor. Each variant is simulated with seeds 20 and 21 (never used in
+tuning). Scans with no aerosol at all (CONTROLS) measure what a clean scan loses.
 
-Per split it prints one markdown table, method rows: pooled aerosol P/R/F1 (counts summed over
-scans), environment kept overall and within 5 m, small objects kept, median ms per scan (over all
-scans of the split, so all sensors mixed; see bench_speed.py for per-sensor timing). The held-out
-split also gets a table of the never-tuned combinations alone.
+Then the real labelled frames in ../shared/data/ (real-snow, real-dust) when present: every
+preset pooled over each set and over its halves, and the trade-off of ``default``'s main knob
+(``aerosol.quantile``): F1 against the environment kept within 5 m, written as a PNG.
 
-    python scripts/bench_quality.py                          # both splits
-    python scripts/bench_quality.py --split tuning --quick   # one seed per combination
-    python scripts/bench_quality.py --cache ~/.cache/smokeclean-bench --per-combo
-    python scripts/bench_quality.py --methods default,dror,tuned.yaml
+    python scripts/bench_quality.py --cache /tmp/bq                 # about 5 minutes
+    python scripts/bench_quality.py --cache /tmp/bq --plot docs/img/tradeoff.png
 """
 
 from __future__ import annotations
@@ -24,101 +24,208 @@ import sys
 import time
 from pathlib import Path
 
-TUNING_COMBOS = (("vlp16", "tunnel", "smoke"), ("vlp16", "junction", "dust"),
-                 ("os1-64", "tunnel", "smoke"), ("os1-64", "junction", "dust"),
-                 ("os1-64", "tunnel", "haze"), ("os0-128", "tunnel", "smoke"))
-UNSEEN_COMBOS = (("vlp16", "tunnel", "haze"), ("os1-64", "junction", "smoke+dust"),
-                 ("os0-128", "junction", "smoke+dust"))
-TUNING_SEEDS = (0, 1, 2)
-HELD_OUT_SEEDS = (10, 11)
-METHODS = "paper,default,ror,sor,dror,dsor,lior,lidror"
+import numpy as np
+
+PRESETS = ("default", "paper", "ror", "sor", "dror", "dsor", "lior", "lidror")
+CLASSIC = ("ror", "sor", "dror", "dsor", "lior", "lidror")
+SEEDS = (20, 21)
+# (sensor, scene, aerosol, intensity model)
+TUNING = [("vlp16", "tunnel", "smoke", "legacy"), ("os1-64", "junction", "smoke+dust", "legacy"),
+          ("os0-128", "tunnel", "haze", "legacy"), ("vlp16", "junction", "dust", "legacy")]
+HELD_OUT = [
+    ("vlp16", "tunnel", "smoke", "velodyne"), ("os1-64", "tunnel", "smoke+dust", "velodyne"),
+    ("vlp16", "junction", "dust", "velodyne"), ("os0-128", "tunnel", "haze", "velodyne"),
+    ("hdl32", "yard", "dust", "velodyne"), ("vlp32c", "yard", "smoke+dust", "velodyne"),
+    ("vlp32c", "road", "snow", "velodyne"), ("hdl32", "road", "snow", "legacy"),
+    ("os1-64", "tunnel", "smoke", "ouster"), ("os0-128", "junction", "smoke+dust", "ouster"),
+    ("hdl32", "yard", "dust", "ouster"), ("os1-64", "road", "snow", "ouster"),
+]
+CONTROLS = [("vlp32c", "road", "none", "velodyne"), ("hdl32", "yard", "none", "velodyne"),
+            ("vlp16", "tunnel", "none", "velodyne"), ("os1-64", "tunnel", "none", "ouster")]
+REAL_SETS = ("real-snow", "real-dust")
+KNOB = "aerosol.quantile"
+KNOB_VALUES = (0.3, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
-def split_items(split: str, quick: bool) -> list[tuple[str, str, str, int]]:
-    if split == "tuning":
-        seeds = TUNING_SEEDS[:1] if quick else TUNING_SEEDS
-        return [(*combo, seed) for combo in TUNING_COMBOS for seed in seeds]
-    seeds = HELD_OUT_SEEDS[:1] if quick else HELD_OUT_SEEDS
-    return [(*combo, seed) for combo in TUNING_COMBOS + UNSEEN_COMBOS for seed in seeds]
+def variant_name(variant) -> str:
+    return "/".join(variant)
 
 
-def item_name(sensor, scene, aerosol, seed) -> str:
-    return f"{sensor}_{scene}_{aerosol}_s{seed}"
-
-
-def scans(items, cache: Path | None, skipped: list[str]):
-    """(name, Cloud) per item, from the cache when it holds the scan, else simulated (and then
-    cached). A scan the simulator fails on is left out and named in ``skipped``."""
+def simulated(variant, seed: int, cache: Path | None):
+    """One simulated scan of ``variant``, cached as PCD when ``cache`` is given."""
     import smokeclean
     from smokeclean.sim import simulate_scan
 
-    for sensor, scene, aerosol, seed in items:
-        name = item_name(sensor, scene, aerosol, seed)
-        path = cache / f"{name}.pcd" if cache else None
-        if path is not None and path.is_file():
-            cloud = smokeclean.load(path)
-        else:
-            try:
-                cloud = simulate_scan(sensor, scene, aerosol, seed=seed)
-            except Exception as error:  # a simulator failure must not end the benchmark
-                skipped.append(f"{name} ({type(error).__name__}: {error})")
-                continue
-            if path is not None:
-                smokeclean.save(cloud, path)
-        yield name, cloud
+    sensor, scene, aerosol, model = variant
+    path = cache / f"{sensor}_{scene}_{aerosol}_{model}_s{seed}.pcd" if cache else None
+    if path is not None and path.exists():
+        return smokeclean.load(path)
+    cloud = simulate_scan(sensor, scene, aerosol, seed=seed, intensity_model=model)
+    if path is not None:
+        smokeclean.save(cloud, path)
+    return cloud
+
+
+def scores(clouds, methods):
+    """{method: pooled Score} over (name, cloud) pairs."""
+    from smokeclean.analysis.evaluation import evaluate
+
+    evaluation = evaluate(clouds, methods)
+    return {score.method: score for score in evaluation.pooled}
+
+
+def _cell(score) -> str:
+    f1 = score.counts.f1
+    return "n/a" if f1 != f1 else f"{f1:.3f}"
+
+
+def variant_table(variants, methods, cache) -> tuple[str, list, dict]:
+    """Markdown rows of F1 per preset per variant, the lines saying whether default beats the
+    best classic preset, and the pooled scores."""
+    from smokeclean.analysis.evaluation import markdown_table
+
+    rows, verdicts, everything = [], [], []
+    for variant in variants:
+        clouds = [(f"{variant_name(variant)}/s{seed}", simulated(variant, seed, cache))
+                  for seed in SEEDS]
+        everything += clouds
+        by_method = scores(clouds, methods)
+        default = by_method["default"].counts
+        best = max(CLASSIC, key=lambda m: by_method[m].counts.f1)
+        rows.append([variant_name(variant), *(_cell(by_method[m]) for m in PRESETS),
+                     f"{100 * default.env_kept_near:.2f}", f"{100 * default.objects_kept_frac:.2f}"
+                     if default.objects else "n/a"])
+        beats = default.f1 >= by_method[best].counts.f1
+        verdicts.append(f"- {variant_name(variant)}: default {default.f1:.3f} "
+                        f"{'>=' if beats else '<'} best classic {best} "
+                        f"{by_method[best].counts.f1:.3f}: {'yes' if beats else 'NO'}")
+    pooled = scores(everything, methods)
+    table = _markdown(["variant", *PRESETS, "default env <5 m kept %", "default objects kept %"],
+                      rows)
+    return table + "\n\nPooled over these variants:\n\n" + markdown_table(
+        [pooled[m] for m in PRESETS]), verdicts, pooled
+
+
+def _markdown(header, rows) -> str:
+    from smokeclean.outputs.tables import markdown_table
+
+    return markdown_table(header, rows, [False] + [True] * (len(header) - 1))
+
+
+def controls_table(methods, cache) -> str:
+    from smokeclean.pipeline import run
+
+    config = dict(methods)["default"]
+    rows = []
+    for variant in CONTROLS:
+        lost = []
+        for seed in SEEDS:
+            cloud = simulated(variant, seed, cache)
+            lost.append(run(cloud, config).smoke_mask.mean())
+        rows.append([variant_name(variant), f"{100 * np.mean(lost):.3f}"])
+    return _markdown(["clean scan (no aerosol)", "default removes %"], rows)
+
+
+def real_sets(root: Path, methods):
+    """(markdown, {set: [(quantile, F1, env <5 m kept)]}) for the real frames present."""
+    import smokeclean
+    from smokeclean.analysis.evaluation import markdown_table
+    from smokeclean.config import resolve
+
+    parts, curves = [], {}
+    for name in REAL_SETS:
+        files = sorted((root / name).glob("*.pcd"))
+        if not files:
+            continue
+        clouds = [(f.name, smokeclean.load(f)) for f in files]
+        pooled = scores(clouds, methods)
+        parts.append(f"**{name}** ({len(files)} frames), pooled:\n\n"
+                     + markdown_table([pooled[m] for m in PRESETS]))
+        halves = {}
+        for half, chosen in _halves(name, clouds).items():
+            halves[half] = scores(chosen, [m for m in methods if m[0] == "default"])["default"]
+        parts.append("`default` on the halves: " + "; ".join(
+            f"{half} F1 {s.counts.f1:.3f}, env <5 m kept {100 * s.counts.env_kept_near:.2f} %"
+            for half, s in halves.items()))
+        curve = []
+        for value in KNOB_VALUES:
+            _, config = resolve("default", overrides={KNOB: value})
+            s = scores(clouds, [("default", config)])["default"].counts
+            curve.append((value, s.f1, s.env_kept_near, s.env_kept))
+        curves[name] = curve
+        parts.append(_markdown([KNOB, "F1", "env <5 m kept %", "env kept %"],
+                               [[f"{v:g}", f"{f:.3f}", f"{100 * n:.2f}", f"{100 * e:.2f}"]
+                                for v, f, n, e in curve]))
+    return "\n\n".join(parts), curves
+
+
+def _halves(name: str, clouds):
+    """The tuning half and the held-out half of a real set (by sequence / base scan)."""
+    tuning = ("wads_seq13", "mine_dust_024")
+    return {"tuning half": [c for c in clouds if c[0].startswith(tuning)],
+            "held-out half": [c for c in clouds if not c[0].startswith(tuning)]}
+
+
+def plot_curves(curves: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from smokeclean.io.atomic import atomic_path
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 4), squeeze=False,
+                             constrained_layout=True)
+    for ax, (name, curve) in zip(axes[0], curves.items()):
+        values, f1, near = zip(*[(v, f, 100 * n) for v, f, n, _ in curve])
+        ax.plot(near, f1, "o-")
+        for v, x, y in zip(values, near, f1):
+            ax.annotate(f"{v:g}", (x, y), textcoords="offset points", xytext=(4, 4),
+                        fontsize=8)
+        ax.set_xlabel("environment kept within 5 m (%)")
+        ax.set_ylabel("aerosol F1")
+        ax.set_title(f"{name}: default over {KNOB}")
+        ax.grid(alpha=0.3)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--split", choices=("tuning", "held-out", "both"), default="both")
-    parser.add_argument("--quick", action="store_true", help="one seed per combination")
-    parser.add_argument("--cache", type=Path, help="folder caching the generated scans as PCD")
-    parser.add_argument("--methods", default=METHODS,
-                        help="comma-separated presets or YAML config paths")
-    parser.add_argument("--per-combo", action="store_true",
-                        help="also one table per sensor/scene/aerosol combination")
+    parser.add_argument("--cache", type=Path, help="folder caching the simulated scans")
+    parser.add_argument("--real", type=Path, default=Path(__file__).resolve().parents[2]
+                        / "shared" / "data", help="folder with real-snow/ and real-dust/")
+    parser.add_argument("--plot", type=Path, help="write the trade-off curves here (PNG)")
+    parser.add_argument("--skip-tuning", action="store_true")
     args = parser.parse_args(argv)
 
-    from smokeclean.analysis.evaluation import Score, markdown_table
-    from smokeclean.analysis.metrics import pooled
-    from smokeclean.cli.eval_cmd import resolve_methods
+    from smokeclean.config import resolve
 
-    methods = resolve_methods(args.methods)
     if args.cache:
         args.cache.mkdir(parents=True, exist_ok=True)
-    splits = ("tuning", "held-out") if args.split == "both" else (args.split,)
-    started_all = time.perf_counter()
-    from smokeclean.analysis.evaluation import evaluate
-
-    for split in splits:
-        started = time.perf_counter()
-        items = split_items(split, args.quick)
-        skipped: list[str] = []
-        ev = evaluate(scans(items, args.cache, skipped), methods)
-        combos = sorted({(s, sc, a) for s, sc, a, _ in items}, key=str)
-        seeds = sorted({seed for *_, seed in items})
-        print(f"## {split.upper()} split: {len(ev.files)} scans "
-              f"({len(combos)} sensor/scene/aerosol combinations, seeds "
-              f"{', '.join(map(str, seeds))}; {time.perf_counter() - started:.0f} s)\n")
-        for note in skipped:
-            print(f"Skipped, the simulator failed: {note}\n")
-        print(markdown_table(ev.pooled))
-        groups = []
-        if split == "held-out":
-            groups.append(("never in tuning: " + ", ".join("/".join(c) for c in UNSEEN_COMBOS),
-                           [item_name(*c, s) for c in UNSEEN_COMBOS for s in seeds]))
-        if args.per_combo:
-            groups += [("/".join(c), [item_name(*c, s) for s in seeds]) for c in combos]
-        for title, names in groups:
-            rows = []
-            for method, _ in methods:
-                chosen = [s for s in ev.per_file if s.method == method and s.file in names]
-                rows.append(Score(method, title, pooled(s.counts for s in chosen),
-                                  [ms for s in chosen for ms in s.milliseconds]))
-            print(f"\n{split}, {title}\n")
-            print(markdown_table(rows))
-        print()
-    print(f"(benchmark took {time.perf_counter() - started_all:.0f} s)", file=sys.stderr)
+    methods = [resolve(p) for p in PRESETS]
+    started = time.perf_counter()
+    table, verdicts, _ = variant_table(HELD_OUT, methods, args.cache)
+    print(f"**Held-out simulator variants** ({len(HELD_OUT)} variants x seeds "
+          f"{', '.join(map(str, SEEDS))}; F1 per preset)\n")
+    print(table)
+    print("\nDoes `default` beat the best classic preset on each held-out variant?\n")
+    print("\n".join(verdicts))
+    print("\n**Clean control scans** (no aerosol; seeds 20, 21)\n")
+    print(controls_table(methods, args.cache))
+    if not args.skip_tuning:
+        table, _, _ = variant_table(TUNING, methods, args.cache)
+        print(f"\n**Tuning variants** ({len(TUNING)}; for reference, not a result)\n")
+        print(table)
+    real, curves = real_sets(args.real, methods)
+    if real:
+        print("\n**Real labelled frames**\n")
+        print(real)
+        if args.plot and curves:
+            plot_curves(curves, args.plot)
+            print(f"\n(trade-off curves written to {args.plot})")
+    print(f"\n(benchmark took {time.perf_counter() - started:.0f} s)", file=sys.stderr)
     return 0
 
 

@@ -35,7 +35,8 @@ SCANS = [  # (sensor, scene, aerosol, seed, file name)
     ("vlp32c", "road", "snow", 16, "vlp32c_road_snow.pcd"),
 ]
 SESSION = (VLP16_20HZ, "tunnel", "smoke", 10, 14, "session_vlp16_tunnel_smoke")
-DEMO = ("os1-64", "tunnel", "smoke+dust", 7, "demo_os1-64_tunnel_smoke.pcd")
+# The demo: dust thrown up around a vehicle in an open yard, as the real mine-dust frames show it.
+DEMO = ("hdl32", "yard", "dust", 7, "demo_hdl32_yard_dust.pcd")
 
 
 def _summary(path: Path, clouds) -> str:

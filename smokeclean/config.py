@@ -54,23 +54,21 @@ def _classic(stage: str, **options) -> dict:
 
 
 PAPER = {}
-# Measured on simulated scans (scripts/bench_quality.py, tuning split): the aerosol is the lowest
-# intensity mode, and a dark point is aerosol when it is also sparse for its range. Aerosol returns
-# come from the first metres; beyond r_min = 8 m dark sparse points are mostly far, dimmed objects,
-# so the stage looks at the close band only (offline there is no 30k-point budget to adapt r_min
-# to). DoSCOR, SG and the 2D ROR cost environment and small-object points there, so the default
-# leaves them off; SG with sg.dark_only and sg.isolated_only is the best of them to add back.
+# Measured on real labelled frames (falling snow, mine dust) and simulated variants, with whole
+# variants held out (docs/quality.md): the aerosol stage over the whole cloud up to r_max; the
+# paper's stages off (each costs environment or small objects there without finding aerosol the
+# aerosol stage misses).
 DEFAULT = {
-    "range": {"min_range_m": 8.0},
-    "intensity": {"model": "aerosol", "quantile": 0.99, "confirm_density": True,
-                  "confirm_neighbors": 2, "confirm_radius_scale": 3.0, "confirm_passes": 2},
+    "range": {"split": False},
+    "aerosol": {"enabled": True},
+    "intensity": {"enabled": False},
     "doscor": {"enabled": False},
-    "sg": {"enabled": False, "isolated_only": True, "dark_only": True},
+    "sg": {"enabled": False},
     "ror2d": {"enabled": False},
 }
 PRESETS: dict[str, tuple[str, dict]] = {
-    "default": ("our best: Weibull threshold on the lowest intensity mode, dark points removed "
-                "where sparse for their range", DEFAULT),
+    "default": ("our best: an intensity gate from the lowest intensity mode, then dark points "
+                "isolated for their range or forming a volume near the sensor", DEFAULT),
     "paper": ("the paper as written: RSS split, Weibull Q(0.10), DoSCOR 0.05 m, SG, 2D ROR",
               PAPER),
     "ror": ("radius outlier removal, 6 neighbours in 0.15 m (PCL/Open3D)", _classic("ror")),

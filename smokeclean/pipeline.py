@@ -22,6 +22,8 @@ from smokeclean.stages import BEYOND_R_MAX, KEPT, REGISTRY, STAGE_NAMES, ScanVie
 from smokeclean.stages.range_split import NAME as SPLIT_NAME
 from smokeclean.stages.range_split import RangeSplit, split_ranges
 
+# Stages whose details carry the run's intensity threshold (``threshold``, ``branch``).
+THRESHOLD_STAGES = ("aerosol", "intensity")
 # What the caller knows about where the sensor was: "sensor" (a scan in its sensor frame, origin
 # at 0), "unknown" (a map without a trajectory) or an (N, 3) array of per-point sensor origins.
 Origins = str | np.ndarray
@@ -88,6 +90,11 @@ class Result:
         """The report of stage ``name`` if it ran in this run."""
         return next((s for s in self.stages if s.name == name), None)
 
+    def threshold_stage(self) -> StageReport | None:
+        """The report of the stage that set this run's intensity threshold: ``aerosol`` (the
+        default's) or ``intensity`` (the paper's), whichever ran."""
+        return next((r for r in self.stages if r.name in THRESHOLD_STAGES), None)
+
     def removed_by(self) -> dict[str, int]:
         """Stage name -> points it removed, for every stage code (zeros included)."""
         counts = np.bincount(self.stage, minlength=max(STAGE_NAMES) + 1)
@@ -118,16 +125,26 @@ def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor",
                            None, float("nan"))
         return Result(cloud, np.zeros(0, np.uint8), split, [], config, [],
                       ["the cloud holds 0 points; nothing was tested"], 0.0, 0)
-    prepared = prepare(cloud, config, origins)
-    scan, valid, have = prepared.scan, prepared.valid, prepared.have
-    stage = np.zeros(len(cloud), dtype=np.uint8)
+    return run_prepared(prepare(cloud, config, origins), guard_all=guard_all,
+                        started=started)
+
+
+def run_prepared(prepared: Prepared, *, stages: list[Stage] | None = None,
+                 codes: np.ndarray | None = None, guard_all: bool = True,
+                 started: float | None = None) -> Result:
+    """:func:`run` on a prepared input: ``stages`` (default: every enabled one) in order, on the
+    points ``codes`` (default: none removed) still keeps; a map tile runs its stages so."""
+    started = time.perf_counter() if started is None else started
+    scan, valid, have, config = prepared.scan, prepared.valid, prepared.have, prepared.config
+    cloud = scan.cloud
+    stage = np.zeros(len(cloud), dtype=np.uint8) if codes is None else codes.copy()
     split = prepared.split
     if config.range.beyond_max_range == "remove":
-        stage[split.beyond] = BEYOND_R_MAX
+        stage[split.beyond & (stage == KEPT)] = BEYOND_R_MAX
     reports = [StageReport(SPLIT_NAME, BEYOND_R_MAX, "all", int(valid.sum()),
-                           int((stage != KEPT).sum()), (time.perf_counter() - started) * 1000,
-                           split.details())]
-    for s in prepared.stages:
+                           int((stage == BEYOND_R_MAX).sum()),
+                           (time.perf_counter() - started) * 1000, split.details())]
+    for s in prepared.stages if stages is None else stages:
         band = prepared.band(s)
         reports.append(_run_stage(s, band, scan, split.bands[band], stage, config, reports, have,
                                   guard_all))

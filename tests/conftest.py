@@ -53,3 +53,15 @@ def box_tunnel_scan(beams: int = 32, columns: int = 512, half_width_m: float = 2
 @pytest.fixture
 def tunnel() -> Cloud:
     return box_tunnel_scan()
+
+
+# The intensity stage's lowest-mode model with the density confirmation, as a config on top of
+# the paper's preset (what the default preset was before the aerosol stage).
+LOWEST_MODE = {
+    "range": {"min_range_m": 8.0},
+    "intensity": {"model": "aerosol", "quantile": 0.99, "confirm_density": True,
+                  "confirm_neighbors": 2, "confirm_radius_scale": 3.0, "confirm_passes": 2},
+    "doscor": {"enabled": False},
+    "sg": {"enabled": False},
+    "ror2d": {"enabled": False},
+}

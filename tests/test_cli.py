@@ -51,7 +51,7 @@ def test_filter_round_trip_writes_a_partition_and_a_report(scan, tmp_path):
     assert report["totals"]["points"] == len(original)
     assert report["totals"]["removed"] == len(smoke)
     assert sum(report["removed_by"].values()) == len(smoke)
-    assert [s["name"] for s in report["stages"]] == ["range_split", "intensity"]
+    assert [s["name"] for s in report["stages"]] == ["range_split", "aerosol"]
     assert all(s["milliseconds"] >= 0 for s in report["stages"])
     assert report["r_max_m"] == pytest.approx(31.44) and report["I_th"] > 0
     assert report["config"]["doscor"]["radius_m"] == 0.05
@@ -210,7 +210,7 @@ def test_demo_writes_the_outputs_and_scores_the_sample(tmp_path):
     result = invoke("demo", "-o", tmp_path / "demo")
     assert result.exit_code == 0, result.output
     assert "F1" in result.stdout
-    stem = "demo_os1-64_tunnel_smoke"
+    stem = "demo_hdl32_yard_dust"
     for suffix in (".clean.pcd", ".smoke.pcd", ".weibull.png", ".report.json"):
         assert (tmp_path / "demo" / f"{stem}{suffix}").exists()
     f1 = float(result.stdout.split("F1 ")[1].split()[0])

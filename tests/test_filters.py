@@ -6,12 +6,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from smokeclean.filters.intensity import (
-    fit_weibull,
-    intensity_threshold,
-    lowest_mode_split,
-    weibull_quantile,
-)
+from smokeclean.filters.intensity import fit_weibull, intensity_threshold, weibull_quantile
+from smokeclean.filters.intensity_gate import lowest_mode_split
 from smokeclean.filters.radius import dror_keep, ror_keep, sparse_candidates
 from smokeclean.filters.range import (
     adaptive_min_range_m,

@@ -12,7 +12,7 @@ from smokeclean.config import PRESETS
 from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError
 from smokeclean.stages import BEYOND_R_MAX, STAGE_NAMES
 
-from conftest import box_tunnel_scan
+from conftest import LOWEST_MODE, box_tunnel_scan
 
 
 def _rows(cloud: Cloud) -> np.ndarray:
@@ -200,9 +200,9 @@ def test_sor_preset_agrees_with_open3d_remove_statistical_outlier(tunnel):
     assert disagree <= 2  # float32 sums in Open3D vs float64 here, at the threshold only
 
 
-def test_default_without_an_aerosol_mode_falls_back_to_the_papers_fit():
+def test_lowest_mode_model_without_an_aerosol_mode_falls_back_to_the_papers_fit():
     cloud = box_tunnel_scan(smoke_points=0)
-    result = smokeclean.clean(cloud, preset="default")
+    result = smokeclean.clean(cloud, preset="paper", config=LOWEST_MODE)
     assert any("no separate low-intensity mode" in note for note in result.notes)
     details = result.report("intensity").details
     assert details.threshold is not None and details.branch == "whole-band fit"
@@ -211,7 +211,7 @@ def test_default_without_an_aerosol_mode_falls_back_to_the_papers_fit():
 
 def test_truncated_fit_of_the_aerosol_mode_reaches_past_the_valley():
     cloud = box_tunnel_scan(smoke_radius_m=1.5, smoke_points=300)
-    result = smokeclean.clean(cloud, preset="default")
+    result = smokeclean.clean(cloud, preset="paper", config=LOWEST_MODE)
     details = result.report("intensity").details
     assert details.lowest_mode_upper is not None and details.threshold > 0
     assert details.branch == "aerosol mode"

@@ -15,7 +15,7 @@ from smokeclean.pipeline import run
 from smokeclean.stages import BY_NAME, NEEDS, REGISTRY, STAGE_NAMES, ScanView, savgol
 from smokeclean.stages.intensity import IntensityDetails
 
-from conftest import box_tunnel_scan
+from conftest import LOWEST_MODE, box_tunnel_scan
 
 # Codes are written into .marked clouds: a code once given never changes.
 PUBLISHED_CODES = {"kept": 0, "beyond_r_max": 1, "intensity": 2, "lior": 3, "lidror": 4,
@@ -109,9 +109,10 @@ def test_sg_dark_only_keeps_bright_spikes_and_needs_a_threshold():
 
 def test_confirm_passes_thin_a_dark_cluster_further():
     cloud = box_tunnel_scan(smoke_radius_m=0.8, smoke_points=400)
-    one = smokeclean.clean(cloud, preset="default", intensity_confirm_passes=1)
-    two = smokeclean.clean(cloud, preset="default", intensity_confirm_passes=2)
-    assert preset_config("default").intensity.confirm_passes == 2
+    one = smokeclean.clean(cloud, preset="paper", config=LOWEST_MODE,
+                           intensity_confirm_passes=1)
+    two = smokeclean.clean(cloud, preset="paper", config=LOWEST_MODE)
+    assert two.config.intensity.confirm_passes == 2
     assert two.report("intensity").removed > one.report("intensity").removed
     assert two.report("intensity").details.kept_as_dense < \
         one.report("intensity").details.kept_as_dense

@@ -9,11 +9,12 @@ import click
 
 from smokeclean.cli.common import guarded, report_failures, warning_line
 
-SAMPLE = "demo_os1-64_tunnel_smoke.pcd"
+SAMPLE = "demo_hdl32_yard_dust.pcd"
 
 
 def sample_path() -> Path:
-    """The labelled sample that ships inside the package (OS1-64 scan, smoke and dust)."""
+    """The labelled sample that ships inside the package (a simulated HDL-32 scan of an open
+    yard with dust thrown up around a vehicle)."""
     return Path(str(resources.files("smokeclean") / "data" / SAMPLE))
 
 

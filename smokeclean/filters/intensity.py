@@ -61,6 +61,8 @@ def intensity_threshold(values: np.ndarray, *, model: str = "weibull2", quantile
     valley. Without a separate low mode it falls back to the paper's fit of every value with
     Q(``fallback_quantile``). Constant or too few values: no threshold.
     """
+    from smokeclean.filters.intensity_gate import lowest_mode_split  # it imports this module
+
     split = lowest_mode_split(values) if model == "aerosol" else None
     note = ""
     if model == "aerosol" and split is None:
@@ -199,35 +201,3 @@ def fit_weibull(values: np.ndarray, *, three_parameter: bool = False,
             best_mu = float(result.x)
     shape, scale, _ = _mle_two_param(support - best_mu, weights)
     return WeibullFit(shape, scale, best_mu, len(x))
-
-
-def lowest_mode_split(values: np.ndarray, bins: int = 96,
-                      min_prominence: float = 0.005) -> float | None:
-    """Upper edge of the lowest intensity mode: the valley after the first histogram peak.
-
-    Aerosol returns are weak (a few counts of 255) where rock returns tens, so on a log scale,
-    log(1 + I / median), the aerosol forms its own low mode, however few points it has. Peaks
-    count when their prominence is at least ``min_prominence`` of the highest bin (histogram
-    smoothed over 3 bins) and 2 sqrt(height), so counting noise makes no mode. Returns None when
-    the histogram has a single mode (no aerosol mode).
-    """
-    from scipy.signal import find_peaks
-
-    x = np.asarray(values, dtype=np.float64)
-    x = x[np.isfinite(x)]
-    if len(x) < 3 or x.min() == x.max():
-        return None
-    positive = x[x > 0]
-    reference = np.median(positive) if len(positive) else 1.0
-    logs = np.log1p(np.clip(x, 0, None) / reference)
-    hist, edges = np.histogram(logs, bins=bins, range=(0.0, float(np.percentile(logs, 99.9))))
-    smooth = np.convolve(hist, np.array([1, 2, 1]) / 4, mode="same")
-    padded = np.r_[0.0, smooth, 0.0]
-    peaks, props = find_peaks(padded, prominence=min_prominence * smooth.max())
-    # A mode must stand out of the counting noise: prominence >= 2 sqrt(height).
-    peaks = peaks[props["prominences"] >= 2 * np.sqrt(padded[peaks])] - 1
-    if len(peaks) < 2:
-        return None
-    first, second = peaks[0], peaks[1]
-    valley = first + int(np.argmin(smooth[first:second + 1]))
-    return float(np.expm1(edges[valley + 1]) * reference)

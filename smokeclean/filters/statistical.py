@@ -30,6 +30,13 @@ class Moments:
         return cls(len(values), float(values.sum()), float((values * values).sum()))
 
     @classmethod
+    def pooled(cls, parts: list[np.ndarray]) -> Moments:
+        """The moments of the values of every part, summed in sorted order so the result does
+        not depend on how the values were split into parts (tiles)."""
+        values = np.sort(np.concatenate(parts)) if parts else np.zeros(0)
+        return cls.of(values)
+
+    @classmethod
     def fixed(cls, mean: float, std: float) -> Moments:
         """Two values with this mean and sample standard deviation."""
         return cls(2, 2 * mean, 2 * mean * mean + std * std)

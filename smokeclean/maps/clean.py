@@ -113,6 +113,9 @@ class _State:
     tiles: list[Tile] = field(default_factory=list)
     halo_m: float = 0.0
     fits: list[str] = field(default_factory=list)
+    codes: np.ndarray | None = None  # every point's stage code so far
+    segment: list = field(default_factory=list)  # the stages this pass runs, the last maybe
+    # a group stage (decided over the whole map after the pass)
 
 
 _STATE: _State | None = None
@@ -146,19 +149,52 @@ def _gather_tile(number: int) -> dict[str, object]:
     return parts
 
 
-def _apply_tile(number: int) -> tuple[np.ndarray, list[dict], list[str], list[str]]:
-    """Pass 2 on one tile: the core's stage codes, per-stage core counts, notes and warnings."""
-    from smokeclean.pipeline import run
+def _apply_tile(number: int):
+    """Pass 2 on one tile: the segment's stages on the points still kept; the core's codes,
+    per-stage core counts, notes, warnings and, for a closing group stage, its seeds (map
+    indices)."""
+    from smokeclean.filters.aerosol import Seeds
+    from smokeclean.pipeline import prepare, run_prepared
 
     tile = _STATE.tiles[number]
     cloud, origins = _tile_cloud(tile)
-    result = run(cloud, _STATE.config, origins=origins, guard_all=False)
+    prepared = prepare(cloud, _STATE.config, origins)
+    stages = [s for s in _STATE.segment if s in prepared.stages]
+    group = stages.pop() if stages and stages[-1].groups is not None else None
+    result = run_prepared(prepared, stages=stages, codes=_STATE.codes[tile.points],
+                          guard_all=False)
     n_core = len(tile.core)
     codes = result.stage[:n_core]
     counts = [{"name": r.name, "code": r.code, "points_in": int((r.candidates < n_core).sum()),
                "removed": int((codes == r.code).sum()), "milliseconds": r.milliseconds}
               for r in result.stages[1:]]
-    return codes, counts, result.notes, result.warnings
+    seeds = None
+    if group is not None:
+        started = time.perf_counter()
+        index = np.flatnonzero(prepared.split.bands[prepared.band(group)]
+                               & (result.stage == KEPT))
+        queries = np.flatnonzero(index < n_core)
+        found = group.groups.seeds(prepared.scan, index, queries,
+                                   getattr(_STATE.config, group.name))
+        if found is not None:
+            to_map = tile.points[index]
+            seeds = Seeds(to_map[found.candidates], to_map[found.rows],
+                          np.where(found.neighbours >= 0, to_map[found.neighbours], -1))
+        counts.append({"name": group.name, "code": group.code, "points_in": len(queries),
+                       "removed": 0, "milliseconds": (time.perf_counter() - started) * 1000})
+    return codes, counts, result.notes, result.warnings, seeds
+
+
+def _segments(config: Config, have: set[str]) -> list[list]:
+    """The enabled stages (those the input can run) cut after each group stage."""
+    segments, current = [], []
+    for stage in REGISTRY:
+        if getattr(config, stage.name).enabled and stage.needs <= have:
+            current.append(stage)
+            if stage.groups is not None:
+                segments.append(current)
+                current = []
+    return segments + ([current] if current else [])
 
 
 def _fitting_stages(config: Config, have_origin: bool) -> list[str]:
@@ -197,7 +233,7 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     global _STATE
     started = time.perf_counter()
     if len(cloud) == 0:
-        raise EmptyCloudError("the map holds no points; there is nothing to clean")
+        raise EmptyCloudError("the map holds 0 points; there is nothing to clean")
     config = map_config(config)
     have_origin = trajectory_positions_m is not None
     xy = np.column_stack([cloud.fields["x"], cloud.fields["y"]]).astype(np.float64)
@@ -231,19 +267,28 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
         halo = max(_reach_of(config, Reach(max_range, np.deg2rad(0.2), r_min)), KNN_BOUND_M)
         _STATE.halo_m = halo
         _STATE.tiles = tiles = make_tiles(xy, max(tile_size_m, halo), halo)
-        codes = np.zeros(len(cloud), dtype=np.uint8)
+        _STATE.codes = np.zeros(len(cloud), dtype=np.uint8)
         per_stage: dict[str, dict] = {}
         notes, warnings = [], []
-        for tile, (core_codes, counts, tile_notes, tile_warnings) in zip(
-                tiles, _pool_map(_apply_tile, len(tiles), jobs, advance)):
-            codes[tile.core] = core_codes
-            for entry in counts:
-                total = per_stage.setdefault(entry["name"], {**entry, "points_in": 0,
-                                                            "removed": 0, "milliseconds": 0.0})
-                for key in ("points_in", "removed", "milliseconds"):
-                    total[key] += entry[key]
-            notes += [n for n in tile_notes if n not in notes]
-            warnings += [w for w in tile_warnings if w not in warnings]
+        have = {"intensity", "origin"} if have_origin else {"intensity"}
+        for segment in _segments(config, have):
+            _STATE.segment = segment
+            seeds = []
+            for tile, (core_codes, counts, tile_notes, tile_warnings, tile_seeds) in zip(
+                    tiles, _pool_map(_apply_tile, len(tiles), jobs, advance)):
+                _STATE.codes[tile.core] = core_codes
+                for entry in counts:
+                    total = per_stage.setdefault(entry["name"], {
+                        **entry, "points_in": 0, "removed": 0, "milliseconds": 0.0})
+                    for key in ("points_in", "removed", "milliseconds"):
+                        total[key] += entry[key]
+                notes += [n for n in tile_notes if n not in notes]
+                warnings += [w for w in tile_warnings if w not in warnings]
+                if tile_seeds is not None:
+                    seeds.append(tile_seeds)
+            if segment[-1].groups is not None:
+                _resolve_groups(segment[-1], seeds, config, per_stage)
+        codes = _STATE.codes
     finally:
         _STATE = None
     if not have_origin:
@@ -259,6 +304,25 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     return MapResult(cloud, codes, config, fitted, list(per_stage.values()), warnings, notes,
                      len(tiles), halo, origin_ranges, (time.perf_counter() - started) * 1000,
                      have_origin, sample)
+
+
+def _resolve_groups(stage, seeds: list, config: Config, per_stage: dict) -> None:
+    """The group stage's map-wide decision over the seeds of every tile."""
+    from smokeclean.filters.aerosol import Seeds
+
+    started = time.perf_counter()
+    codes = _STATE.codes
+    if seeds:
+        merged = Seeds(np.concatenate([s.candidates for s in seeds]),
+                       np.concatenate([s.rows for s in seeds]),
+                       np.vstack([s.neighbours for s in seeds]))
+        removed = stage.groups.resolve(merged, len(codes), getattr(config, stage.name))
+        codes[removed & (codes == KEPT)] = stage.code
+    entry = per_stage.setdefault(stage.name, {"name": stage.name, "code": stage.code,
+                                              "points_in": 0, "removed": 0,
+                                              "milliseconds": 0.0})
+    entry["removed"] = int((codes == stage.code).sum())
+    entry["milliseconds"] += (time.perf_counter() - started) * 1000
 
 
 def _r_max(config: Config) -> float:

@@ -34,8 +34,8 @@ def report_dict(result: Result, input_path: str | Path | None = None,
     ``made_from`` what they were made from, ``extra`` adds entries (a batch run's)."""
     cloud = result.cloud
     removed = int(result.smoke_mask.sum())
-    intensity = result.report("intensity")
-    details = intensity.details if intensity is not None else None
+    stage = result.threshold_stage()
+    details = stage.details if stage is not None else None
     fit = getattr(details, "fit", None)
     return json_safe({
         "smokeclean_version": __version__,

@@ -16,7 +16,7 @@ def write_weibull_figure(result: Result, path: str | Path, title: str = "") -> P
     """The figure of one run (see :func:`write_intensity_figure`)."""
     cloud = result.cloud
     intensity = cloud.column("intensity").astype(np.float64) if cloud.has("intensity") else None
-    stage = result.report("intensity")
+    stage = result.threshold_stage()
     details = stage.details if stage is not None else None
     saw_points = stage is not None and len(stage.candidates) and intensity is not None
     sample = intensity[stage.candidates] if saw_points else intensity

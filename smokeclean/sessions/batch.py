@@ -219,7 +219,7 @@ def _clouds(task: ScanTask):
 def intensity_sample(result) -> dict | None:
     """Up to SAMPLE_SIZE evenly spaced intensities the intensity stage saw, and whether each
     was removed: what the session histogram pools."""
-    stage = result.report("intensity")
+    stage = result.threshold_stage()
     if stage is None or not len(stage.candidates):
         return None
     picks = stage.candidates[np.linspace(0, len(stage.candidates) - 1,

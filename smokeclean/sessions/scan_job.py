@@ -51,8 +51,8 @@ def summarise(result: Result, name: str, outputs: dict[str, Path],
               label_field: str | None = None) -> ScanSummary:
     """The summary of ``result``; scored against ``label_field`` when the cloud has it."""
     cloud = result.cloud
-    intensity = result.report("intensity")
-    details = intensity.details if intensity is not None else None
+    stage = result.threshold_stage()
+    details = stage.details if stage is not None else None
     scores = None
     if label_field and cloud.has(label_field):
         scores = count(cloud.column(label_field), result.smoke_mask, cloud.positions)

@@ -9,15 +9,15 @@ the ``.marked`` codes and the README's tables follow from that entry.
 
 from __future__ import annotations
 
-from smokeclean.stages import classic, doscor, intensity, ror2d, savgol
+from smokeclean.stages import aerosol, classic, doscor, intensity, ror2d, savgol
 from smokeclean.stages.base import NEEDS, ScanView, Stage, StageOutput
 from smokeclean.stages.range_split import BEYOND_R_MAX, RangeConfig
 
 # Run order within a band. Intensity-gated stages first, density and statistics next,
 # scan-line smoothing and the XY-plane radius filter last (paper Fig. 1).
 REGISTRY: tuple[Stage, ...] = (
-    intensity.STAGE, classic.LIOR, classic.LIDROR, doscor.STAGE, classic.SOR, classic.DSOR,
-    classic.ROR, classic.DROR, savgol.STAGE, ror2d.STAGE,
+    aerosol.STAGE, intensity.STAGE, classic.LIOR, classic.LIDROR, doscor.STAGE, classic.SOR,
+    classic.DSOR, classic.ROR, classic.DROR, savgol.STAGE, ror2d.STAGE,
 )
 BY_NAME: dict[str, Stage] = {stage.name: stage for stage in REGISTRY}
 

@@ -99,6 +99,18 @@ class StageFit:
 
 
 @dataclass(frozen=True)
+class GroupTest:
+    """A stage decided over groups of points (connected components) in two parts, so a tiled map
+    gets what one run over the whole map would: ``seeds(scan, index, queries, settings)`` on each
+    tile returns a :class:`~smokeclean.filters.aerosol.Seeds` (indices into ``index``) for the
+    candidates among ``queries`` (the core), or None; ``resolve(seeds, n_points, settings)``
+    takes the seeds of every tile (indices into the map) and returns the removed mask."""
+
+    seeds: Callable
+    resolve: Callable
+
+
+@dataclass(frozen=True)
 class Stage:
     """One stage: ``apply(scan, index, settings, earlier) -> StageOutput``.
 
@@ -106,7 +118,9 @@ class Stage:
     in ``reads`` to the details those stages returned in this run. ``code`` is written into
     ``.marked`` clouds and never changes or gets reused; ``title`` heads the stage's docs.
     ``fit`` fixes its global parameters for a tiled map; ``reach(settings, reach)`` is the
-    farthest (m) its test looks from a point (inf: unbounded; None: only the point itself).
+    farthest (m) its test looks from a point (inf: unbounded; None: only the point itself);
+    ``groups``, for a stage whose decision rests on groups that can span tiles, splits it into a
+    local and a map-wide part.
     """
 
     code: int
@@ -117,6 +131,7 @@ class Stage:
     reads: tuple[str, ...] = ()
     fit: StageFit | None = None
     reach: Callable[[Section, Reach], float] | None = None
+    groups: GroupTest | None = None
 
     def __post_init__(self) -> None:
         unknown = set(self.needs) - set(NEEDS)

@@ -184,12 +184,12 @@ def _lidror(scan: ScanView, index: np.ndarray, cfg: LidrorConfig, earlier) -> St
 def _statistic_fit(distances) -> StageFit:
     """mu and sigma of a mean-distance statistic over the sampled points of every tile."""
     def gather(scan, index, sample, cfg, bound_m):
-        return Moments.of(distances(scan.positions[index], k=cfg.k,
-                                    max_distance_m=min(_bound(cfg), bound_m), queries=sample))
+        return distances(scan.positions[index], k=cfg.k,
+                         max_distance_m=min(_bound(cfg), bound_m), queries=sample)
 
     def combine(parts, cfg):
-        total = sum(parts, Moments())
-        return {"mean_m": total.mean, "std_m": total.std}
+        total = Moments.pooled(parts)
+        return {"mean_m": total.mean, "std_m": total.std} if total.count >= 2 else {}
 
     return StageFit(gather, combine)
 

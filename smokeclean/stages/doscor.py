@@ -51,14 +51,14 @@ def apply(scan: ScanView, index: np.ndarray, cfg: DoscorConfig, earlier) -> Stag
 
 
 def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: DoscorConfig,
-            bound_m: float) -> Moments:
-    return Moments.of(doscor_distances(scan.positions[index], scan.ranges_m[index],
-                                       queries=sample, **_ball(cfg)))
+            bound_m: float) -> np.ndarray:
+    return doscor_distances(scan.positions[index], scan.ranges_m[index], queries=sample,
+                            **_ball(cfg))
 
 
-def _combine(parts: list[Moments], cfg: DoscorConfig) -> dict:
-    total = sum(parts, Moments())
-    return {"mean_m": total.mean, "std_m": total.std}
+def _combine(parts: list[np.ndarray], cfg: DoscorConfig) -> dict:
+    total = Moments.pooled(parts)
+    return {"mean_m": total.mean, "std_m": total.std} if total.count >= 2 else {}
 
 
 STAGE = Stage(5, "Stage 3, DoSCOR (Sec. III-C)", DoscorConfig, apply, needs=frozenset({"origin"}),

@@ -1,0 +1,172 @@
+"""The geometry of the ``aerosol`` stage: which dark points are aerosol.
+
+    removed = join( components( seeds ) )
+    seeds   = (I <= I_th      & r <= dense_range_m & dark context & volumetric)   dust, thick smoke
+            | (I <= 2 I_th                          & dark context & sparse)       snow, haze
+
+Per candidate (intensity at or below the sparse gate), from its k nearest points:
+
+* sparse: its nearest other point is farther than beta alpha r (DROR's radius; alpha r is the beam
+  spacing at range r, alpha the scan's angular spacing);
+* dark context: all of its ``k_context`` nearest points are darker than context_ratio x its
+  branch's gate (aerosol returns are weak, so are their neighbours; a dropout on a surface has
+  brighter neighbours);
+* volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
+  max(thickness alpha r, noise_multiple floor), floor = how thick this sensor's surfaces look
+  (:func:`surface_floor_m`); a surface has lambda_3 ~ (range noise)^2, a volume of scattered
+  returns lambda_3 ~ lambda_1.
+
+Then the seeds linked by their k-nn graph form components; components of fewer than
+``min_component`` seeds go (a dark patch on a dark object is small, a dust cloud or a snowfall
+is not). A candidate whose in-degree among the kept seeds' k-nn lists is at least join_share x
+k_nn joins them (aerosol beside aerosol whose own context failed).
+
+:func:`aerosol_seeds` is local (it looks at k nearest points, within ``max_distance_m`` when
+given), :func:`resolve_seeds` is global (components): a tiled map computes seeds per tile and
+resolves them once over the whole map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from smokeclean.filters.neighbors import kdtree
+
+
+@dataclass(frozen=True)
+class Seeds:
+    """``candidates``: indices of every point tested (I <= the sparse gate); ``rows``: the seeds;
+    ``neighbours``: (S, k_nn) the seeds' nearest points (-1: none within the search bound)."""
+
+    candidates: np.ndarray
+    rows: np.ndarray
+    neighbours: np.ndarray
+    dense: int = 0
+    sparse: int = 0
+
+
+def local_thickness(points: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
+    """sqrt(lambda_3) [m], lambda_3 the smallest eigenvalue of the covariance of each row's
+    neighbour points (``neighbours``: (M, k) indices into ``points``).
+
+    Closed form for symmetric 3 x 3 matrices A: with q = tr(A) / 3, p = sqrt(tr((A - qI)^2) / 6),
+    B = (A - qI) / p and phi = arccos(det(B) / 2) / 3, lambda_3 = q + 2 p cos(phi + 2 pi / 3).
+    """
+    q = points[neighbours]
+    q -= q.mean(axis=1, keepdims=True)
+    x, y, z = q[..., 0], q[..., 1], q[..., 2]
+    a, d, f = (x * x).mean(1), (y * y).mean(1), (z * z).mean(1)
+    b, c, e = (x * y).mean(1), (x * z).mean(1), (y * z).mean(1)
+    mean = (a + d + f) / 3
+    a, d, f = a - mean, d - mean, f - mean
+    p = np.sqrt((a * a + d * d + f * f + 2 * (b * b + c * c + e * e)) / 6)
+    safe = np.where(p > 0, p, 1.0)
+    det = (a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c)) / safe**3
+    phi = np.arccos(np.clip(det / 2, -1.0, 1.0)) / 3
+    lam3 = mean + 2 * p * np.cos(phi + 2 * np.pi / 3)
+    return np.sqrt(np.clip(lam3, 0, None))
+
+
+def _knn(tree, points: np.ndarray, queries: np.ndarray, k: int,
+         max_distance_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(distances, indices) of the k nearest other points of each query (the query point
+    itself left out); beyond ``max_distance_m``: inf and the query's own index."""
+    count = min(k + 1, len(points))
+    dist, index = tree.query(points[queries], k=count, distance_upper_bound=max_distance_m)
+    dist = np.asarray(dist).reshape(len(queries), count)[:, 1:]
+    index = np.asarray(index).reshape(len(queries), count)[:, 1:]
+    missing = ~np.isfinite(dist)
+    index = np.where(missing, queries[:, None], index)
+    if count - 1 < k:
+        pad = k - (count - 1)
+        dist = np.hstack([dist, np.full((len(queries), pad), np.inf)])
+        index = np.hstack([index, np.repeat(queries[:, None], pad, axis=1)])
+    return dist, index
+
+
+def surface_floor_m(points: np.ndarray, bright: np.ndarray, k: int, sample: int = 500,
+                    max_distance_m: float = np.inf, tree=None) -> np.ndarray:
+    """sqrt(lambda_3) [m] of the k-nn neighbourhoods of up to ``sample`` of the ``bright``
+    points (evenly spaced in index order); their median is how thick this sensor's surfaces
+    look (its range noise)."""
+    picks = np.flatnonzero(bright)
+    if len(picks) < 3 * k:
+        return np.zeros(0)
+    picks = picks[np.linspace(0, len(picks) - 1, min(sample, len(picks))).astype(int)]
+    tree = tree if tree is not None else kdtree(points)
+    _, neighbours = _knn(tree, points, picks, k, max_distance_m)
+    return local_thickness(points, neighbours)
+
+
+def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarray, *,
+                  threshold: float, sparse_threshold: float, alpha_rad: float, floor_m: float,
+                  k_nn: int = 16, k_context: int = 8, context_ratio: float = 1.5,
+                  beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
+                  dense_range_m: float = 10.0, geometry_only: bool = False,
+                  max_distance_m: float = np.inf, queries: np.ndarray | None = None,
+                  tree=None) -> Seeds:
+    """The seeds among the candidates (see the module docstring); only ``queries`` (indices;
+    default all points) are tested, against every point."""
+    queries = np.arange(len(points)) if queries is None else queries
+    values = intensity
+    wide = queries[values[queries] <= sparse_threshold]
+    empty = np.zeros(0, dtype=np.int64)
+    if len(wide) == 0 or len(points) <= 1:
+        return Seeds(wide, empty, np.zeros((0, k_nn), np.int64))
+    tree = tree if tree is not None else kdtree(points)
+    spacing = alpha_rad * ranges_m
+    near = wide[(values[wide] <= threshold) & (ranges_m[wide] <= dense_range_m)]
+    band = np.setdiff1d(wide, near, assume_unique=True)
+    near_dist, near_nbr = _knn(tree, points, near, k_nn, max_distance_m)
+    band_dist, band_nbr = _knn(tree, points, band, 1, max_distance_m)
+    band_sparse = band[band_dist[:, 0] > beta * spacing[band]]
+    _, sparse_nbr = _knn(tree, points, band_sparse, k_nn, max_distance_m)
+    near_sparse = near_dist[:, 0] > beta * spacing[near]
+    tested = np.r_[near, band_sparse]
+    neighbours = np.vstack([near_nbr, sparse_nbr])
+    is_sparse = np.r_[near_sparse, np.ones(len(band_sparse), dtype=bool)]
+    is_dense = ~is_sparse  # near, dark and not sparse: the volume test
+    gate = np.where(is_sparse, sparse_threshold, threshold)
+    brightest = values[neighbours[:, :k_context]].max(axis=1)
+    context = (brightest <= context_ratio * gate) | geometry_only
+    thick = np.ones(len(tested), dtype=bool)
+    rows = np.flatnonzero(is_dense & context)
+    thick[rows] = local_thickness(points, neighbours[rows]) > np.maximum(
+        thickness * spacing[tested[rows]], noise_multiple * floor_m)
+    seed = context & thick
+    own = neighbours == tested[:, None]
+    return Seeds(wide, tested[seed], np.where(own, -1, neighbours)[seed],
+                 int((seed & is_dense).sum()), int((seed & is_sparse).sum()))
+
+
+def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarray,
+                  n_points: int, *, min_component: int = 64, join_share: float = 0.375,
+                  k_nn: int = 16) -> tuple[np.ndarray, int]:
+    """(removed mask over the ``n_points``, kept seeds): the seeds in k-nn graph components of
+    at least ``min_component`` seeds, and the candidates listed by at least join_share x k_nn of
+    the kept seeds (``neighbours`` -1: no neighbour)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    removed = np.zeros(n_points, dtype=bool)
+    if len(rows) == 0:
+        return removed, 0
+    keep = np.ones(len(rows), dtype=bool)
+    if min_component > 1:
+        node = np.full(n_points + 1, -1, dtype=np.int64)  # the last slot: "no neighbour"
+        node[rows] = np.arange(len(rows))
+        target = node[np.where(neighbours < 0, n_points, neighbours)]
+        linked = target >= 0
+        source = np.broadcast_to(np.arange(len(rows))[:, None], target.shape)[linked]
+        graph = coo_matrix((np.ones(len(source), dtype=np.int8), (source, target[linked])),
+                           shape=(len(rows), len(rows)))
+        _, label = connected_components(graph, directed=True, connection="weak")
+        keep = np.bincount(label)[label] >= min_component
+    kept = rows[keep]
+    listed = neighbours[keep].ravel()
+    indegree = np.bincount(listed[listed >= 0], minlength=n_points)
+    removed[kept] = True
+    removed[candidates[indegree[candidates] >= join_share * k_nn]] = True
+    return removed, int(keep.sum())
