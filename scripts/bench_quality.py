@@ -1,19 +1,19 @@
 #!/usr/bin/env python
 """Quality of every preset on labelled data the default was not tuned on.
 
-Held-out simulator variants: the ``default`` preset's parameters were chosen on the tuning
-halves of the real frames (falling snow seq13, mine dust 024) and on simulated scans with the
-``legacy`` intensity model of VLP-16 / OS1-64 / OS0-128 sensors in tunnels and junctions (the
-TUNING variants below). Every HELD_OUT variant has at least one factor never seen there: the
-realistic ``velodyne`` or ``ouster`` intensity model, the ``yard`` or ``road`` scene, or the
-``hdl32`` or ``vlp32c`` sensor. Each variant is simulated with seeds 20 and 21 (never used in
-tuning). Scans with no aerosol at all (CONTROLS) measure what a clean scan loses.
+The protocol holds out whole variants, not seeds. ``default`` was developed on the tuning
+halves of the real frames (falling snow seq13, mine dust 024) and tuned on the TUNING variants
+below: the ``legacy`` and ``ouster`` intensity models, VLP-16 / OS1-64 / OS0-128 sensors, tunnels
+and junctions, seeds 0 and 1. Every HELD_OUT variant has at least one factor never seen there:
+the ``velodyne`` intensity model (the one matched to the real frames), the ``yard`` or ``road``
+scene, or the ``hdl32`` or ``vlp32c`` sensor; seeds 20 and 21. Scans with no aerosol at all
+(CONTROLS) measure what a clean scan loses.
 
 Then the real labelled frames in ../shared/data/ (real-snow, real-dust) when present: every
-preset pooled over each set and over its halves, and the trade-off of ``default``'s main knob
+preset pooled over each set, ``default`` on each set's halves, and the trade-off of its main knob
 (``aerosol.quantile``): F1 against the environment kept within 5 m, written as a PNG.
 
-    python scripts/bench_quality.py --cache /tmp/bq                 # about 5 minutes
+    python scripts/bench_quality.py --cache /tmp/bq                 # about 10 minutes
     python scripts/bench_quality.py --cache /tmp/bq --plot docs/img/tradeoff.png
 """
 
@@ -28,16 +28,20 @@ import numpy as np
 
 PRESETS = ("default", "paper", "ror", "sor", "dror", "dsor", "lior", "lidror")
 CLASSIC = ("ror", "sor", "dror", "dsor", "lior", "lidror")
-SEEDS = (20, 21)
+TUNING_SEEDS, HELD_OUT_SEEDS = (0, 1), (20, 21)
 # (sensor, scene, aerosol, intensity model)
-TUNING = [("vlp16", "tunnel", "smoke", "legacy"), ("os1-64", "junction", "smoke+dust", "legacy"),
-          ("os0-128", "tunnel", "haze", "legacy"), ("vlp16", "junction", "dust", "legacy")]
+TUNING = [
+    ("vlp16", "tunnel", "smoke", "legacy"), ("os1-64", "junction", "smoke+dust", "legacy"),
+    ("os0-128", "tunnel", "haze", "legacy"), ("vlp16", "junction", "dust", "legacy"),
+    ("os1-64", "tunnel", "dust", "legacy"), ("os1-64", "tunnel", "smoke", "ouster"),
+    ("os0-128", "junction", "smoke+dust", "ouster"), ("vlp16", "tunnel", "smoke+dust", "ouster"),
+]
 HELD_OUT = [
     ("vlp16", "tunnel", "smoke", "velodyne"), ("os1-64", "tunnel", "smoke+dust", "velodyne"),
     ("vlp16", "junction", "dust", "velodyne"), ("os0-128", "tunnel", "haze", "velodyne"),
     ("hdl32", "yard", "dust", "velodyne"), ("vlp32c", "yard", "smoke+dust", "velodyne"),
-    ("vlp32c", "road", "snow", "velodyne"), ("hdl32", "road", "snow", "legacy"),
-    ("os1-64", "tunnel", "smoke", "ouster"), ("os0-128", "junction", "smoke+dust", "ouster"),
+    ("vlp32c", "road", "snow", "velodyne"), ("os0-128", "yard", "dust", "velodyne"),
+    ("hdl32", "road", "snow", "legacy"), ("vlp32c", "tunnel", "smoke", "legacy"),
     ("hdl32", "yard", "dust", "ouster"), ("os1-64", "road", "snow", "ouster"),
 ]
 CONTROLS = [("vlp32c", "road", "none", "velodyne"), ("hdl32", "yard", "none", "velodyne"),
@@ -79,7 +83,7 @@ def _cell(score) -> str:
     return "n/a" if f1 != f1 else f"{f1:.3f}"
 
 
-def variant_table(variants, methods, cache) -> tuple[str, list, dict]:
+def variant_table(variants, seeds, methods, cache) -> tuple[str, list, dict]:
     """Markdown rows of F1 per preset per variant, the lines saying whether default beats the
     best classic preset, and the pooled scores."""
     from smokeclean.analysis.evaluation import markdown_table
@@ -87,7 +91,7 @@ def variant_table(variants, methods, cache) -> tuple[str, list, dict]:
     rows, verdicts, everything = [], [], []
     for variant in variants:
         clouds = [(f"{variant_name(variant)}/s{seed}", simulated(variant, seed, cache))
-                  for seed in SEEDS]
+                  for seed in seeds]
         everything += clouds
         by_method = scores(clouds, methods)
         default = by_method["default"].counts
@@ -119,7 +123,7 @@ def controls_table(methods, cache) -> str:
     rows = []
     for variant in CONTROLS:
         lost = []
-        for seed in SEEDS:
+        for seed in HELD_OUT_SEEDS:
             cloud = simulated(variant, seed, cache)
             lost.append(run(cloud, config).smoke_mask.mean())
         rows.append([variant_name(variant), f"{100 * np.mean(lost):.3f}"])
@@ -206,17 +210,18 @@ def main(argv=None) -> int:
         args.cache.mkdir(parents=True, exist_ok=True)
     methods = [resolve(p) for p in PRESETS]
     started = time.perf_counter()
-    table, verdicts, _ = variant_table(HELD_OUT, methods, args.cache)
+    table, verdicts, _ = variant_table(HELD_OUT, HELD_OUT_SEEDS, methods, args.cache)
     print(f"**Held-out simulator variants** ({len(HELD_OUT)} variants x seeds "
-          f"{', '.join(map(str, SEEDS))}; F1 per preset)\n")
+          f"{', '.join(map(str, HELD_OUT_SEEDS))}; F1 per preset)\n")
     print(table)
     print("\nDoes `default` beat the best classic preset on each held-out variant?\n")
     print("\n".join(verdicts))
     print("\n**Clean control scans** (no aerosol; seeds 20, 21)\n")
     print(controls_table(methods, args.cache))
     if not args.skip_tuning:
-        table, _, _ = variant_table(TUNING, methods, args.cache)
-        print(f"\n**Tuning variants** ({len(TUNING)}; for reference, not a result)\n")
+        table, _, _ = variant_table(TUNING, TUNING_SEEDS, methods, args.cache)
+        print(f"\n**Tuning variants** ({len(TUNING)} x seeds 0, 1; what default was tuned on, "
+              "not a result)\n")
         print(table)
     real, curves = real_sets(args.real, methods)
     if real:
