@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -216,3 +218,25 @@ def test_truncated_fit_of_the_aerosol_mode_reaches_past_the_valley():
     assert details.lowest_mode_upper is not None and details.threshold > 0
     assert details.branch == "aerosol mode"
     assert details.fit.scale == pytest.approx(2.0, rel=0.35)  # the smoke's Weibull(2, 2)
+
+
+OUTDOOR = [Path(__file__).resolve().parents[1] / "data" / "vlp32c_road_snow.pcd",
+           Path(__file__).resolve().parents[2] / "shared" / "data" / "real-snow" /
+           "wads_seq13_039707.pcd"]
+
+
+@pytest.mark.parametrize("path", OUTDOOR, ids=["simulated road", "real snow frame"])
+def test_classic_presets_agree_with_open3d_over_the_whole_outdoor_cloud(path):
+    if not path.exists():
+        pytest.skip(f"{path} is not here")
+    cloud = smokeclean.load(path)
+    ranges = np.linalg.norm(cloud.positions, axis=1)
+    assert (ranges > 31.44).sum() > 1000  # points beyond the default r_max are inspected too
+    _, kept = _o3d_cloud(cloud).remove_radius_outlier(nb_points=6, radius=0.15)
+    expected = np.ones(len(cloud), dtype=bool)
+    expected[kept] = False
+    assert np.array_equal(smokeclean.clean(cloud, preset="ror").smoke_mask, expected)
+    _, kept = _o3d_cloud(cloud).remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
+    expected = np.ones(len(cloud), dtype=bool)
+    expected[kept] = False
+    assert (smokeclean.clean(cloud, preset="sor").smoke_mask != expected).sum() <= 5
