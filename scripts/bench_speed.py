@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Speed of the pipelines against Open3D and PCL outlier removal, side by side in one process.
 
-Per sensor (simulated VLP-16, OS1-64, OS0-128 scans: tunnel, smoke, seed 0) it times
+Per sensor (simulated VLP-16, OS1-64, OS0-128 scans: tunnel, smoke and dust, the velodyne
+intensity model, seed 0) it times
 
 * the ``default`` and ``paper`` pipelines through ``smokeclean.pipeline.run`` (config resolved
   beforehand, no I/O),
@@ -93,8 +94,10 @@ def main(argv=None) -> int:
     parser.add_argument("--sensors", default=",".join(SENSORS),
                         help="comma-separated: vlp16, os1-64, os0-128")
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--aerosol", default="smoke")
+    parser.add_argument("--aerosol", default="smoke+dust")
     parser.add_argument("--scene", default="tunnel")
+    parser.add_argument("--intensity-model", default="velodyne",
+                        help="the simulator's intensity model (velodyne: the real frames' one)")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
@@ -113,7 +116,8 @@ def main(argv=None) -> int:
         notes.append("PCL skipped: pcl_outlier_removal is not installed (Debian: pcl-tools).")
     with tempfile.TemporaryDirectory(prefix="bench_speed_") as tmp:
         for sensor in [s.strip() for s in args.sensors.split(",") if s.strip()]:
-            cloud = simulate_scan(sensor, args.scene, args.aerosol, seed=0)
+            cloud = simulate_scan(sensor, args.scene, args.aerosol, seed=0,
+                                  intensity_model=args.intensity_model)
             n = len(cloud)
             path = Path(tmp) / f"{sensor}.pcd"
             smokeclean.save(cloud, path)
