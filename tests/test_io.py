@@ -998,3 +998,77 @@ def test_las_header_declaring_4e9_points_fails_without_allocating(tmp_path, ext)
     finally:
         tracemalloc.stop()
     assert peak < 300 * 2**20
+
+
+def _record_data_at(data: bytes, user_id: bytes, record_id: int) -> int:
+    """Byte offset of the data of the first VLR (user_id, record_id) of a LAS file."""
+    header_size, _, count = struct.unpack_from("<HII", data, 94)
+    position = header_size
+    for _ in range(count):
+        length = struct.unpack_from("<H", data, position + 20)[0]
+        if data[position + 2:position + 18].rstrip(b"\0") == user_id and \
+                struct.unpack_from("<H", data, position + 18)[0] == record_id:
+            return position + 54
+        position += 54 + length
+    raise AssertionError(f"no VLR {user_id!r} {record_id}")
+
+
+def test_las_corrupt_counts_and_cut_headers_fail_with_one_line(tmp_path):
+    """Found by fuzzing: laspy reads as many VLRs and EVLRs as the header declares, past the end
+    of the file (4 x 10^9 took hours); lazrs allocates the chunk table a LAZ file declares (the
+    process aborted); a header cut inside a field and an extra-bytes record of 0 values raised
+    struct.error and ZeroDivisionError."""
+    write_laspy_file(tmp_path / "in.laz", 6, n=50)
+    laz = (tmp_path / "in.laz").read_bytes()
+    write_laspy_file(tmp_path / "in.las", 6, n=50)
+    las_data = (tmp_path / "in.las").read_bytes()
+    point_offset = struct.unpack_from("<I", laz, 96)[0]
+    table = struct.unpack_from("<q", laz, point_offset)[0]
+    extra = _record_data_at(las_data, b"LASF_Spec", 4)
+    cases = {
+        "vlrs.las": (las_data[:100] + struct.pack("<I", 2**32 - 1) + las_data[104:],
+                     "declares 4294967295 VLRs but only"),
+        "evlrs.las": (las_data[:235] + struct.pack("<QI", 2**63, 7) + las_data[247:],
+                      "declares 7 EVLRs but only 0"),
+        "chunks.laz": (laz[:table + 4] + struct.pack("<I", 2**31) + laz[table + 8:],
+                       "chunk table declares 2147483648 chunks"),
+        "cut.las": (las_data[:25] + b"\x05" + las_data[26:94]  # LAS 1.5 fields cut off
+                    + struct.pack("<HII", 21313, 300, 0) + las_data[104:362],
+                    "not a valid LAS/LAZ file \\(unpack requires"),
+        "zero.las": (las_data[:extra + 2] + b"\0\0" + las_data[extra + 4:],
+                     "not a valid LAS/LAZ file \\(integer division"),
+    }
+    for name, (content, match) in cases.items():
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(InputError, match=rf"{name}: .*{match}"):
+            load(tmp_path / name)
+
+
+def test_laz_with_a_huge_chunk_size_does_not_abort(tmp_path):
+    """Found by fuzzing: lazrs's parallel decompressor allocated the 3 GB chunk size a corrupt
+    LASzip record declared, and the process aborted; the single-threaded one reads the points."""
+    write_laspy_file(tmp_path / "in.laz", 3, n=20)
+    data = bytearray((tmp_path / "in.laz").read_bytes())
+    at = _record_data_at(bytes(data), b"laszip encoded", 22204) + 12
+    data[at:at + 4] = struct.pack("<I", 3_288_289_280)
+    (tmp_path / "chunky.laz").write_bytes(bytes(data))
+    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30)); "
+            "from smokeclean.io import load; from smokeclean.errors import InputError\n"
+            "try: print(len(load(sys.argv[1])))\nexcept InputError as e: print('refused')")
+    result = subprocess.run([sys.executable, "-c", code, str(tmp_path / "chunky.laz")],
+                            capture_output=True, text=True, check=False,
+                            env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert result.returncode == 0, result.stderr[-500:]
+    assert result.stdout.strip() in ("20", "refused")
+
+
+def test_ply_property_named_twice_in_any_element(tmp_path):
+    """Found by fuzzing: a repeated property in an element before the vertex raised numpy's
+    ValueError while the reader sized that element."""
+    path = tmp_path / "twice.ply"
+    path.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement camera 1\nproperty float x\n"
+                     b"property float x\nelement vertex 1\nproperty float x\nproperty float y\n"
+                     b"property float z\nend_header\n" + bytes(20))
+    with pytest.raises(InputError, match=r"twice\.ply: PLY element 'camera' names property 'x' "
+                                         r"twice \(line 5\)"):
+        load(path)

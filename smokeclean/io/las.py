@@ -7,7 +7,10 @@ uint16 counts), then the extra-bytes dimensions (scaled ones as float64, arrays 
 (N, k) fields). The header (point format, version, scales, offsets, VLRs and EVLRs such as the
 CRS) rides along as ``Cloud.las_header``, so a cloud read, filtered and written back has the
 same point format, scales, offsets and VLRs. LAZ is decompressed by lazrs, in chunks, so a header
-that declares more points than the file holds costs no memory.
+that declares more points than the file holds costs no memory. It is lazrs's single-threaded
+decompressor: the parallel one allocates what the LASzip record's chunk size declares (3 GB for
+a corrupt one, which aborts the process), and on 2 shared cores it was no faster (3 M points:
+1.39 s single-threaded, 1.52 s parallel, medians of 3).
 
 Writing starts from ``cloud.las_header`` when there is one, else from a fresh header:
 
@@ -62,7 +65,11 @@ def _read_errors() -> tuple[type[BaseException], ...]:
     """What laspy and lazrs raise on a file that is not valid LAS/LAZ."""
     import lazrs
 
-    return _laspy().errors.LaspyException, lazrs.LazrsError, ValueError
+    # struct.error: a header field cut off (laspy unpacks what it read without checking its
+    # length); ZeroDivisionError: laspy divides by an extra-bytes dimension's element count,
+    # which a corrupt extra-bytes record can make 0.
+    return (_laspy().errors.LaspyException, lazrs.LazrsError, ValueError, struct.error,
+            ZeroDivisionError)
 
 
 # --------------------------------------------------------------------------------------------
@@ -75,10 +82,10 @@ def read(path: str | os.PathLike) -> Cloud:
     path = Path(path)
     with open(path, "rb") as f:
         file_size = os.fstat(f.fileno()).st_size
-        _check_records(f, file_size, path)
+        _check_layout(f, file_size, path)
         f.seek(0)
         try:
-            with laspy.open(f, closefd=False) as reader:
+            with laspy.open(f, closefd=False, laz_backend=laspy.LazBackend.Lazrs) as reader:
                 header = reader.header
                 _check_point_bytes(header, file_size, path)
                 chunks = [_point_fields(points, path) for points in _point_chunks(reader, path)]
@@ -114,18 +121,21 @@ def _point_chunks(reader, path: Path):
         chunk_points = min(2 * chunk_points, most)
 
 
-def _check_records(f, file_size: int, path: Path) -> None:
-    """Walk the VLR and EVLR headers before laspy reads them.
+def _check_layout(f, file_size: int, path: Path) -> None:
+    """Check what laspy and lazrs would trust blindly, before they read anything.
 
-    laspy reads as many records as the header declares, past the end of the file if need be
-    (a corrupt count of 4 x 10^9 VLRs takes hours). Records must lie between the header and the
-    point data (VLRs) or within the file (EVLRs). Files too short for a LAS header, or without
-    its signature, are left to laspy to describe.
+    laspy reads as many VLRs and EVLRs as the header declares, past the end of the file if need
+    be (a corrupt count of 4 x 10^9 VLRs takes hours), and lazrs allocates the LAZ chunk table
+    for as many chunks as it declares (a corrupt count aborts the process). So VLRs must lie
+    between the header and the points, EVLRs within the file, and a LAZ file may declare at most
+    one chunk per point record's worth of compressed bytes (each chunk starts with a raw point).
+    Files too short for a LAS header, or without its signature, are left to laspy to describe.
     """
     head = f.read(_LAS14_HEADER)
     if len(head) < _LAS12_HEADER or head[:4] != b"LASF":
         return
-    header_size, point_offset, vlr_count = struct.unpack_from("<HII", head, 94)
+    header_size, point_offset, vlr_count, point_format, record_bytes = struct.unpack_from(
+        "<HIIBH", head, 94)
     if point_offset > file_size:
         raise InputError(f"{path}: header says the points start at byte {point_offset} but the "
                          f"file has {file_size} bytes; the file is truncated or corrupt")
@@ -133,6 +143,8 @@ def _check_records(f, file_size: int, path: Path) -> None:
     if head[25] >= 4 and len(head) >= 247:  # LAS 1.4: EVLRs after the points
         evlr_start, evlr_count = struct.unpack_from("<QI", head, 235)
         _walk_records(f, evlr_start, evlr_count, file_size, 60, "<Q", "EVLRs", path)
+    if point_format & 0xC0 == 0x80:  # compressed, as laspy reads the point format byte
+        _check_chunk_table(f, point_offset, max(record_bytes, 1), file_size, path)
 
 
 def _walk_records(f, start: int, count: int, end: int, record_header: int, length_format: str,
@@ -140,14 +152,37 @@ def _walk_records(f, start: int, count: int, end: int, record_header: int, lengt
     """Follow ``count`` (E)VLR headers from ``start``; each must end by byte ``end``."""
     position = start
     for index in range(count):
-        f.seek(position)
-        raw = f.read(record_header)
-        length = struct.unpack_from(length_format, raw, 20)[0] if len(raw) == record_header \
-            else None
+        if position + record_header > end:
+            length = None
+        else:
+            f.seek(position)
+            length = struct.unpack_from(length_format, f.read(record_header), 20)[0]
         if length is None or position + record_header + length > end:
             raise InputError(f"{path}: header declares {count} {what} but only {index} fit in "
                              f"the file; the file is truncated or corrupt")
         position += record_header + length
+
+
+def _check_chunk_table(f, point_offset: int, record_bytes: int, file_size: int,
+                       path: Path) -> None:
+    """The LAZ chunk table (its offset is the first 8 bytes of the point data, or the last 8
+    of the file when that is -1) may declare at most one chunk per ``record_bytes`` of data."""
+    f.seek(point_offset)
+    raw = f.read(8)
+    if len(raw) < 8:
+        return  # lazrs reports the truncation
+    table = struct.unpack("<q", raw)[0]
+    if table == -1 and file_size >= 8:
+        f.seek(file_size - 8)
+        table = struct.unpack("<q", f.read(8))[0]
+    if not 0 <= table <= file_size - 8:
+        return  # lazrs cannot read a table outside the file, and says so
+    f.seek(table)
+    chunks = struct.unpack("<II", f.read(8))[1]
+    most = max(table - point_offset - 8, 0) // record_bytes
+    if chunks > most:
+        raise InputError(f"{path}: LAZ chunk table declares {chunks} chunks but the compressed "
+                         f"points have room for {most}; the file is corrupt")
 
 
 def _check_point_bytes(header, file_size: int, path: Path) -> None:

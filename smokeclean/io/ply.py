@@ -95,6 +95,10 @@ def _read_header(f, name: str) -> tuple[str, list[_Element], int, int]:
                 raise InputError(f"{name}: PLY header line {number} has a property before any "
                                  f"element; the header is malformed")
             element = elements[-1]
+            if words[-1] in (p for p, _ in element.properties):
+                raise InputError(f"{name}: PLY element {element.name!r} names property "
+                                 f"{words[-1]!r} twice (line {number}); property names must be "
+                                 f"unique")
             if len(words) == 5 and words[1] == "list":
                 element.properties.append((words[4], "list"))
             elif len(words) == 3 and words[1] in _TYPES:
@@ -123,9 +127,6 @@ def read(path: str | os.PathLike) -> Cloud:
         if lists:
             raise InputError(f"{name}: vertex property {lists[0]!r} is a list; smokeclean reads "
                              f"scalar vertex properties only")
-        if len(set(names)) != len(names):
-            raise InputError(f"{name}: PLY vertex element names a property twice; "
-                             f"property names must be unique")
         for axis in "xyz":
             if axis not in names:
                 raise MissingFieldError(axis, names, f"{name} needs x, y and z vertex properties")
