@@ -116,7 +116,8 @@ def test_guess_format(tmp_path):
     assert guess_format("000000.bin") == "bin"
     assert guess_format("map.LAZ") == "laz" and guess_format("map.las") == "las"
     assert guess_format("scan.xyz", format="pcd") == "pcd"
-    with pytest.raises(UnsupportedFormatError, match=r"scan\.e57.*\.bin, \.las, \.laz, \.pcd, \.ply"):
+    known = r"\.bin, \.las, \.laz, \.pcd, \.ply"
+    with pytest.raises(UnsupportedFormatError, match=rf"scan\.e57.*{known}"):
         guess_format("scan.e57")
     with pytest.raises(UnsupportedFormatError, match="use one of bin, las, laz, pcd, ply"):
         guess_format("scan.pcd", format="e57")
@@ -526,7 +527,8 @@ def test_every_writer_writes_an_empty_cloud_that_reads_back(tmp_path, name, opti
 def test_empty_files_with_data_after_them_are_refused(tmp_path):
     path = tmp_path / "zero.pcd"
     path.write_bytes(pcd_header("xyz", [4] * 3, "FFF", width=0, data="ascii") + b"1 2 3\n")
-    with pytest.raises(InputError, match=r"declares 0 points but the ascii data goes on at line 10"):
+    with pytest.raises(InputError, match=r"declares 0 points but the ascii data goes on at "
+                                         r"line 10"):
         load(path)
     path.write_bytes(pcd_header("xyz", [4] * 3, "FFF", width=0, data="binary_compressed")
                      + struct.pack("<II", 4, 12) + b"\x02abc")
@@ -941,6 +943,7 @@ def test_las_writer_refusals(tmp_path):
         (base.with_field("intensity", np.array([0.5, 1, 2])),
          "'intensity' holds values LAS intensity cannot hold exactly"),
         (base.with_field("intensity", np.array([-1, 1, 2])), r"in \[0, 65535\]"),
+        (base.with_field("gps_time", np.array([-2**63, 0, 1])), "float64 values, integers up"),
         (base.with_field("scan_angle_rank", np.ones(3, np.int8)).with_field(
             "overlap", np.ones(3, np.uint8)), "no LAS point format has all of"),
         (Cloud.from_arrays(np.array([[0, 0, 0], [1e6, 0, 0]]) * 1e4), "too wide|more than LAS"),

@@ -85,7 +85,8 @@ def clouds(draw, pair: Pair) -> Cloud:
     """A random cloud the format holds: 0 to 40 points, random extra fields of random dtypes."""
     n = draw(st.integers(0, 40))
     if pair.ext == "bin":
-        return Cloud({name: draw(float_values("f4", (n,))) for name in ("x", "y", "z", "intensity")})
+        return Cloud({name: draw(float_values("f4", (n,)))
+                      for name in ("x", "y", "z", "intensity")})
     if pair.ext in ("las", "laz"):  # finite coordinates; LAS stores them as scaled integers
         coordinate = st.floats(-1e5, 1e5, allow_nan=False, width=64)
         fields = {axis: draw(arrays(np.float64, (n,), elements=coordinate)) for axis in "xyz"}

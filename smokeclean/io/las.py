@@ -229,9 +229,11 @@ def write(cloud: Cloud, path: str | os.PathLike, *, compress: bool = False) -> P
     data.points = laspy.ScaleAwarePointRecord.zeros(len(cloud), header=header)
     for name, values in cloud.fields.items():
         values = np.asarray(values)
-        dimension = header.point_format.dimension_by_name(name) if name not in _AXES else None
-        if values.dtype == np.bool_ or (dimension is not None and dimension.is_standard):
-            values = values.astype(dimension.dtype or np.uint8)  # bit fields take uint8
+        if values.dtype == np.bool_:
+            values = values.astype(np.uint8)
+        if name not in _AXES and header.point_format.dimension_by_name(name).is_standard:
+            dtype = header.point_format.dimension_by_name(name).dtype
+            values = values.astype(dtype or np.uint8)  # bit fields (dtype None) take uint8
         data[name] = values
     with atomic_path(path) as tmp, np.errstate(invalid="ignore"):  # NaN in the extra-bytes
         data.write(tmp, do_compress=compress)                       # statistics laspy writes
@@ -331,8 +333,9 @@ def _fits(values: np.ndarray, dimension) -> bool:
         values = values.astype(np.uint8)
     if values.dtype.kind not in "iuf":
         return False
-    if dimension.kind.name == "FloatingPoint":
-        return values.dtype.kind == "f" or (not len(values) or int(np.abs(values).max()) <= 2**53)
+    if dimension.kind.name == "FloatingPoint":  # float64: exact for floats, integers to 2**53
+        return values.dtype.kind == "f" or not len(values) or \
+            max(-int(values.min()), int(values.max())) <= 2**53
     if values.dtype.kind == "f" and not (np.isfinite(values).all()
                                          and (values == np.floor(values)).all()):
         return False
@@ -356,9 +359,11 @@ def _point_format_id(cloud: Cloud, preferred: int | None, path: Path) -> int:
                    for fmt in _standard_dimensions()[name]):
             dimension = laspy.PointFormat(max(_standard_dimensions()[name])
                                           ).dimension_by_name(name)
+            holds = ("float64 values, integers up to 2**53" if dimension.dtype == np.float64
+                     else f"whole numbers in [{dimension.min}, {dimension.max}]")
             raise OutputError(f"{path}: field {name!r} holds values LAS {name} cannot hold "
-                              f"exactly (whole numbers in [{dimension.min}, {dimension.max}]); "
-                              f"convert or rename it, or save as .pcd")
+                              f"exactly ({holds}); convert it, rename it (it then becomes an "
+                              f"extra-bytes dimension) or save as .pcd")
     if preferred is not None:
         point_format = laspy.PointFormat(preferred)
         misfits = [name for name in named if name in point_format.standard_dimension_names
