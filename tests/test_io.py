@@ -1075,3 +1075,14 @@ def test_ply_property_named_twice_in_any_element(tmp_path):
     with pytest.raises(InputError, match=r"twice\.ply: PLY element 'camera' names property 'x' "
                                          r"twice \(line 5\)"):
         load(path)
+
+
+def test_ply_ascii_huge_element_count_before_vertex(tmp_path):
+    """Found by fuzzing: an element before the vertex declaring 10**30 rows overflowed
+    str.split in the ascii reader (OverflowError)."""
+    path = tmp_path / "huge.ply"
+    path.write_text("ply\nformat ascii 1.0\nelement camera 1000000000000000000000000000000\n"
+                    "property float f\nelement vertex 1\nproperty float x\nproperty float y\n"
+                    "property float z\nend_header\n1.5\n7 8 9\n")
+    with pytest.raises(InputError, match=r"huge\.ply: PLY ascii data ends before the vertex rows"):
+        load(path)

@@ -163,10 +163,10 @@ def _record(element: _Element, order: str) -> np.dtype:
 
 def _read_ascii(f, vertex: _Element, n: int, skip: int, header_lines: int, name: str) -> dict:
     text = f.read().decode("latin-1")
-    lines = text.split("\n", skip) if skip else [text]
-    if skip and len(lines) <= skip:
+    if skip and text.count("\n") < skip:  # one line per element before the vertex rows
         raise InputError(f"{name}: PLY ascii data ends before the vertex rows; "
                          f"the file is truncated")
+    lines = text.split("\n", skip) if skip else [text]
     record = _record(vertex, "")
     columns = [(p, np.dtype(code), 1) for p, code in vertex.properties]
     table = read_ascii_table(lines[-1], record, columns, name, header_lines + skip + 1,
