@@ -4,9 +4,11 @@
 Each reader runs in its own process, under a 2 GiB address-space limit (RLIMIT_AS), seeded with
 valid files of every encoding it reads. An input is a whole file; it passes when
 ``smokeclean.io.load`` returns a cloud or raises a SmokecleanError. A finding is any other
-exception (a MemoryError included), a crash, or an input that runs longer than ``--timeout``
-seconds: it is printed and saved under ``<out>/<reader>/findings/``. When the process dies (a
-crash or a hang), it is restarted on the same corpus until the time is used up.
+exception (a MemoryError, a Rust panic raised as a BaseException), a crash, or an input that
+runs longer than ``--timeout`` seconds: it is printed and saved under
+``<out>/<reader>/findings/``. When the process dies (a crash or a hang), it is restarted on the
+same corpus until the time is used up. The corpus stays in ``<out>``, so a later run goes on
+from it.
 
     python scripts/fuzz_readers.py --reader all --seconds 60
     nice -n 10 python scripts/fuzz_readers.py --reader las --seconds 900 --out /tmp/fuzz
@@ -167,7 +169,9 @@ def run_child(reader: str, seconds: int, timeout_s: int, out: Path) -> None:
             smokeclean.io.load(target, format=reader)
         except SmokecleanError:
             pass
-        except Exception as error:  # noqa: BLE001 (every other exception is a finding)
+        except KeyboardInterrupt:
+            raise
+        except BaseException as error:  # noqa: BLE001 (every other exception is a finding)
             digest = hashlib.sha1(data).hexdigest()[:16]
             kind = f"{type(error).__module__}.{type(error).__name__}".removeprefix("builtins.")
             saved = findings / f"{kind}-{digest}{extension}"

@@ -1086,3 +1086,15 @@ def test_ply_ascii_huge_element_count_before_vertex(tmp_path):
                     "property float z\nend_header\n1.5\n7 8 9\n")
     with pytest.raises(InputError, match=r"huge\.ply: PLY ascii data ends before the vertex rows"):
         load(path)
+
+
+def test_laz_decoder_panic_is_an_input_error(tmp_path):
+    """Found by fuzzing: lazrs panics on some corrupt LAZ data (here a LASzip record listing no
+    items), and pyo3 raises the panic as a BaseException that passed every except clause."""
+    write_laspy_file(tmp_path / "in.laz", 3, n=20)
+    data = bytearray((tmp_path / "in.laz").read_bytes())
+    at = _record_data_at(bytes(data), b"laszip encoded", 22204) + 32  # the number of items
+    data[at:at + 2] = b"\0\0"
+    (tmp_path / "noitems.laz").write_bytes(bytes(data))
+    with pytest.raises(InputError, match=r"noitems\.laz: not a valid LAS/LAZ file \(.*LazItem"):
+        load(tmp_path / "noitems.laz")

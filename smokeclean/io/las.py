@@ -72,6 +72,13 @@ def _read_errors() -> tuple[type[BaseException], ...]:
             ZeroDivisionError)
 
 
+def _is_rust_panic(error: BaseException) -> bool:
+    """A panic inside lazrs (corrupt compressed data: an index out of bounds, a LASzip record
+    without items) reaches Python as pyo3's PanicException, a BaseException with no importable
+    class."""
+    return type(error).__module__ == "pyo3_runtime"
+
+
 # --------------------------------------------------------------------------------------------
 # Reading
 # --------------------------------------------------------------------------------------------
@@ -92,7 +99,9 @@ def read(path: str | os.PathLike) -> Cloud:
         except laspy.errors.PointFormatNotSupported as error:
             raise InputError(f"{path}: LAS point format {error} is unknown (LAS has 0 to 10); "
                              f"the file is corrupt or not LAS/LAZ") from None
-        except _read_errors() as error:
+        except BaseException as error:  # noqa: BLE001 (lazrs panics derive from BaseException)
+            if not isinstance(error, _read_errors()) and not _is_rust_panic(error):
+                raise
             text = " ".join(str(error).split())[:120] or type(error).__name__
             raise InputError(f"{path}: not a valid LAS/LAZ file ({text}); the file is "
                              f"truncated, corrupt or of another format") from None
