@@ -95,6 +95,10 @@ def _read_header(f, name: str) -> tuple[str, list[_Element], int, int]:
                 raise InputError(f"{name}: PLY header line {number} has a property before any "
                                  f"element; the header is malformed")
             element = elements[-1]
+            if words[-1] in (p for p, _ in element.properties):
+                raise InputError(f"{name}: PLY element {element.name!r} names property "
+                                 f"{words[-1]!r} twice (line {number}); property names must be "
+                                 f"unique")
             if len(words) == 5 and words[1] == "list":
                 element.properties.append((words[4], "list"))
             elif len(words) == 3 and words[1] in _TYPES:
@@ -123,9 +127,6 @@ def read(path: str | os.PathLike) -> Cloud:
         if lists:
             raise InputError(f"{name}: vertex property {lists[0]!r} is a list; smokeclean reads "
                              f"scalar vertex properties only")
-        if len(set(names)) != len(names):
-            raise InputError(f"{name}: PLY vertex element names a property twice; "
-                             f"property names must be unique")
         for axis in "xyz":
             if axis not in names:
                 raise MissingFieldError(axis, names, f"{name} needs x, y and z vertex properties")
@@ -162,10 +163,10 @@ def _record(element: _Element, order: str) -> np.dtype:
 
 def _read_ascii(f, vertex: _Element, n: int, skip: int, header_lines: int, name: str) -> dict:
     text = f.read().decode("latin-1")
-    lines = text.split("\n", skip) if skip else [text]
-    if skip and len(lines) <= skip:
+    if skip and text.count("\n") < skip:  # one line per element before the vertex rows
         raise InputError(f"{name}: PLY ascii data ends before the vertex rows; "
                          f"the file is truncated")
+    lines = text.split("\n", skip) if skip else [text]
     record = _record(vertex, "")
     columns = [(p, np.dtype(code), 1) for p, code in vertex.properties]
     table = read_ascii_table(lines[-1], record, columns, name, header_lines + skip + 1,
