@@ -279,6 +279,8 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     run.up_to_date = [p.ref.name for i, p in enumerate(plans) if i not in set(wanted)]
     advance(len(run.up_to_date))
     plans = choose_r_min(session, plans, wanted)
+    if wanted and executor is not None:
+        _preload()
     for outcome in run_each(tasks_for(session, plans, wanted, scans_dir, histograms), run_task,
                             executor=executor):
         task = outcome.item
@@ -314,6 +316,17 @@ def _write_scan_poses(run: SessionRun) -> None:
         trajectory = trajectory.at(np.asarray(times, dtype=np.float64))
     text = format_tum(trajectory) if trajectory.times_s is not None else format_kitti(trajectory)
     write_if_changed(run.out_dir / "poses.txt", text)
+
+
+def _preload() -> None:
+    """Import what cleaning needs before the worker processes fork, so each does not pay the
+    imports (scipy's submodules take seconds on a busy machine)."""
+    import scipy.signal  # noqa: F401
+    import scipy.sparse.csgraph  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
+    import smokeclean.outputs.files  # noqa: F401
+    import smokeclean.pipeline  # noqa: F401
 
 
 def _write_summary(run: SessionRun, config: Config) -> None:
