@@ -234,3 +234,15 @@ def test_rings_from_elevation_recovers_beams():
     rings = rings_from_elevation(np.pi / 2 - el)
     assert len(np.unique(rings)) == 16
     assert (rings == np.repeat(np.arange(16), 300)).all()
+
+
+def test_dsor_and_sor_keep_everything_without_a_statistic():
+    """Every point at one spot: no point has k distinct neighbours, so there is no mean
+    distance to test against; nothing is removed (and nothing warns)."""
+    import warnings
+
+    same = np.ones((50, 3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert dsor_keep(same, np.linalg.norm(same, axis=1), k=4).all()
+        assert sor_keep(same[:1], k=20).all()

@@ -135,6 +135,8 @@ def sor_keep(points: np.ndarray, *, k: int = 20, std_ratio: float = 2.0,
         return np.ones(len(points), dtype=bool)
     mean_dist = sor_distances(points, k=k, max_distance_m=max_distance_m)
     moments = moments or Moments.of(mean_dist)
+    if moments.count < 2:
+        return np.ones(len(points), dtype=bool)
     return mean_dist <= moments.mean + std_ratio * moments.std
 
 
@@ -159,5 +161,7 @@ def dsor_keep(points: np.ndarray, ranges_m: np.ndarray, *, k: int = 4, std_mul: 
         return np.ones(len(points), dtype=bool)
     mean_dist = dsor_distances(points, k=k, max_distance_m=max_distance_m)
     moments = moments or Moments.of(mean_dist)
+    if moments.count < 2:  # no point has k distinct neighbours: no statistic to test against
+        return np.ones(len(points), dtype=bool)
     threshold = moments.mean + std_mul * moments.std
     return mean_dist <= threshold * range_mul * ranges_m
