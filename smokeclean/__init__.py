@@ -13,7 +13,8 @@ from smokeclean.errors import SmokecleanError  # noqa: E402
 
 
 def load(path, format=None):
-    """Read a point cloud (PCD, PLY or KITTI .bin) into a :class:`Cloud`."""
+    """Read a point cloud (PCD, PLY, KITTI .bin, LAS or LAZ) into a :class:`Cloud`; a 0-point
+    file gives an empty cloud with its fields."""
     from smokeclean.io import load as _load
 
     return _load(path, format=format)
@@ -23,7 +24,8 @@ def save(cloud, path, format=None, **options):
     """Write ``cloud`` atomically; the format follows the extension unless ``format`` is given.
 
     Options go to the writer: ``data="binary" | "binary_compressed" | "ascii"`` for PCD,
-    ``drop_fields=True`` to let KITTI .bin drop what it cannot hold.
+    ``data="binary" | "ascii"`` for PLY, ``drop_fields=True`` to let KITTI .bin drop what it
+    cannot hold.
     """
     from smokeclean.io import save as _save
 
