@@ -159,7 +159,8 @@ def test_empty_inputs():
 def test_transient_rule_known_answers():
     free = np.array([0, 2, 3, 3, 10, 5])
     hits = np.array([0, 0, 0, 12, 40, 30])
-    assert transient_mask(free, hits).tolist() == [False, False, True, True, True, False]
+    assert transient_mask(free, hits, min_free=3, min_ratio=0.2).tolist() == \
+        [False, False, True, True, True, False]
     assert transient_mask(free, hits, min_free=2, min_ratio=0.5).tolist() == \
         [False, True, True, False, False, False]
 

@@ -8,24 +8,26 @@ Counting works on a hash of voxel keys (edge ``voxel_m``, int64 keys sorted once
 grid. For every scan:
 
 * the scan hits a point when one of its beams ends in the point's voxel;
-* the scan passes through a point when one of its beams does, in its free part (from the
+* the scan passes through a point when one of its beams does, in the beam's free part (from the
   origin to ``end_margin_m`` short of the endpoint, and no farther than ``max_range_m``):
 
-  - where the map around the point is flat (the map points in the 3 x 3 x 3 voxels around it
-    have a smallest covariance eigenvalue at most ``FLAT_EIGEN_RATIO`` times the middle one),
-    the beam must cross the point's plane (normal: the smallest principal axis) within
+  - where the map around the point is flat, the beam must cross the point's plane within
     ``pass_radius_m`` of the point and end at least ``surface_margin_m`` beyond the plane. A
     beam that grazes a floor, a wall or the top of a crate and ends on it, or just beyond its
-    edge, does not cross it there;
+    edge, does not cross it there. Flat: the map points in the 3 x 3 x 3 voxels around the
+    point, or else those of its own voxel (a floor next to dust), have a smallest covariance
+    eigenvalue at most ``FLAT_EIGEN_RATIO`` times the middle one; the plane's normal is the
+    smallest principal axis;
   - elsewhere (aerosol, thin or rough things) the beam must pass within ``pass_radius_m`` of
     the point;
   - and the point's voxel must not be within ``dilation_voxels`` (Chebyshev distance) of a
     voxel the scan hits: a scan does not carve next to what it sees itself (its own returns,
     the sides of a thin object, a rough wall between its beams).
 
-  Candidate voxels come from sampling each beam every ``voxel_m``; a beam looks at each voxel
-  once (the samples of a beam in one voxel are consecutive, a voxel being convex). A voxel the
-  beam only clips at a corner may be missed, which can only lower ``free``.
+  Candidate voxels come from sampling each beam every ``voxel_m``; a point is only tested
+  against the beams whose samples fall in its voxel, once per beam (the samples of a beam in one
+  voxel are consecutive, a voxel being convex). A voxel the beam only clips is missed, which
+  can only lower ``free``.
 
 ``free`` and ``hits`` count scans, not beams: a near wall is hit by hundreds of beams of every
 scan and a far one by a few, so beam counts would compare near with far; one scan is one
@@ -49,18 +51,20 @@ MAX_RANGE_M = 30.0
 PASS_RADIUS_M = 0.1
 SURFACE_MARGIN_M = 0.2
 DILATION_VOXELS = 1
-MIN_FREE = 3
+MIN_FREE = 4
 MIN_RATIO = 0.2
 # A neighbourhood is flat when its smallest covariance eigenvalue is at most this times the
 # middle one.
 FLAT_EIGEN_RATIO = 0.2
-# Ray samples (and beam-point pairs) per block; a block takes about 100 bytes each.
-CHUNK_SAMPLES = 1 << 20
+# Ray samples (and beam-point pairs) per block, about 100 bytes each; small blocks also let a
+# point that a beam of the scan passed through skip the tests of the scan's later blocks.
+CHUNK_SAMPLES = 1 << 17
 # Voxel keys pack three 21-bit indices into an int64.
 _BITS = 21
 _OFFSET = 1 << (_BITS - 1)
 # A 64-bit odd multiplier for the key hash of the voxel filter (Fibonacci hashing).
 _HASH_MULTIPLIER = np.int64(-7046029254386353131)
+_MOMENT_PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 RULE_OPTIONS = ("min_free", "min_ratio")
 COUNT_OPTIONS = ("voxel_m", "end_margin_m", "max_range_m", "pass_radius_m", "surface_margin_m",
                  "dilation_voxels", "chunk_samples")
@@ -153,12 +157,11 @@ class _MapVoxels:
 
 
 def _surface_normals(map_xyz: np.ndarray, voxels: _MapVoxels) -> tuple[np.ndarray, np.ndarray]:
-    """(K, 3) normal of each voxel's local surface: the smallest principal axis of the map
-    points in the 3 x 3 x 3 voxels around it; and (K,) whether it is defined (at least 3 points
-    that are not on a line)."""
+    """(K, 3) normal of each voxel's local surface and (K,) whether it is flat: from the map
+    points in the 3 x 3 x 3 voxels around it, else (aerosol or an object next to a floor) from
+    those of the voxel alone (see :func:`_principal_plane`)."""
     p = map_xyz - (map_xyz.mean(axis=0) if len(map_xyz) else 0.0)
-    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-    moments = np.column_stack([np.ones(len(p)), p] + [p[:, a] * p[:, b] for a, b in pairs])
+    moments = np.column_stack([np.ones(len(p)), p] + [p[:, a] * p[:, b] for a, b in _MOMENT_PAIRS])
     own = np.column_stack([np.bincount(voxels.of_point, column, len(voxels))
                            for column in moments.T])
     sums = np.zeros_like(own)
@@ -166,14 +169,27 @@ def _surface_normals(map_xyz: np.ndarray, voxels: _MapVoxels) -> tuple[np.ndarra
         index = voxels.lookup(voxels.keys + offset)
         found = index >= 0
         sums[found] += own[index[found]]
+    normal, flat = _principal_plane(sums)
+    rough = np.flatnonzero(~flat)
+    own_normal, own_flat = _principal_plane(own[rough])
+    normal[rough[own_flat]] = own_normal[own_flat]
+    flat[rough[own_flat]] = True
+    return normal, flat
+
+
+def _principal_plane(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normal (smallest principal axis) and flatness of point sets given by their moment sums
+    (count, x, y, z, xx, xy, xz, yy, yz, zz), one set a row. Flat: at least 3 points, not on a
+    line, smallest covariance eigenvalue at most FLAT_EIGEN_RATIO times the middle one."""
     n = np.maximum(sums[:, :1], 1)
     mean, second = sums[:, 1:4] / n, sums[:, 4:] / n
-    cov = np.empty((len(voxels), 3, 3))
-    for j, (a, b) in enumerate(pairs):
+    cov = np.empty((len(sums), 3, 3))
+    for j, (a, b) in enumerate(_MOMENT_PAIRS):
         cov[:, a, b] = cov[:, b, a] = second[:, j] - mean[:, a] * mean[:, b]
     values, vectors = np.linalg.eigh(cov)
-    defined = (sums[:, 0] >= 3) & (values[:, 0] <= FLAT_EIGEN_RATIO * values[:, 1])
-    return vectors[:, :, 0], defined
+    flat = (sums[:, 0] >= 3) & (values[:, 0] <= FLAT_EIGEN_RATIO * values[:, 1]) \
+        & (values[:, 1] > 1e-6 * values[:, 2])
+    return vectors[:, :, 0], flat
 
 
 def _check_scan(origin, endpoints) -> tuple[np.ndarray, np.ndarray]:
@@ -250,7 +266,7 @@ class _Counter:
         rays, free_m = rays[traced], free_m[traced]
         directions = rays / length_m[traced, None]
         samples = np.floor(free_m / self.voxel_m).astype(np.int64) + 1
-        passed = []
+        passed = np.zeros(len(self.points), dtype=bool)
         for block in _blocks(samples, self.chunk_samples):
             voxel, beam = _passed_voxels(origin, directions[block], samples[block],
                                          self.voxels, self.voxel_m)
@@ -258,9 +274,11 @@ class _Counter:
             voxel, beam = voxel[open_], block[beam[open_]]
             for pairs in _blocks(self.voxels.sizes[voxel], self.chunk_samples):
                 owner, point = self.voxels.points_of(voxel[pairs])
-                passed.append(self._passing(point, voxel[pairs][owner], beam[pairs][owner],
-                                            origin, rays, directions, free_m))
-        self.free[np.unique(np.concatenate(passed))] += 1
+                todo = ~passed[point]
+                passed[self._passing(point[todo], voxel[pairs][owner[todo]],
+                                     beam[pairs][owner[todo]], origin, rays, directions,
+                                     free_m)] = True
+        self.free[passed] += 1
 
     def _passing(self, point: np.ndarray, voxel: np.ndarray, beam: np.ndarray,
                  origin: np.ndarray, rays: np.ndarray, directions: np.ndarray,
