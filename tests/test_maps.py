@@ -174,3 +174,24 @@ def test_a_session_map_from_batch_outputs(tmp_path):
     labels = built.fields["label"]
     reference = smokeclean.load(DATA / "map.pcd").fields["label"]
     assert (labels == 1).mean() < (reference == 1).mean()  # the cleaned scans hold less aerosol
+
+
+def test_a_carved_session_map_partitions_the_map(tmp_path):
+    """The smoke of the bundled session drifts: later scans see through where it was."""
+    from smokeclean.sim import simulate_session, write_session
+
+    session = write_session(simulate_session("vlp16", "tunnel", "smoke", frames=12, seed=3,
+                                             speed_mps=2.0), tmp_path / "s")
+    result = invoke("--session", session, "--voxel", "0.2", "--carve", "--marked", "-o",
+                    tmp_path / "maps")
+    assert result.exit_code == 0, result.output
+    stem = tmp_path / "maps" / "s.map"
+    clean, smoke = (smokeclean.load(f"{stem}.{k}.pcd") for k in ("clean", "smoke"))
+    marked = smokeclean.load(f"{stem}.marked.pcd")
+    assert len(clean) + len(smoke) == len(marked)
+    assert ((marked.fields["stage"] == 13) == (marked.fields["stage"] != 0)).all()
+    report = json.loads((tmp_path / "maps" / "s.map.report.json").read_text())
+    assert report["totals"]["removed"] == len(smoke) and report["scans"] == 12
+    assert report["scores"]["tp"] > 0  # some of what carving removed is the drifted smoke
+    no_session = invoke(DATA / "map.pcd", "--carve", "-o", tmp_path / "x")
+    assert no_session.exit_code == 1 and "--session" in no_session.stderr

@@ -19,7 +19,8 @@ from conftest import LOWEST_MODE, box_tunnel_scan
 
 # Codes are written into .marked clouds: a code once given never changes.
 PUBLISHED_CODES = {"kept": 0, "beyond_r_max": 1, "intensity": 2, "lior": 3, "lidror": 4,
-                   "doscor": 5, "sor": 6, "dsor": 7, "ror": 8, "dror": 9, "sg": 10, "ror2d": 11}
+                   "doscor": 5, "sor": 6, "dsor": 7, "ror": 8, "dror": 9, "sg": 10, "ror2d": 11,
+                   "aerosol": 12, "carve": 13}
 
 
 def test_stage_codes_are_stable_and_unique():

@@ -53,9 +53,12 @@ def _print_result(name: str, result, paths: dict) -> None:
                    "(OUTDIR/<session>) instead of cleaning MAP.")
 @click.option("--voxel", "voxel_m", type=click.FloatRange(0, 100, min_open=True),
               help="With --session: keep the first point of each voxel of this size (m).")
+@click.option("--carve", is_flag=True,
+              help="With --session: also remove the map points that beams of other scans "
+                   "passed through (transient: drifting smoke, dust drawn anew each frame).")
 @guarded
 def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, config_path,
-                velocity_mps, sets, marked, fmt, session_dir, voxel_m):
+                velocity_mps, sets, marked, fmt, session_dir, voxel_m, carve):
     """Clean an accumulated SLAM map (DLO's dlo_map.pcd, DLIO's dlio_map.pcd, LIO-SAM's
     GlobalMap.pcd, FAST-LIO's scans.pcd, any PCD/PLY/LAS/LAZ), or build the map of a cleaned
     session.
@@ -71,11 +74,14 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
       smokeclean map GlobalMap.pcd --trajectory transformations.pcd -o cleaned/ --marked
       smokeclean map survey.laz --trajectory poses_tum.txt -o cleaned/ --format laz --marked
       smokeclean map --session cleaned/run1 --voxel 0.1 -o maps/
+      smokeclean map --session cleaned/run1 --voxel 0.1 --carve -o maps/
     """
     if session_dir is not None:
         if map_path is not None:
             raise SmokecleanError("give either MAP or --session, not both")
-        return _session_map(session_dir, out_dir, voxel_m, fmt or "pcd")
+        return _session_map(session_dir, out_dir, voxel_m, fmt or "pcd", carve, marked)
+    if carve:
+        raise SmokecleanError("--carve needs the scans and poses: use --session")
     if map_path is None:
         raise SmokecleanError("give the MAP to clean (or --session OUTDIR/<session>)")
     from smokeclean.io import load
@@ -109,16 +115,33 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
     _print_result(map_path.name, result, paths)
 
 
-def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: str) -> None:
+def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: str,
+                 carve: bool, marked: bool) -> None:
     from smokeclean.io import save
+    from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.maps.accumulate import accumulate, session_scans
 
-    files, trajectory = session_scans(session_dir)
-    cloud = accumulate(files, trajectory.poses, voxel_m)
-    target = out_dir / f"{Path(session_dir).name}.map.{ext}"
-    save(cloud, target)
-    info_line(f"{Path(session_dir).name}: {len(files)} cleaned scans -> {len(cloud)} map points "
-              f"-> {target}")
+    name = Path(session_dir).name
+    scans = session_scans(session_dir)
+    cloud = accumulate(scans.map_files, scans.poses, voxel_m)
+    remove_stale_temporaries(out_dir)
+    kind = "cleaned" if scans.cleaned else "raw"
+    if not carve:
+        target = out_dir / f"{name}.map.{ext}"
+        save(cloud, target)
+        info_line(f"{name}: {len(scans.map_files)} {kind} scans -> {len(cloud)} map points -> "
+                  f"{target}")
+        return
+    from smokeclean.maps.carve import carve_map
+    from smokeclean.outputs.files import write_carve_outputs
+
+    result = carve_map(cloud, scans)
+    paths = write_carve_outputs(result, Path(f"{name}.map.{ext}"), out_dir, ext=ext,
+                                marked=marked, source=str(session_dir))
+    removed = int(result.smoke_mask.sum())
+    info_line(f"{name}: {len(scans.map_files)} {kind} scans -> {len(cloud)} map points, carved "
+              f"{removed} ({100 * removed / max(len(cloud), 1):.2f} %) in "
+              f"{result.milliseconds / 1000:.1f} s -> {paths['clean']}")
 
 
 COMMANDS = [map_command]

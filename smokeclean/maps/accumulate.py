@@ -9,6 +9,7 @@ of each voxel is kept as it is, so no coordinate or field value is invented.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,14 +23,40 @@ from smokeclean.sessions.poses import Trajectory, read_poses
 FLOAT32_LIMIT_M = 10_000.0
 
 
-def session_scans(session_dir: Path, kind: str = "clean") -> tuple[list[Path], Trajectory]:
-    """The ``<stem>.<kind>.pcd`` files of a batch output session, in its summary's order, with
-    the poses batch wrote for them."""
+@dataclass(frozen=True)
+class SessionScans:
+    """A session's scans for a map: ``map_files`` are put together into the map, ``beams[i]``
+    are the files whose points are scan i's returns (for carving), ``poses`` sensor-to-world."""
+
+    map_files: list[Path]
+    beams: list[list[Path]]
+    poses: np.ndarray
+    cleaned: bool
+
+
+def session_scans(session_dir: Path) -> SessionScans:
+    """A session cleaned by ``smokeclean batch`` (its cleaned scans make the map; cleaned and
+    removed points together are the returns), or a raw session (``scans/`` and ``poses.txt``:
+    its scans are both)."""
     session_dir = Path(session_dir)
+    if (session_dir / "summary.json").is_file():
+        files, trajectory = _batch_scans(session_dir)
+        beams = [[f, f.with_name(f.name.replace(".clean.", ".smoke."))] for f in files]
+        return SessionScans(files, beams, trajectory.poses, True)
+    from smokeclean.sessions.discovery import discover_session
+
+    session = discover_session(session_dir)
+    if session.kind != "folder" or session.trajectory is None:
+        raise InputError(f"{session_dir}: a map needs scan files and their poses (poses.txt), "
+                         "or a session cleaned by `smokeclean batch`")
+    files = [ref.path for ref in session.scans]
+    return SessionScans(files, [[f] for f in files], session.trajectory.poses, False)
+
+
+def _batch_scans(session_dir: Path) -> tuple[list[Path], Trajectory]:
+    """The ``<stem>.clean.pcd`` files of a batch output session, in its summary's order, with
+    the poses batch wrote for them."""
     summary, poses = session_dir / "summary.json", session_dir / "poses.txt"
-    if not summary.is_file():
-        raise InputError(f"{session_dir} is not a session cleaned by `smokeclean batch` (no "
-                         "summary.json); run batch first")
     if not poses.is_file():
         raise InputError(f"{session_dir} has no poses.txt: the session was cleaned without "
                          "poses, so its scans cannot be put into one frame")
@@ -40,7 +67,7 @@ def session_scans(session_dir: Path, kind: str = "clean") -> tuple[list[Path], T
     ok = [i for i, row in enumerate(rows) if row["status"] == "ok"]
     if not ok:
         raise InputError(f"{session_dir}: no scan was cleaned")
-    files = [session_dir / "scans" / f"{rows[i]['scan']}.{kind}.pcd" for i in ok]
+    files = [session_dir / "scans" / f"{rows[i]['scan']}.clean.pcd" for i in ok]
     return files, Trajectory(trajectory.poses[ok],
                              None if trajectory.times_s is None else trajectory.times_s[ok])
 
@@ -55,6 +82,17 @@ def first_per_voxel(positions: np.ndarray, voxel_m: float) -> np.ndarray:
     keys = np.floor(positions / voxel_m).astype(np.int64)
     _, first = np.unique(keys, axis=0, return_index=True)
     return np.sort(first)
+
+
+def load_scan(paths: list[Path]) -> Cloud:
+    """One scan from its files (a cleaned and a removed part are put back together)."""
+    from smokeclean.io import load
+
+    clouds = [load(p) for p in paths]
+    if len(clouds) == 1:
+        return clouds[0]
+    return Cloud({name: np.concatenate([c.fields[name] for c in clouds])
+                  for name in clouds[0].fields})
 
 
 def accumulate(files: list[Path], poses: np.ndarray, voxel_m: float | None = None) -> Cloud:

@@ -39,6 +39,7 @@ observation. A point is transient when ``free >= min_free`` and
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -382,8 +383,9 @@ def world_scans(scans: list[Cloud], poses: np.ndarray) -> Iterator[tuple[np.ndar
                          f"{poses.shape}")
     if not np.isfinite(poses).all():
         raise InputError("a pose holds NaN or infinite values")
-    return ((pose[:3, 3], scan.positions @ pose[:3, :3].T + pose[:3, 3])
-            for scan, pose in zip(scans, poses))
+    from smokeclean.maps.accumulate import to_world
+
+    return ((pose[:3, 3], to_world(scan, pose)) for scan, pose in zip(scans, poses))
 
 
 def carve_session(map_cloud: Cloud, scans: list[Cloud], poses: np.ndarray,
@@ -399,3 +401,52 @@ def carve_session(map_cloud: Cloud, scans: list[Cloud], poses: np.ndarray,
     _check_rule(rule.get("min_free", MIN_FREE), rule.get("min_ratio", MIN_RATIO))
     free, hits = free_space_counts(map_cloud.positions, world_scans(scans, poses), **options)
     return transient_mask(free, hits, **rule)
+
+
+@dataclass
+class CarveResult:
+    """A map and which of its points carving found transient (stage code CARVE)."""
+
+    cloud: Cloud
+    stage: np.ndarray
+    free: np.ndarray
+    hits: np.ndarray
+    scans: int
+    milliseconds: float
+
+    @property
+    def smoke_mask(self) -> np.ndarray:
+        return self.stage != 0
+
+    @property
+    def clean(self) -> Cloud:
+        return self.cloud.select(~self.smoke_mask)
+
+    @property
+    def smoke(self) -> Cloud:
+        return self.cloud.select(self.smoke_mask)
+
+
+def carve_map(map_cloud: Cloud, scans, **options) -> CarveResult:
+    """Carve ``map_cloud`` with a session's returns (:class:`~smokeclean.maps.accumulate.
+    SessionScans`, read one scan at a time)."""
+    import time
+
+    from smokeclean.maps.accumulate import load_scan
+    from smokeclean.stages import CARVE
+
+    started = time.perf_counter()
+    rule = {name: options.pop(name) for name in RULE_OPTIONS if name in options}
+    returns = (load_scan(paths) for paths in scans.beams)
+    free, hits = free_space_counts(map_cloud.positions,
+                                   _world(returns, np.asarray(scans.poses)), **options)
+    stage = np.where(transient_mask(free, hits, **rule), CARVE, 0).astype(np.uint8)
+    return CarveResult(map_cloud, stage, free, hits, len(scans.beams),
+                       (time.perf_counter() - started) * 1000)
+
+
+def _world(scans: Iterable[Cloud], poses: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    from smokeclean.maps.accumulate import to_world
+
+    for scan, pose in zip(scans, poses):
+        yield pose[:3, 3], to_world(scan, pose)

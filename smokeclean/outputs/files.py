@@ -157,3 +157,28 @@ def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pc
         title=f"{input_path.name} ({len(sample)} sampled points)")}
     report = map_report_dict(result, input_path, trajectory)
     return write_set(paths, clouds, report, pictures=pictures)
+
+
+def write_carve_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",
+                        marked: bool = False, source: str = "") -> dict[str, Path]:
+    """Write a carved session map (:class:`smokeclean.maps.carve.CarveResult`) as a set: the
+    kept and the carved points, the report (and every point with its ``stage`` field)."""
+    from smokeclean import __version__
+    from smokeclean.outputs.report import _scores
+
+    paths = output_paths(input_path, out_dir, marked, ext=ext)
+    del paths["weibull"]
+    clouds = {"clean": result.clean, "smoke": result.smoke}
+    if marked:
+        clouds["marked"] = result.cloud.with_field("stage", result.stage)
+    removed = int(result.smoke_mask.sum())
+    report = {"smokeclean_version": __version__, "session": source, "scans": result.scans,
+              "points": len(result.cloud), "stages": [{"name": "carve", "code": 13,
+                                                       "points_in": len(result.cloud),
+                                                       "removed": removed}],
+              "seen_through": {"points_with_free_observations": int((result.free > 0).sum()),
+                               "points_never_seen_through": int((result.free == 0).sum())},
+              "totals": {"points": len(result.cloud), "kept": len(result.cloud) - removed,
+                         "removed": removed, "milliseconds": round(result.milliseconds, 3)},
+              "scores": _scores(result.cloud, result.smoke_mask)}
+    return write_set(paths, clouds, report)

@@ -22,18 +22,21 @@ REGISTRY: tuple[Stage, ...] = (
 BY_NAME: dict[str, Stage] = {stage.name: stage for stage in REGISTRY}
 
 KEPT = 0
+# Free-space carving of a map from its session's scans (smokeclean.maps.carve): not a stage of
+# a single cloud, but a way a map point leaves the cleaned map.
+CARVE = 13
 # Stage code -> name, as written into .marked clouds: 0 kept, 1 beyond r_max, then the stages.
 STAGE_NAMES: dict[int, str] = {KEPT: "kept", BEYOND_R_MAX: "beyond_r_max",
-                               **{stage.code: stage.name for stage in REGISTRY}}
+                               **{stage.code: stage.name for stage in REGISTRY}, CARVE: "carve"}
 
 
 def _check_codes() -> None:
-    codes = [KEPT, BEYOND_R_MAX, *(stage.code for stage in REGISTRY)]
+    codes = [KEPT, BEYOND_R_MAX, CARVE, *(stage.code for stage in REGISTRY)]
     if len(set(codes)) != len(codes) or len(BY_NAME) != len(REGISTRY):
         raise ValueError(f"stage codes or names repeat: {codes}, {list(BY_NAME)}")
 
 
 _check_codes()
 
-__all__ = ["BEYOND_R_MAX", "BY_NAME", "KEPT", "NEEDS", "REGISTRY", "STAGE_NAMES", "RangeConfig",
-           "ScanView", "Stage", "StageOutput"]
+__all__ = ["BEYOND_R_MAX", "BY_NAME", "CARVE", "KEPT", "NEEDS", "REGISTRY", "STAGE_NAMES",
+           "RangeConfig", "ScanView", "Stage", "StageOutput"]
