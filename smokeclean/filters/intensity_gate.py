@@ -49,6 +49,69 @@ class Gate:
 
 
 # ---------------------------------------------------------------------------------------------
+# Intensity against range: the surfaces' reference and the photon signal's fall-off
+
+# Range bins (equal counts) of the range profile, and at most this many points sampled for it.
+RANGE_BINS = 10
+PROFILE_SAMPLE = 20000
+# A median intensity falling faster than r^FALLOFF_LIMIT is a photon signal (r^-2), not a
+# calibrated reflectivity (flat: real Velodyne counts fall by r^-0.5 at most).
+FALLOFF_LIMIT = -1.0
+# ... measured over a range span of at least this ratio (r^-2 then falls by 4 times).
+MIN_SPAN = 2.0
+
+
+def range_profile(values: np.ndarray, ranges_m: np.ndarray, bins: int = RANGE_BINS,
+                  sample: int = PROFILE_SAMPLE) -> tuple[np.ndarray, np.ndarray]:
+    """(median range [m], median intensity) of ``bins`` range bins of equal counts, over an
+    evenly strided sample of at most ``sample`` points."""
+    step = max(1, len(values) // sample)
+    r, v = ranges_m[::step], values[::step]
+    order = np.argsort(r, kind="stable")
+    chunks = np.array_split(order, bins)
+    chunks = [c for c in chunks if len(c)]
+    return (np.array([np.median(r[c]) for c in chunks]),
+            np.array([np.median(v[c]) for c in chunks]))
+
+
+def reference_intensity(values: np.ndarray, ranges_m: np.ndarray) -> float:
+    """The surfaces' intensity: the median intensity of the farther half of the returns (range
+    >= the median range). Aerosol returns exist only near the sensor (their backscatter and
+    detection fall with range), so they can be most of the near half (dust around a drone) and
+    the cloud's median can be theirs, but they are a minority of the farther half unless they
+    are three quarters of the scan."""
+    far = ranges_m >= np.median(ranges_m)
+    return float(np.median(values[far]))
+
+
+def range_falloff(values: np.ndarray, ranges_m: np.ndarray) -> float:
+    """Exponent b of median(I) ~ r^b: the least-squares slope of ln median I against ln median r
+    over the farther half of the range bins of :func:`range_profile` (the nearer ones may be
+    aerosol, darker than the surfaces behind it). 0 (not measurable) when fewer than 3 of them
+    have a positive median or when they span less than a range ratio of :data:`MIN_SPAN`: over
+    a short span, patches of dark and bright surfaces mimic any slope. Calibrated reflectivity:
+    b ~ 0; a photon signal (Ouster's ``intensity``): b ~ -2."""
+    r, v = range_profile(values, ranges_m)
+    r, v = r[len(r) // 2:], v[len(v) // 2:]
+    keep = (v > 0) & (r > 0)
+    if keep.sum() < 3 or r[keep][-1] < MIN_SPAN * r[keep][0]:
+        return 0.0
+    return float(np.polyfit(np.log(r[keep]), np.log(v[keep]), 1)[0])
+
+
+def range_compensated(values: np.ndarray, ranges_m: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(intensities, compensated?): I (r / r_median)^2 when the median intensity falls faster
+    than r^FALLOFF_LIMIT (:func:`range_falloff`), else I unchanged. A photon signal is
+    reflectivity over r^2 (inverse-square law): I r^2 ~ reflectivity, where near aerosol, bright
+    in photons, is as dark as its small equivalent reflectivity. Dividing by r_median^2 keeps
+    the values on the cloud's own scale (the gate is scale-free anyway)."""
+    if len(values) < 3 * RANGE_BINS or range_falloff(values, ranges_m) > FALLOFF_LIMIT:
+        return values, False
+    r_ref = float(np.median(ranges_m))
+    return values * (ranges_m / r_ref) ** 2, True
+
+
+# ---------------------------------------------------------------------------------------------
 # Intensity levels and the lowest mode
 
 def quantisation_step(values: np.ndarray, max_levels: int = 256) -> tuple[float, float] | None:
@@ -92,7 +155,7 @@ def quantisation_step(values: np.ndarray, max_levels: int = 256) -> tuple[float,
     return (q, x0) if on_grid.mean() >= 0.9 else None
 
 
-def intensity_histogram(x: np.ndarray, log_bins: int = 96
+def intensity_histogram(x: np.ndarray, log_bins: int = 96, scale: float | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None]:
     """(edges, counts, log_widths, grid) of the intensities on a log scale.
 
@@ -104,8 +167,9 @@ def intensity_histogram(x: np.ndarray, log_bins: int = 96
     in u: counts / log_widths is the density the modes are read from (levels have unequal
     widths in u).
     """
-    positive = x[x > 0]
-    scale = float(np.median(positive)) if len(positive) else 1.0
+    if scale is None or not scale > 0:
+        positive = x[x > 0]
+        scale = float(np.median(positive)) if len(positive) else 1.0
     at = int(0.999 * (len(x) - 1))
     top = max(float(np.log1p(max(np.partition(x, at)[at], 0.0) / scale)), 1e-12)
     grid = quantisation_step(x)
@@ -210,7 +274,7 @@ def fit_binned_weibull(edges: np.ndarray, counts: np.ndarray, truncated: bool = 
 
 def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
                    fallback_quantile: float = FALLBACK_QUANTILE,
-                   max_ratio: float = MAX_RATIO) -> Gate:
+                   max_ratio: float = MAX_RATIO, reference: float | None = None) -> Gate:
     """I_th for ``dark = intensity <= I_th``, from the lowest intensity mode; scale-free.
 
     The histogram is ``intensity_histogram`` (log bins; whole levels per bin when quantised),
@@ -235,8 +299,9 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
     x = x[np.isfinite(x)]
     if len(x) == 0 or x.min() == x.max():
         return Gate(None, "constant")
-    gate = _mode_gate(x, quantile, fallback_quantile)
-    cap = max_ratio * float(np.median(x))
+    reference = float(np.median(x)) if reference is None else reference
+    gate = _mode_gate(x, quantile, fallback_quantile, reference)
+    cap = max_ratio * reference
     notes = gate.notes
     threshold = gate.threshold
     if cap > x.min() and threshold > cap:
@@ -247,8 +312,9 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
     return Gate(float(threshold), gate.branch, gate.mode_levels, gate.fit, gate.grid, notes)
 
 
-def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float) -> Gate:
-    edges, counts, widths, grid = intensity_histogram(x)
+def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float,
+               reference: float) -> Gate:
+    edges, counts, widths, grid = intensity_histogram(x, scale=reference)
     if _lowest_bin_is_a_mode(counts, widths):
         return Gate(float(edges[1]), "spike", 1, grid=grid)
     valley, branch = lowest_mode_valley(counts, widths), "discrete" if grid else "mode"

@@ -15,7 +15,8 @@ import numpy as np
 
 from smokeclean.filters.aerosol import Seeds, aerosol_seeds, resolve_seeds, surface_floor_m
 from smokeclean.filters.intensity import WeibullFit
-from smokeclean.filters.intensity_gate import Gate, intensity_gate
+from smokeclean.filters.intensity_gate import (Gate, intensity_gate, range_compensated,
+                                               reference_intensity)
 from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
 from smokeclean.options import Section, band_option, option
@@ -55,6 +56,11 @@ class AerosolConfig(Section):
                                 "kept", unit="points", lo=1)
     join_share: float = option(0.375, "a candidate joins when this share of k_nn kept seeds "
                                "list it among their nearest", lo=0, hi=1)
+    range_compensation: str = option("auto", "auto: I r^2 when the median intensity falls "
+                                     "with range as a photon signal does; off", 
+                                     choices=("auto", "off"))
+    reference: str = option("range", "surfaces' intensity: range (brightest range bin's median) "
+                            "or median", choices=("range", "median"))
     constant_intensity: str = option("off", "one intensity value: off (remove nothing, with a "
                                      "warning) or geometry (every point a candidate)",
                                      choices=("off", "geometry"))
@@ -96,14 +102,15 @@ class AerosolDetails:
     notes: tuple[str, ...] = ()
 
 
-def _gate(values: np.ndarray, cfg: AerosolConfig) -> tuple[float | None, float | None, Gate]:
+def _gate(values: np.ndarray, cfg: AerosolConfig, reference: float | None = None
+          ) -> tuple[float | None, float | None, Gate]:
     """(I_th, the isolated test's gate, the gate) from ``values`` unless fixed."""
     if cfg.threshold is not None:
         sparse = cfg.sparse_threshold if cfg.sparse_threshold is not None \
             else cfg.sparse_ratio * cfg.threshold
         return cfg.threshold, sparse, Gate(cfg.threshold, "fixed")
     gate = intensity_gate(values, quantile=cfg.quantile, fallback_quantile=cfg.fallback_quantile,
-                          max_ratio=cfg.max_ratio)
+                          max_ratio=cfg.max_ratio, reference=reference)
     if gate.threshold is None:
         return None, None, gate
     return gate.threshold, gate.scaled(cfg.sparse_ratio), gate
@@ -127,13 +134,19 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
     """(Seeds with indices into ``index``, details) of the candidates among ``queries``
     (positions within ``index``; default all), or (None, details) when nothing is tested."""
     values = scan.intensity[index]
-    threshold, sparse_threshold, gate = _gate(values, cfg)
+    ranges = scan.ranges_m[index]
+    compensated = False
+    if cfg.range_compensation == "auto":
+        values, compensated = range_compensated(values, ranges)
+    reference = reference_intensity(values, ranges) if cfg.reference == "range" \
+        else float(np.median(values))
+    threshold, sparse_threshold, gate = _gate(values, cfg, reference)
     geometry = threshold is None and cfg.constant_intensity == "geometry"
     if threshold is None and not geometry:
         return None, AerosolDetails(gate.branch)
     if geometry:
         threshold = sparse_threshold = np.inf
-    points, ranges = scan.positions[index], scan.ranges_m[index]
+    points = scan.positions[index]
     tree = kdtree(points)
     alpha = cfg.beam_spacing_rad or azimuth_resolution_rad(points, scan.ranges_xy_m[index],
                                                            sample=500, tree=tree)
@@ -141,7 +154,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
     if floor is None:
         near = ranges <= np.percentile(ranges[values <= sparse_threshold], 90) \
             if (values <= sparse_threshold).any() else np.zeros(len(index), bool)
-        floors = surface_floor_m(points, (values > np.median(values)) & near, cfg.k_nn,
+        floors = surface_floor_m(points, (values > reference) & near, cfg.k_nn,
                                  max_distance_m=_bound(cfg), tree=tree)
         floor = float(np.median(floors)) if len(floors) else 0.0
     seeds = aerosol_seeds(points, ranges, values, threshold=threshold,
