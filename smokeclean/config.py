@@ -60,7 +60,8 @@ PAPER = {}
 # aerosol stage misses).
 DEFAULT = {
     "range": {"split": False},
-    "aerosol": {"enabled": True},
+    "aerosol": {"enabled": True, "range_compensation": "auto", "no_mode": "reference",
+                "floor_bins": 5, "noise_multiple": 1.5, "through_k": 8},
     "intensity": {"enabled": False},
     "doscor": {"enabled": False},
     "sg": {"enabled": False},

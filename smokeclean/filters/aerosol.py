@@ -13,13 +13,16 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
   brighter neighbours);
 * volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
   max(thickness alpha r, noise_multiple floor), floor = how thick this sensor's surfaces look
-  (:func:`surface_floor_m`); a surface has lambda_3 ~ (range noise)^2, a volume of scattered
-  returns lambda_3 ~ lambda_1.
+  (:func:`surface_floor_m`), at the candidate's range (:func:`floor_by_range`) or one for all;
+  a surface has lambda_3 ~ (range noise)^2, a volume of scattered returns lambda_3 ~ lambda_1.
 
 Then the seeds linked by their k-nn graph form components; components of fewer than
 ``min_component`` seeds go (a dark patch on a dark object is small, a dust cloud or a snowfall
 is not). A candidate whose in-degree among the kept seeds' k-nn lists is at least join_share x
-k_nn joins them (aerosol beside aerosol whose own context failed).
+k_nn joins them (aerosol beside aerosol whose own context failed). On a scan, a removed point
+that is not an isolated seed stays when it is a surface seen through aerosol
+(:func:`seen_through`: the farthest of the returns around it in direction, with one well in
+front of it).
 
 :func:`aerosol_seeds` is local (it looks at k nearest points, within ``max_distance_m`` when
 given), :func:`resolve_seeds` is global (components): a tiled map computes seeds per tile and
@@ -45,6 +48,7 @@ class Seeds:
     neighbours: np.ndarray
     dense: int = 0
     sparse: int = 0
+    isolated: np.ndarray | None = None
 
 
 def local_thickness(points: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
@@ -87,28 +91,46 @@ def _knn(tree, points: np.ndarray, queries: np.ndarray, k: int,
 
 
 def surface_floor_m(points: np.ndarray, bright: np.ndarray, k: int, sample: int = 500,
-                    max_distance_m: float = np.inf, tree=None) -> np.ndarray:
-    """sqrt(lambda_3) [m] of the k-nn neighbourhoods of up to ``sample`` of the ``bright``
-    points (evenly spaced in index order); their median is how thick this sensor's surfaces
-    look (its range noise)."""
+                    max_distance_m: float = np.inf, tree=None) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, sqrt(lambda_3) [m]) of the k-nn neighbourhoods of up to ``sample`` of the
+    ``bright`` points (evenly spaced in index order): how thick this sensor's surfaces look
+    (their median: its range noise); none when there are fewer than 3 k bright points."""
     picks = np.flatnonzero(bright)
     if len(picks) < 3 * k:
-        return np.zeros(0)
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
     picks = picks[np.linspace(0, len(picks) - 1, min(sample, len(picks))).astype(int)]
     tree = tree if tree is not None else kdtree(points)
     _, neighbours = _knn(tree, points, picks, k, max_distance_m)
-    return local_thickness(points, neighbours)
+    return picks, local_thickness(points, neighbours)
+
+
+def floor_by_range(ranges_m: np.ndarray, sample_ranges_m: np.ndarray,
+                   sample_floor_m: np.ndarray, bins: int = 5) -> np.ndarray:
+    """The surface floor [m] at each of ``ranges_m``, from a sample of surface neighbourhoods
+    (their ranges and thicknesses): knots at the median range and median thickness of ``bins``
+    equal-count range bins of the sample; linear between the knots, constant beyond the last
+    and proportional to the range below the first. A surface looks thicker with range (its
+    footprint and incidence grow), and nearer than the first knot a k-nn patch is narrower than
+    the range noise, so its apparent thickness scales with the beam spacing alpha r."""
+    order = np.argsort(sample_ranges_m, kind="stable")
+    chunks = [c for c in np.array_split(order, bins) if len(c)]
+    r_k = np.array([np.median(sample_ranges_m[c]) for c in chunks])
+    f_k = np.array([np.median(sample_floor_m[c]) for c in chunks])
+    inner = np.interp(ranges_m, r_k, f_k)
+    return np.where(ranges_m < r_k[0], f_k[0] * ranges_m / max(r_k[0], 1e-12), inner)
 
 
 def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarray, *,
-                  threshold: float, sparse_threshold: float, alpha_rad: float, floor_m: float,
+                  threshold: float, sparse_threshold: float, alpha_rad: float,
+                  floor_m: float | np.ndarray,
                   k_nn: int = 16, k_context: int = 8, context_ratio: float = 1.5,
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None) -> Seeds:
     """The seeds among the candidates (see the module docstring); only ``queries`` (indices;
-    default all points) are tested, against every point."""
+    default all points) are tested, against every point. ``floor_m``: one surface floor, or one
+    per point (:func:`floor_by_range`)."""
     queries = np.arange(len(points)) if queries is None else queries
     values = intensity
     wide = queries[values[queries] <= sparse_threshold]
@@ -133,12 +155,33 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     context = (brightest <= context_ratio * gate) | geometry_only
     thick = np.ones(len(tested), dtype=bool)
     rows = np.flatnonzero(is_dense & context)
+    floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m
     thick[rows] = local_thickness(points, neighbours[rows]) > np.maximum(
-        thickness * spacing[tested[rows]], noise_multiple * floor_m)
+        thickness * spacing[tested[rows]], noise_multiple * floor)
     seed = context & thick
     own = neighbours == tested[:, None]
     return Seeds(wide, tested[seed], np.where(own, -1, neighbours)[seed],
-                 int((seed & is_dense).sum()), int((seed & is_sparse).sum()))
+                 int((seed & is_dense).sum()), int((seed & is_sparse).sum()), is_sparse[seed])
+
+
+def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *,
+                 k: int = 8, back_ratio: float = 0.97, front_ratio: float = 0.7) -> np.ndarray:
+    """One bool per query: a surface seen through aerosol, not aerosol.
+
+    Among the k returns nearest in direction (unit vectors p / r from the sensor origin), the
+    query is the farthest (r >= back_ratio x their largest range) while one of them is nearer
+    than front_ratio x r. In a single-return scan aerosol lies in front of the surface that the
+    beams around it reach; a return that nothing around it reaches past, with a return well in
+    front of it, is the surface behind the aerosol (a wall, a person, a tyre dimmed by the
+    smoke before it). A dense front filling the view has no return well in front of it and is
+    left to the other tests. Needs one sensor origin (a scan, not a map)."""
+    if len(queries) == 0 or len(points) <= k:
+        return np.zeros(len(queries), dtype=bool)
+    directions = points / np.maximum(ranges_m, 1e-12)[:, None]
+    _, around = kdtree(directions).query(directions[queries], k=k + 1)
+    r_around = ranges_m[around[:, 1:]]
+    r = ranges_m[queries]
+    return (r >= back_ratio * r_around.max(axis=1)) & (r_around.min(axis=1) < front_ratio * r)
 
 
 def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarray,

@@ -99,16 +99,17 @@ def range_falloff(values: np.ndarray, ranges_m: np.ndarray) -> float:
     return float(np.polyfit(np.log(r[keep]), np.log(v[keep]), 1)[0])
 
 
-def range_compensated(values: np.ndarray, ranges_m: np.ndarray) -> tuple[np.ndarray, bool]:
-    """(intensities, compensated?): I (r / r_median)^2 when the median intensity falls faster
-    than r^FALLOFF_LIMIT (:func:`range_falloff`), else I unchanged. A photon signal is
-    reflectivity over r^2 (inverse-square law): I r^2 ~ reflectivity, where near aerosol, bright
-    in photons, is as dark as its small equivalent reflectivity. Dividing by r_median^2 keeps
-    the values on the cloud's own scale (the gate is scale-free anyway)."""
-    if len(values) < 3 * RANGE_BINS or range_falloff(values, ranges_m) > FALLOFF_LIMIT:
-        return values, False
-    r_ref = float(np.median(ranges_m))
-    return values * (ranges_m / r_ref) ** 2, True
+def photon_signal(values: np.ndarray, ranges_m: np.ndarray) -> bool:
+    """Whether the intensities are a photon signal: their median falls faster than
+    r^FALLOFF_LIMIT with range (:func:`range_falloff`)."""
+    return len(values) >= 3 * RANGE_BINS and range_falloff(values, ranges_m) <= FALLOFF_LIMIT
+
+
+def range_compensated(values: np.ndarray, ranges_m: np.ndarray) -> np.ndarray:
+    """I r^2 (r in metres). A photon signal is reflectivity over r^2 (inverse-square law), so
+    I r^2 ~ reflectivity: near aerosol, bright in photons, is then as dark as its small
+    equivalent reflectivity, and the surfaces behind it as bright as theirs."""
+    return values * ranges_m * ranges_m
 
 
 # ---------------------------------------------------------------------------------------------
@@ -274,11 +275,14 @@ def fit_binned_weibull(edges: np.ndarray, counts: np.ndarray, truncated: bool = 
 
 def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
                    fallback_quantile: float = FALLBACK_QUANTILE,
-                   max_ratio: float = MAX_RATIO, reference: float | None = None) -> Gate:
+                   max_ratio: float = MAX_RATIO, reference: float | None = None,
+                   no_mode: str = "paper") -> Gate:
     """I_th for ``dark = intensity <= I_th``, from the lowest intensity mode; scale-free.
 
-    The histogram is ``intensity_histogram`` (log bins; whole levels per bin when quantised),
-    modes are read from its density. The chain, first branch that applies:
+    ``reference`` is the surfaces' intensity (:func:`reference_intensity`; default the median):
+    the histogram's scale and the cap. The histogram is ``intensity_histogram`` (log bins; whole
+    levels per bin when quantised), modes are read from its density. The chain, first branch
+    that applies:
     * ``constant``  : one distinct value: no threshold (intensity carries no contrast).
     * ``spike``     : the lowest bin is a peak of the density beyond counting noise, with a dip
                       after it: that bin alone is the aerosol mode (snow: 98 % exact zeros);
@@ -288,20 +292,26 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
                       (``fit_binned_weibull``) gives I_th = Q(quantile), at most the mode's upper
                       edge (``discrete`` on a quantised grid, ``mode`` otherwise).
     * ``degenerate``: 1-2 occupied bins below the valley: the mode itself, I_th = its upper edge.
-    * ``paper``     : no separate low mode: Weibull fitted to every value (``fit_weibull``, the
-                      paper's reading), I_th = Q(fallback_quantile).
-    * ``quantile``  : that fit undefined: I_th = the fallback-quantile value (ties included).
-    Finally I_th <= max_ratio x median (``capped`` is noted when this binds), and on a quantised
-    grid I_th moves to the upper edge of the last level whose centre it reaches (halfway between
-    levels, so float noise on integer counts cannot split a level).
+    * no separate low mode, ``no_mode``:
+      ``reference``: I_th = max_ratio x reference: aerosol that dominates the near field (dust
+                      around a drone) or only shows as a shoulder of the surfaces makes no mode
+                      of its own; every point darker than that is a candidate and the geometry
+                      decides (a clean scan has no dark volume to find).
+      ``paper``     : Weibull fitted to every value (``fit_weibull``, the paper's reading),
+                      I_th = Q(fallback_quantile); ``quantile`` when that fit is undefined: the
+                      fallback-quantile value (ties included).
+    Finally I_th <= max_ratio x reference (``capped`` is noted when this binds), and on a
+    quantised grid I_th moves to the upper edge of the last level whose centre it reaches
+    (halfway between levels, so float noise on integer counts cannot split a level).
     """
     x = np.asarray(intensity, dtype=np.float64)
     x = x[np.isfinite(x)]
     if len(x) == 0 or x.min() == x.max():
         return Gate(None, "constant")
-    reference = float(np.median(x)) if reference is None else reference
-    gate = _mode_gate(x, quantile, fallback_quantile, reference)
+    reference = float(np.median(x)) if reference is None else float(reference)
     cap = max_ratio * reference
+    gate = _mode_gate(x, quantile, fallback_quantile, reference,
+                      cap if no_mode == "reference" else None)
     notes = gate.notes
     threshold = gate.threshold
     if cap > x.min() and threshold > cap:
@@ -312,15 +322,17 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
     return Gate(float(threshold), gate.branch, gate.mode_levels, gate.fit, gate.grid, notes)
 
 
-def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float,
-               reference: float) -> Gate:
+def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float, reference: float,
+               no_mode_threshold: float | None) -> Gate:
     edges, counts, widths, grid = intensity_histogram(x, scale=reference)
     if _lowest_bin_is_a_mode(counts, widths):
         return Gate(float(edges[1]), "spike", 1, grid=grid)
     valley, branch = lowest_mode_valley(counts, widths), "discrete" if grid else "mode"
     if valley is None or valley < 1:
-        return _fallback(x, fallback_quantile, grid, "no separate low-intensity mode", edges,
-                         counts)
+        why = "no separate low-intensity mode"
+        if no_mode_threshold is not None:
+            return Gate(no_mode_threshold, "reference", 0, None, grid, [why])
+        return _fallback(x, fallback_quantile, grid, why, edges, counts)
     fit = fit_binned_weibull(edges[:valley + 1], counts[:valley].astype(np.float64))
     if fit is None:
         return Gate(float(edges[valley]), "degenerate", valley, grid=grid)

@@ -3,8 +3,11 @@ geometry of the dark points: isolated for their range (snow, haze) or a volume n
 (dust, thick smoke), with dark neighbours, in large connected groups.
 
 It follows the paper's reading of aerosol (weak returns, Sec. III-B; sparse or scattered in
-depth, Sec. III-C) and was measured on real snow and mine-dust frames (docs/quality.md): the
-gate is :mod:`smokeclean.filters.intensity_gate`, the geometry :mod:`smokeclean.filters.aerosol`.
+depth, Sec. III-C) and was measured on real snow and mine-dust frames and on simulated variants
+(docs/quality.md): the gate is :mod:`smokeclean.filters.intensity_gate`, the geometry
+:mod:`smokeclean.filters.aerosol`. Before the gate, a photon signal (an intensity whose median
+falls as r^-2) can be range-compensated to I r^2; the gate's reference is the median intensity
+of the farther half of the returns, which aerosol near the sensor cannot dominate.
 """
 
 from __future__ import annotations
@@ -13,10 +16,22 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from smokeclean.filters.aerosol import Seeds, aerosol_seeds, resolve_seeds, surface_floor_m
+from smokeclean.filters.aerosol import (
+    Seeds,
+    aerosol_seeds,
+    floor_by_range,
+    resolve_seeds,
+    seen_through,
+    surface_floor_m,
+)
 from smokeclean.filters.intensity import WeibullFit
-from smokeclean.filters.intensity_gate import (Gate, intensity_gate, range_compensated,
-                                               reference_intensity)
+from smokeclean.filters.intensity_gate import (
+    Gate,
+    intensity_gate,
+    photon_signal,
+    range_compensated,
+    reference_intensity,
+)
 from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
 from smokeclean.options import Section, band_option, option
@@ -34,8 +49,15 @@ class AerosolConfig(Section):
     fallback_quantile: float = option(0.10, "no separate low mode: the paper's Weibull of every "
                                       "value, I_th = Q(p)", lo=0, hi=1, lo_open=True,
                                       hi_open=True, eq="Eq. 4b")
-    max_ratio: float = option(0.5, "I_th is at most this times the median intensity", lo=0,
-                              lo_open=True)
+    max_ratio: float = option(0.5, "I_th is at most this times the surfaces' intensity (the "
+                              "median of the farther half of the returns)", lo=0, lo_open=True)
+    no_mode: str = option("paper", "no separate low mode: reference (I_th = max_ratio x the "
+                          "surfaces' intensity; the geometry decides) or paper (the Weibull of "
+                          "every value, fallback_quantile)", choices=("reference", "paper"))
+    range_compensation: str = option("off", "I r^2 instead of I: auto (when the median "
+                                     "intensity falls faster than r^-1: a photon signal), on, "
+                                     "off (maps: auto is decided once)",
+                                     choices=("auto", "on", "off"))
     sparse_ratio: float = option(2.0, "the isolated test looks at I <= sparse_ratio x I_th",
                                  lo=1)
     k_nn: int = option(16, "neighbours per candidate: thickness, graph and join",
@@ -50,17 +72,23 @@ class AerosolConfig(Section):
                               "thickness alpha r ...", lo=0)
     noise_multiple: float = option(3.0, "... and > noise_multiple x the scan's surface floor",
                                    lo=0)
+    floor_bins: int = option(0, "the surface floor per range: linear between the medians of "
+                             "this many range bins of the surfaces sampled (0: one floor)",
+                             unit="bins", lo=0, hi=50)
     dense_range_m: float = option(10.0, "the volume test runs within this range (paper: r_min "
                                   "<= 10 m)", unit="m", lo=0)
     min_component: int = option(64, "seeds in k-nn graph components smaller than this are "
                                 "kept", unit="points", lo=1)
     join_share: float = option(0.375, "a candidate joins when this share of k_nn kept seeds "
                                "list it among their nearest", lo=0, hi=1)
-    range_compensation: str = option("auto", "auto: I r^2 when the median intensity falls "
-                                     "with range as a photon signal does; off", 
-                                     choices=("auto", "off"))
-    reference: str = option("range", "surfaces' intensity: range (brightest range bin's median) "
-                            "or median", choices=("range", "median"))
+    through_k: int = option(0, "seen through aerosol (scans): a removed point that is not an "
+                            "isolated seed stays when it is the farthest of its through_k "
+                            "nearest returns in direction ... (0: off)", unit="points", lo=0,
+                            hi=64)
+    through_back: float = option(0.97, "... (range >= through_back x their largest) ...",
+                                 lo=0, hi=1, lo_open=True)
+    through_front: float = option(0.7, "... and one of them is nearer than through_front x its "
+                                  "range", lo=0, hi=1, lo_open=True)
     constant_intensity: str = option("off", "one intensity value: off (remove nothing, with a "
                                      "warning) or geometry (every point a candidate)",
                                      choices=("off", "geometry"))
@@ -70,8 +98,9 @@ class AerosolConfig(Section):
                                             "threshold)", nullable=True)
     beam_spacing_rad: float = option(0.0, "alpha (0: measured from the cloud; maps: fitted "
                                      "once)", unit="rad", lo=0, hi=0.2)
-    surface_floor_m: float | None = option(None, "fixed surface floor (null: measured; maps: "
-                                           "fitted once)", unit="m", lo=0, nullable=True)
+    surface_floor_m: float | None = option(None, "fixed surface floor, one for all ranges "
+                                           "(null: measured; maps: fitted once)", unit="m",
+                                           lo=0, nullable=True)
     max_distance_m: float | None = option(None, "neighbours searched within this distance "
                                           "(null: unbounded; maps: the tile halo)", unit="m",
                                           lo=0, lo_open=True, nullable=True)
@@ -87,7 +116,9 @@ class AerosolConfig(Section):
 @dataclass(frozen=True)
 class AerosolDetails:
     """What the stage found: the gate's branch and I_th (``sparse_threshold`` for the isolated
-    test), alpha, the surface floor, and the candidates and seeds at each step."""
+    test; on the I r^2 scale when ``range_compensated``), alpha, the surface floor (the median
+    over the candidates when it depends on range), the candidates, the seeds at each step and
+    the removed points kept as surfaces seen through aerosol."""
 
     branch: str
     threshold: float | None = None
@@ -99,10 +130,12 @@ class AerosolDetails:
     seeds_dense: int = 0
     seeds_sparse: int = 0
     seeds_kept: int = 0
+    seen_through: int = 0
+    range_compensated: bool = False
     notes: tuple[str, ...] = ()
 
 
-def _gate(values: np.ndarray, cfg: AerosolConfig, reference: float | None = None
+def _gate(values: np.ndarray, reference: float, cfg: AerosolConfig
           ) -> tuple[float | None, float | None, Gate]:
     """(I_th, the isolated test's gate, the gate) from ``values`` unless fixed."""
     if cfg.threshold is not None:
@@ -110,7 +143,7 @@ def _gate(values: np.ndarray, cfg: AerosolConfig, reference: float | None = None
             else cfg.sparse_ratio * cfg.threshold
         return cfg.threshold, sparse, Gate(cfg.threshold, "fixed")
     gate = intensity_gate(values, quantile=cfg.quantile, fallback_quantile=cfg.fallback_quantile,
-                          max_ratio=cfg.max_ratio, reference=reference)
+                          max_ratio=cfg.max_ratio, reference=reference, no_mode=cfg.no_mode)
     if gate.threshold is None:
         return None, None, gate
     return gate.threshold, gate.scaled(cfg.sparse_ratio), gate
@@ -130,17 +163,26 @@ def _bound(cfg: AerosolConfig) -> float:
     return np.inf if cfg.max_distance_m is None else cfg.max_distance_m
 
 
+def _compensates(values: np.ndarray, ranges_m: np.ndarray, cfg: AerosolConfig) -> bool:
+    """I r^2 instead of I: ``range_compensation`` on, or auto and a photon signal."""
+    return cfg.range_compensation == "on" or (cfg.range_compensation == "auto"
+                                              and photon_signal(values, ranges_m))
+
+
+def _reference(values: np.ndarray, ranges_m: np.ndarray) -> float:
+    return reference_intensity(values, ranges_m) if len(values) else 0.0
+
+
 def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None):
     """(Seeds with indices into ``index``, details) of the candidates among ``queries``
     (positions within ``index``; default all), or (None, details) when nothing is tested."""
-    values = scan.intensity[index]
     ranges = scan.ranges_m[index]
-    compensated = False
-    if cfg.range_compensation == "auto":
-        values, compensated = range_compensated(values, ranges)
-    reference = reference_intensity(values, ranges) if cfg.reference == "range" \
-        else float(np.median(values))
-    threshold, sparse_threshold, gate = _gate(values, cfg, reference)
+    values = scan.intensity[index]
+    compensated = _compensates(values, ranges, cfg)
+    if compensated:
+        values = range_compensated(values, ranges)
+    reference = _reference(values, ranges)
+    threshold, sparse_threshold, gate = _gate(values, reference, cfg)
     geometry = threshold is None and cfg.constant_intensity == "geometry"
     if threshold is None and not geometry:
         return None, AerosolDetails(gate.branch)
@@ -152,11 +194,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                                                            sample=500, tree=tree)
     floor = cfg.surface_floor_m
     if floor is None:
-        near = ranges <= np.percentile(ranges[values <= sparse_threshold], 90) \
-            if (values <= sparse_threshold).any() else np.zeros(len(index), bool)
-        floors = surface_floor_m(points, (values > reference) & near, cfg.k_nn,
-                                 max_distance_m=_bound(cfg), tree=tree)
-        floor = float(np.median(floors)) if len(floors) else 0.0
+        floor = _measured_floor(points, ranges, values, reference, sparse_threshold, tree, cfg)
     seeds = aerosol_seeds(points, ranges, values, threshold=threshold,
                           sparse_threshold=sparse_threshold, alpha_rad=alpha, floor_m=floor,
                           k_nn=cfg.k_nn, k_context=cfg.k_context,
@@ -164,11 +202,37 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree)
+    notes = tuple(gate.notes) + (("range-compensated: I r^2",) if compensated else ())
     details = AerosolDetails(gate.branch, threshold, sparse_threshold,
-                             _fit_of(gate, values, threshold), alpha, floor,
-                             len(seeds.candidates), seeds.dense, seeds.sparse,
-                             notes=tuple(gate.notes))
+                             _fit_of(gate, values, threshold), alpha,
+                             _floor_summary(floor, seeds.candidates), len(seeds.candidates),
+                             seeds.dense, seeds.sparse, range_compensated=compensated,
+                             notes=notes)
     return seeds, details
+
+
+def _measured_floor(points: np.ndarray, ranges: np.ndarray, values: np.ndarray,
+                    reference: float, sparse_threshold: float, tree, cfg: AerosolConfig
+                    ) -> float | np.ndarray:
+    """The surface floor of the points brighter than the reference within the candidates'
+    90th-percentile range: their median, or one per point by range (``floor_bins``)."""
+    dark = values <= sparse_threshold
+    near = ranges <= np.percentile(ranges[dark], 90) if dark.any() \
+        else np.zeros(len(values), dtype=bool)
+    picks, floors = surface_floor_m(points, (values > reference) & near, cfg.k_nn,
+                                    max_distance_m=_bound(cfg), tree=tree)
+    if not len(floors):
+        return 0.0
+    if cfg.floor_bins:
+        return floor_by_range(ranges, ranges[picks], floors, cfg.floor_bins)
+    return float(np.median(floors))
+
+
+def _floor_summary(floor: float | np.ndarray, candidates: np.ndarray) -> float:
+    """One number for the report: the floor, or its median over the candidates."""
+    if not np.ndim(floor):
+        return float(floor)
+    return float(np.median(floor[candidates] if len(candidates) else floor))
 
 
 def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> StageOutput:
@@ -178,7 +242,18 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
                                     "dark return to test (aerosol.constant_intensity: "
                                     "geometry tests every point)", details)
     removed, kept = _resolve(seeds, len(index), cfg)
-    return StageOutput(~removed, replace(details, seeds_kept=kept), details.notes)
+    through = 0
+    if cfg.through_k:
+        tested = removed.copy()
+        tested[seeds.rows[seeds.isolated]] = False  # nothing need be behind an isolated return
+        rows = np.flatnonzero(tested)
+        surface = rows[seen_through(scan.positions[index], scan.ranges_m[index], rows,
+                                    k=cfg.through_k, back_ratio=cfg.through_back,
+                                    front_ratio=cfg.through_front)]
+        removed[surface] = False
+        through = len(surface)
+    return StageOutput(~removed, replace(details, seeds_kept=kept, seen_through=through),
+                       details.notes)
 
 
 def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig) -> tuple[np.ndarray, int]:
@@ -191,27 +266,35 @@ def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig) -> tuple[np.ndarra
 
 def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: AerosolConfig,
             bound_m: float) -> tuple[np.ndarray, ...]:
-    """The sampled points' intensities, beam-spacing ratios, and the thickness of their
-    neighbourhoods within the volume test's range (with their intensities)."""
-    values = scan.intensity[index]
+    """The sampled points' intensities and ranges, beam-spacing ratios, and the thickness of
+    their neighbourhoods within the volume test's range (with their intensities and ranges)."""
+    values, ranges = scan.intensity[index], scan.ranges_m[index]
     points = scan.positions[index]
     ratios = azimuth_ratios(points, scan.ranges_xy_m[index], sample, max_distance_m=bound_m)
-    near = sample[scan.ranges_m[index][sample] <= cfg.dense_range_m]
+    near = sample[ranges[sample] <= cfg.dense_range_m]
     mask = np.zeros(len(index), dtype=bool)
     mask[near] = True
-    floors = surface_floor_m(points, mask, cfg.k_nn, sample=len(near), max_distance_m=bound_m)
-    return values[sample], ratios, floors, values[near] if len(floors) else np.zeros(0)
+    picks, floors = surface_floor_m(points, mask, cfg.k_nn, sample=len(near),
+                                    max_distance_m=bound_m)
+    return values[sample], ranges[sample], ratios, floors, values[picks], ranges[picks]
 
 
 def _combine(parts: list, cfg: AerosolConfig) -> dict:
-    """I_th of the pooled sample, alpha (median ratio) and the surface floor (median thickness
-    of the sampled points brighter than the sample's median)."""
-    values, ratios, floors, floor_values = (
-        np.concatenate([p[i] for p in parts]) if parts else np.zeros(0) for i in range(4))
-    bright = floor_values > np.median(values) if len(values) else np.zeros(0, dtype=bool)
+    """Over the pooled sample: whether to range-compensate (``auto`` decided once), I_th, alpha
+    (median ratio) and the surface floor (median thickness of the sampled neighbourhoods
+    brighter than the surfaces' reference)."""
+    values, ranges, ratios, floors, floor_values, floor_ranges = (
+        np.concatenate([p[i] for p in parts]) if parts else np.zeros(0) for i in range(6))
+    on = _compensates(values, ranges, cfg)
+    if on:
+        values = range_compensated(values, ranges)
+        floor_values = range_compensated(floor_values, floor_ranges)
+    reference = _reference(values, ranges)
+    bright = floor_values > reference
     out = {"beam_spacing_rad": float(np.median(ratios)) if len(ratios) else np.deg2rad(0.2),
-           "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0}
-    threshold, sparse, _ = _gate(values, cfg) if len(values) else (None, None, None)
+           "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0,
+           "range_compensation": "on" if on else "off"}
+    threshold, sparse, _ = _gate(values, reference, cfg) if len(values) else (None, None, None)
     if threshold is not None:
         out.update(threshold=threshold, sparse_threshold=sparse)
     return out
