@@ -127,7 +127,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
-                  tree=None) -> Seeds:
+                  tree=None, front_ratio: float = 0.0, front_k: int = 8) -> Seeds:
     """The seeds among the candidates (see the module docstring); only ``queries`` (indices;
     default all points) are tested, against every point. ``floor_m``: one surface floor, or one
     per point (:func:`floor_by_range`)."""
@@ -158,10 +158,31 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m
     thick[rows] = local_thickness(points, neighbours[rows]) > np.maximum(
         thickness * spacing[tested[rows]], noise_multiple * floor)
+    if front_ratio:
+        flat = rows[~thick[rows]]
+        thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio)
     seed = context & thick
     own = neighbours == tested[:, None]
     return Seeds(wide, tested[seed], np.where(own, -1, neighbours)[seed],
                  int((seed & is_dense).sum()), int((seed & is_sparse).sum()), is_sparse[seed])
+
+
+def _around(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, k: int
+            ) -> np.ndarray:
+    """(Q, k) ranges of the k returns nearest to each query in direction (unit vectors p / r
+    from the sensor origin), the query left out."""
+    directions = points / np.maximum(ranges_m, 1e-12)[:, None]
+    _, around = kdtree(directions).query(directions[queries], k=k + 1)
+    return ranges_m[around[:, 1:]]
+
+
+def in_front(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *, k: int = 8,
+             ratio: float = 0.5) -> np.ndarray:
+    """One bool per query: some of the k returns nearest in direction reach beyond range / ratio
+    (twice as far for 0.5): the query floats in front of the surface the beams beside it see."""
+    if len(queries) == 0 or len(points) <= k:
+        return np.zeros(len(queries), dtype=bool)
+    return ranges_m[queries] < ratio * _around(points, ranges_m, queries, k).max(axis=1)
 
 
 def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *,
@@ -177,9 +198,7 @@ def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, 
     left to the other tests. Needs one sensor origin (a scan, not a map)."""
     if len(queries) == 0 or len(points) <= k:
         return np.zeros(len(queries), dtype=bool)
-    directions = points / np.maximum(ranges_m, 1e-12)[:, None]
-    _, around = kdtree(directions).query(directions[queries], k=k + 1)
-    r_around = ranges_m[around[:, 1:]]
+    r_around = _around(points, ranges_m, queries, k)
     r = ranges_m[queries]
     return (r >= back_ratio * r_around.max(axis=1)) & (r_around.min(axis=1) < front_ratio * r)
 

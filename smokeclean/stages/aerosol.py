@@ -81,14 +81,19 @@ class AerosolConfig(Section):
                                 "kept", unit="points", lo=1)
     join_share: float = option(0.375, "a candidate joins when this share of k_nn kept seeds "
                                "list it among their nearest", lo=0, hi=1)
-    through_k: int = option(0, "seen through aerosol (scans): a removed point that is not an "
-                            "isolated seed stays when it is the farthest of its through_k "
-                            "nearest returns in direction ... (0: off)", unit="points", lo=0,
-                            hi=64)
-    through_back: float = option(0.97, "... (range >= through_back x their largest) ...",
-                                 lo=0, hi=1, lo_open=True)
-    through_front: float = option(0.7, "... and one of them is nearer than through_front x its "
-                                  "range", lo=0, hi=1, lo_open=True)
+    direction_k: int = option(8, "scans: the returns nearest in direction (the range image) "
+                              "that front_ratio and the seen-through test compare with",
+                              unit="points", lo=1, hi=64)
+    front_ratio: float = option(0.0, "scans: a near dark candidate that fails the volume test "
+                                "is a seed when one of its direction_k returns reaches beyond "
+                                "its range / front_ratio: it floats in front of the surface "
+                                "the beams beside it see (0: off)", lo=0, hi=1)
+    through_front: float = option(0.0, "scans: a removed point that is not an isolated seed "
+                                  "stays when one of its direction_k returns is nearer than "
+                                  "through_front x its range ... (0: off)", lo=0, hi=1)
+    through_back: float = option(0.97, "... and it is the farthest of them (range >= "
+                                 "through_back x their largest): a surface seen through "
+                                 "aerosol", lo=0, hi=1, lo_open=True)
     constant_intensity: str = option("off", "one intensity value: off (remove nothing, with a "
                                      "warning) or geometry (every point a candidate)",
                                      choices=("off", "geometry"))
@@ -173,7 +178,8 @@ def _reference(values: np.ndarray, ranges_m: np.ndarray) -> float:
     return reference_intensity(values, ranges_m) if len(values) else 0.0
 
 
-def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None):
+def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None,
+             single_origin: bool = False):
     """(Seeds with indices into ``index``, details) of the candidates among ``queries``
     (positions within ``index``; default all), or (None, details) when nothing is tested."""
     ranges = scan.ranges_m[index]
@@ -201,7 +207,9 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           context_ratio=cfg.context_ratio, beta=cfg.beta,
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
-                          max_distance_m=_bound(cfg), queries=queries, tree=tree)
+                          max_distance_m=_bound(cfg), queries=queries, tree=tree,
+                          front_ratio=cfg.front_ratio if single_origin else 0.0,
+                          front_k=cfg.direction_k)
     notes = tuple(gate.notes) + (("range-compensated: I r^2",) if compensated else ())
     details = AerosolDetails(gate.branch, threshold, sparse_threshold,
                              _fit_of(gate, values, threshold), alpha,
@@ -236,19 +244,19 @@ def _floor_summary(floor: float | np.ndarray, candidates: np.ndarray) -> float:
 
 
 def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> StageOutput:
-    seeds, details = seeds_of(scan, index, cfg)
+    seeds, details = seeds_of(scan, index, cfg, single_origin=True)
     if seeds is None:
         return StageOutput.keep_all(len(index), "intensity holds one value, so there is no "
                                     "dark return to test (aerosol.constant_intensity: "
                                     "geometry tests every point)", details)
     removed, kept = _resolve(seeds, len(index), cfg)
     through = 0
-    if cfg.through_k:
+    if cfg.through_front:
         tested = removed.copy()
         tested[seeds.rows[seeds.isolated]] = False  # nothing need be behind an isolated return
         rows = np.flatnonzero(tested)
         surface = rows[seen_through(scan.positions[index], scan.ranges_m[index], rows,
-                                    k=cfg.through_k, back_ratio=cfg.through_back,
+                                    k=cfg.direction_k, back_ratio=cfg.through_back,
                                     front_ratio=cfg.through_front)]
         removed[surface] = False
         through = len(surface)
