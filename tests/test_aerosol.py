@@ -9,7 +9,7 @@ import pytest
 import smokeclean
 from smokeclean.analysis.metrics import count
 from smokeclean.cloud import Cloud
-from smokeclean.filters.aerosol import floor_by_range, seen_through
+from smokeclean.filters.aerosol import direction_tree, floor_by_range, in_front, seen_through
 from smokeclean.filters.intensity_gate import (
     intensity_gate,
     photon_signal,
@@ -164,3 +164,14 @@ def test_default_leaves_a_clean_photon_signal_scan_alone():
     clean = Cloud.from_arrays(cloud.positions.astype(np.float32), intensity=photons)
     result = smokeclean.clean(clean, preset="default")
     assert result.smoke_mask.sum() == 0
+
+
+def test_a_return_in_front_of_the_wall_the_beams_beside_it_reach_floats():
+    points, ranges, smoke, left = _wall_behind_smoke()
+    everything = np.arange(len(points))
+    floating = in_front(points, ranges, everything, k=8, ratio=0.5)
+    assert floating[smoke].all()  # 2 m, with the wall at 5 m beside it
+    assert not floating[~smoke].any()  # the wall has nothing behind it
+    tree = direction_tree(points, ranges)
+    np.testing.assert_array_equal(in_front(points, ranges, everything, tree=tree), floating)
+    assert not in_front(points, ranges, everything, ratio=0.3).any()  # 5 m is not beyond 2/0.3

@@ -127,10 +127,13 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
-                  tree=None, front_ratio: float = 0.0, front_k: int = 8) -> Seeds:
+                  tree=None, front_ratio: float = 0.0, front_k: int = 8,
+                  directions=None) -> Seeds:
     """The seeds among the candidates (see the module docstring); only ``queries`` (indices;
     default all points) are tested, against every point. ``floor_m``: one surface floor, or one
-    per point (:func:`floor_by_range`)."""
+    per point (:func:`floor_by_range`). ``front_ratio`` > 0 (one sensor origin): a dense
+    candidate that fails the volume test is a seed when it is :func:`in_front` of its
+    ``front_k`` returns nearest in direction (``directions``: their :func:`direction_tree`)."""
     queries = np.arange(len(points)) if queries is None else queries
     values = intensity
     wide = queries[values[queries] <= sparse_threshold]
@@ -160,45 +163,56 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
         thickness * spacing[tested[rows]], noise_multiple * floor)
     if front_ratio:
         flat = rows[~thick[rows]]
-        thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio)
+        thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio,
+                               tree=directions)
     seed = context & thick
     own = neighbours == tested[:, None]
     return Seeds(wide, tested[seed], np.where(own, -1, neighbours)[seed],
                  int((seed & is_dense).sum()), int((seed & is_sparse).sum()), is_sparse[seed])
 
 
-def _around(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, k: int
-            ) -> np.ndarray:
-    """(Q, k) ranges of the k returns nearest to each query in direction (unit vectors p / r
-    from the sensor origin), the query left out."""
-    directions = points / np.maximum(ranges_m, 1e-12)[:, None]
-    _, around = kdtree(directions).query(directions[queries], k=k + 1)
+def direction_tree(points: np.ndarray, ranges_m: np.ndarray):
+    """A k-d tree of the points' directions (unit vectors p / r from the sensor origin): the
+    range image of an unorganised scan."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points / np.maximum(ranges_m, 1e-12)[:, None], balanced_tree=False)
+
+
+def _around(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, k: int,
+            tree=None) -> np.ndarray:
+    """(Q, k) ranges of the k returns nearest to each query in direction, the query left out."""
+    tree = tree if tree is not None else direction_tree(points, ranges_m)
+    _, around = tree.query(tree.data[queries], k=k + 1)
     return ranges_m[around[:, 1:]]
 
 
 def in_front(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *, k: int = 8,
-             ratio: float = 0.5) -> np.ndarray:
-    """One bool per query: some of the k returns nearest in direction reach beyond range / ratio
-    (twice as far for 0.5): the query floats in front of the surface the beams beside it see."""
+             ratio: float = 0.5, tree=None) -> np.ndarray:
+    """One bool per query: one of the k returns nearest in direction reaches beyond
+    range / ratio (twice as far for 0.5): the query floats in front of the surface that the
+    beams beside it see, as aerosol does in a single-return scan. ``tree``: a
+    :func:`direction_tree` of ``points``."""
     if len(queries) == 0 or len(points) <= k:
         return np.zeros(len(queries), dtype=bool)
-    return ranges_m[queries] < ratio * _around(points, ranges_m, queries, k).max(axis=1)
+    return ranges_m[queries] < ratio * _around(points, ranges_m, queries, k, tree).max(axis=1)
 
 
 def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *,
-                 k: int = 8, back_ratio: float = 0.97, front_ratio: float = 0.7) -> np.ndarray:
+                 k: int = 8, back_ratio: float = 0.97, front_ratio: float = 0.7,
+                 tree=None) -> np.ndarray:
     """One bool per query: a surface seen through aerosol, not aerosol.
 
-    Among the k returns nearest in direction (unit vectors p / r from the sensor origin), the
-    query is the farthest (r >= back_ratio x their largest range) while one of them is nearer
-    than front_ratio x r. In a single-return scan aerosol lies in front of the surface that the
-    beams around it reach; a return that nothing around it reaches past, with a return well in
-    front of it, is the surface behind the aerosol (a wall, a person, a tyre dimmed by the
-    smoke before it). A dense front filling the view has no return well in front of it and is
-    left to the other tests. Needs one sensor origin (a scan, not a map)."""
+    Among the k returns nearest in direction, the query is the farthest (r >= back_ratio x
+    their largest range) while one of them is nearer than front_ratio x r. In a single-return
+    scan aerosol lies in front of the surface that the beams around it reach; a return that
+    nothing around it reaches past, with a return well in front of it, is the surface behind
+    the aerosol (a wall, a person, a tyre dimmed by the smoke before it). A dense front filling
+    the view has no return well in front of it and is left to the other tests. Needs one sensor
+    origin (a scan, not a map); ``tree``: a :func:`direction_tree` of ``points``."""
     if len(queries) == 0 or len(points) <= k:
         return np.zeros(len(queries), dtype=bool)
-    r_around = _around(points, ranges_m, queries, k)
+    r_around = _around(points, ranges_m, queries, k, tree)
     r = ranges_m[queries]
     return (r >= back_ratio * r_around.max(axis=1)) & (r_around.min(axis=1) < front_ratio * r)
 

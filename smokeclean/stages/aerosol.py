@@ -19,6 +19,7 @@ import numpy as np
 from smokeclean.filters.aerosol import (
     Seeds,
     aerosol_seeds,
+    direction_tree,
     floor_by_range,
     resolve_seeds,
     seen_through,
@@ -179,9 +180,11 @@ def _reference(values: np.ndarray, ranges_m: np.ndarray) -> float:
 
 
 def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None,
-             single_origin: bool = False):
+             directions=None):
     """(Seeds with indices into ``index``, details) of the candidates among ``queries``
-    (positions within ``index``; default all), or (None, details) when nothing is tested."""
+    (positions within ``index``; default all), or (None, details) when nothing is tested.
+    ``directions``: the :func:`direction_tree` of a scan (one sensor origin) for
+    ``front_ratio``; maps have none."""
     ranges = scan.ranges_m[index]
     values = scan.intensity[index]
     compensated = _compensates(values, ranges, cfg)
@@ -208,8 +211,8 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
-                          front_ratio=cfg.front_ratio if single_origin else 0.0,
-                          front_k=cfg.direction_k)
+                          front_ratio=cfg.front_ratio if directions is not None else 0.0,
+                          front_k=cfg.direction_k, directions=directions)
     notes = tuple(gate.notes) + (("range-compensated: I r^2",) if compensated else ())
     details = AerosolDetails(gate.branch, threshold, sparse_threshold,
                              _fit_of(gate, values, threshold), alpha,
@@ -244,7 +247,10 @@ def _floor_summary(floor: float | np.ndarray, candidates: np.ndarray) -> float:
 
 
 def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> StageOutput:
-    seeds, details = seeds_of(scan, index, cfg, single_origin=True)
+    points, ranges = scan.positions[index], scan.ranges_m[index]
+    directions = direction_tree(points, ranges) if cfg.front_ratio or cfg.through_front \
+        else None
+    seeds, details = seeds_of(scan, index, cfg, directions=directions)
     if seeds is None:
         return StageOutput.keep_all(len(index), "intensity holds one value, so there is no "
                                     "dark return to test (aerosol.constant_intensity: "
@@ -255,9 +261,9 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
         tested = removed.copy()
         tested[seeds.rows[seeds.isolated]] = False  # nothing need be behind an isolated return
         rows = np.flatnonzero(tested)
-        surface = rows[seen_through(scan.positions[index], scan.ranges_m[index], rows,
-                                    k=cfg.direction_k, back_ratio=cfg.through_back,
-                                    front_ratio=cfg.through_front)]
+        surface = rows[seen_through(points, ranges, rows, k=cfg.direction_k,
+                                    back_ratio=cfg.through_back,
+                                    front_ratio=cfg.through_front, tree=directions)]
         removed[surface] = False
         through = len(surface)
     return StageOutput(~removed, replace(details, seeds_kept=kept, seen_through=through),
