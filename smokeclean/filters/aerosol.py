@@ -14,7 +14,11 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
 * volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
   max(thickness alpha r, noise_multiple floor), floor = how thick this sensor's surfaces look
   (:func:`surface_floor_m`), at the candidate's range (:func:`floor_by_range`) or one for all;
-  a surface has lambda_3 ~ (range noise)^2, a volume of scattered returns lambda_3 ~ lambda_1.
+  a surface has lambda_3 ~ (range noise)^2, a volume of scattered returns lambda_3 ~ lambda_1;
+  or, on a scan, in front (:func:`in_front`): a return that a beam beside it (in direction)
+  sees past, to at least range / front_ratio. Dense aerosol returns from its front, a surface
+  as smooth as a wall at a few metres and thinner than the range noise at one metre; what no
+  surface does is float in mid-air with the beams beside it reaching the walls behind.
 
 Then the seeds linked by their k-nn graph form components; components of fewer than
 ``min_component`` seeds go (a dark patch on a dark object is small, a dust cloud or a snowfall
@@ -31,7 +35,7 @@ resolves them once over the whole map.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -41,14 +45,15 @@ from smokeclean.filters.neighbors import kdtree
 @dataclass(frozen=True)
 class Seeds:
     """``candidates``: indices of every point tested (I <= the sparse gate); ``rows``: the seeds;
-    ``neighbours``: (S, k_nn) the seeds' nearest points (-1: none within the search bound)."""
+    ``neighbours``: (S, k_nn) the seeds' nearest points (-1: none within the search bound);
+    ``isolated``: (S,) the seeds found by the isolated test."""
 
     candidates: np.ndarray
     rows: np.ndarray
     neighbours: np.ndarray
     dense: int = 0
     sparse: int = 0
-    isolated: np.ndarray | None = None
+    isolated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 def local_thickness(points: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
