@@ -61,8 +61,8 @@ PAPER = {}
 DEFAULT = {
     "range": {"split": False},
     "aerosol": {"enabled": True, "range_compensation": "auto", "no_mode": "reference",
-                "floor_bins": 5, "noise_multiple": 1.5, "front_ratio": 0.5,
-                "through_front": 0.7},
+                "context_mode": True, "floor_bins": 5, "noise_multiple": 1.5,
+                "front_ratio": 0.5, "through_front": 0.7},
     "intensity": {"enabled": False},
     "doscor": {"enabled": False},
     "sg": {"enabled": False},

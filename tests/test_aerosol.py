@@ -9,7 +9,13 @@ import pytest
 import smokeclean
 from smokeclean.analysis.metrics import count
 from smokeclean.cloud import Cloud
-from smokeclean.filters.aerosol import direction_tree, floor_by_range, in_front, seen_through
+from smokeclean.filters.aerosol import (
+    aerosol_seeds,
+    direction_tree,
+    floor_by_range,
+    in_front,
+    seen_through,
+)
 from smokeclean.filters.intensity_gate import (
     intensity_gate,
     photon_signal,
@@ -175,3 +181,26 @@ def test_a_return_in_front_of_the_wall_the_beams_beside_it_reach_floats():
     tree = direction_tree(points, ranges)
     np.testing.assert_array_equal(in_front(points, ranges, everything, tree=tree), floating)
     assert not in_front(points, ranges, everything, ratio=0.3).any()  # 5 m is not beyond 2/0.3
+
+
+def test_gate_reports_where_the_lowest_mode_ends():
+    rng = np.random.default_rng(5)
+    values = np.r_[rng.weibull(2.0, 3000) * 2.0, rng.normal(40, 5, 20000)]
+    gate = intensity_gate(values)
+    assert gate.branch == "mode" and gate.threshold < gate.mode_edge < 20
+    assert intensity_gate(rng.normal(40, 5, 20000), no_mode="reference").mode_edge is None
+
+
+def test_neighbours_within_the_aerosol_mode_count_as_dark():
+    """A ball of dark returns (I 1, every fourth 2.5) with I_th = 1: at 1.5 I_th the brighter
+    quarter breaks nearly every context; with the mode ending at 3 every point is a seed."""
+    rng = np.random.default_rng(6)
+    ball = rng.normal(0, 0.15, (800, 3)) + [2.0, 0.0, 0.0]
+    intensity = np.where(np.arange(800) % 4 == 0, 2.5, 1.0)
+    ranges = np.linalg.norm(ball, axis=1)
+    common = dict(threshold=1.0, sparse_threshold=1.0, alpha_rad=0.003, floor_m=0.001,
+                  beta=1e3)  # beta: nothing is isolated, every point takes the volume test
+    strict = aerosol_seeds(ball, ranges, intensity, **common)
+    mode = aerosol_seeds(ball, ranges, intensity, context_min=3.0, **common)
+    assert len(strict.rows) < 100
+    assert set(mode.rows.tolist()) == set(np.flatnonzero(intensity <= 1.0).tolist())

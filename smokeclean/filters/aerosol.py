@@ -8,9 +8,9 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
 
 * sparse: its nearest other point is farther than beta alpha r (DROR's radius; alpha r is the beam
   spacing at range r, alpha the scan's angular spacing);
-* dark context: all of its ``k_context`` nearest points are darker than context_ratio x its
-  branch's gate (aerosol returns are weak, so are their neighbours; a dropout on a surface has
-  brighter neighbours);
+* dark context: all of its ``k_context`` nearest points are darker than max(context_ratio x its
+  branch's gate, ``context_min``: the end of the aerosol's intensity mode) (aerosol returns are
+  weak, so are their neighbours; a dropout on a surface has brighter neighbours);
 * volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
   max(thickness alpha r, noise_multiple floor), floor = how thick this sensor's surfaces look
   (:func:`surface_floor_m`), at the candidate's range (:func:`floor_by_range`) or one for all;
@@ -129,6 +129,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   threshold: float, sparse_threshold: float, alpha_rad: float,
                   floor_m: float | np.ndarray,
                   k_nn: int = 16, k_context: int = 8, context_ratio: float = 1.5,
+                  context_min: float = 0.0,
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
@@ -160,7 +161,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     is_dense = ~is_sparse  # near, dark and not sparse: the volume test
     gate = np.where(is_sparse, sparse_threshold, threshold)
     brightest = values[neighbours[:, :k_context]].max(axis=1)
-    context = (brightest <= context_ratio * gate) | geometry_only
+    context = (brightest <= np.maximum(context_ratio * gate, context_min)) | geometry_only
     thick = np.ones(len(tested), dtype=bool)
     rows = np.flatnonzero(is_dense & context)
     floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m

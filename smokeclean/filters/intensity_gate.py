@@ -36,6 +36,7 @@ class Gate:
     fit: tuple | None = None      # (shape, scale) of the Weibull behind the quantile
     grid: tuple | None = None     # (q, x0) when the intensities are quantised
     notes: list = field(default_factory=list)
+    mode_edge: float | None = None  # where the lowest mode ends (the valley bin's upper edge)
 
     def scaled(self, ratio: float) -> float:
         """ratio x I_th; on a quantised grid snapped down to a level edge x0 + q (k + 1/2), so a
@@ -319,7 +320,8 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
     if gate.grid is not None:  # dark levels: centre x0 + k q <= threshold (at least level 0)
         q, x0 = gate.grid
         threshold = x0 + q * (max(np.floor((threshold - x0) / q + 1e-9), 0) + 0.5)
-    return Gate(float(threshold), gate.branch, gate.mode_levels, gate.fit, gate.grid, notes)
+    return Gate(float(threshold), gate.branch, gate.mode_levels, gate.fit, gate.grid, notes,
+                gate.mode_edge)
 
 
 def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float, reference: float,
@@ -334,10 +336,11 @@ def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float, referen
             return Gate(no_mode_threshold, "reference", 0, None, grid, [why])
         return _fallback(x, fallback_quantile, grid, why, edges, counts)
     fit = fit_binned_weibull(edges[:valley + 1], counts[:valley].astype(np.float64))
+    mode_edge = float(edges[valley + 1])
     if fit is None:
-        return Gate(float(edges[valley]), "degenerate", valley, grid=grid)
+        return Gate(float(edges[valley]), "degenerate", valley, grid=grid, mode_edge=mode_edge)
     q_p = weibull_quantile(WeibullFit(fit[0], fit[1], 0.0, 0), quantile)
-    return Gate(min(q_p, float(edges[valley])), branch, valley, fit, grid)
+    return Gate(min(q_p, float(edges[valley])), branch, valley, fit, grid, mode_edge=mode_edge)
 
 
 def _fallback(x: np.ndarray, fallback_quantile: float, grid: tuple | None, why: str,

@@ -67,6 +67,8 @@ class AerosolConfig(Section):
                             lo=1, hi=64)
     context_ratio: float = option(1.5, "... all darker than context_ratio x the branch's gate",
                                   lo=0, lo_open=True)
+    context_mode: bool = option(False, "... or within the lowest intensity mode (its end, at "
+                                "most max_ratio x the surfaces' intensity)")
     beta: float = option(3.0, "isolated: no other point within beta alpha r (DROR's beta)",
                          lo=0, lo_open=True)
     thickness: float = option(0.8, "volume: sqrt(lambda_3) of the k_nn neighbourhood > "
@@ -208,6 +210,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           sparse_threshold=sparse_threshold, alpha_rad=alpha, floor_m=floor,
                           k_nn=cfg.k_nn, k_context=cfg.k_context,
                           context_ratio=cfg.context_ratio, beta=cfg.beta,
+                          context_min=_context_min(gate, reference, cfg),
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
@@ -220,6 +223,17 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                              seeds.dense, seeds.sparse, range_compensated=compensated,
                              notes=notes)
     return seeds, details
+
+
+def _context_min(gate: Gate, reference: float, cfg: AerosolConfig) -> float:
+    """With ``context_mode``: the end of the lowest intensity mode, at most max_ratio x the
+    reference; neighbours within the aerosol's own mode count as dark. I_th = Q(0.7) of that
+    mode leaves 30 % of the aerosol above it, and a dense candidate needs all its k_context
+    neighbours dark: with context_ratio alone, the mode's upper tail breaks the context of
+    most of a cloud whose mode is wide."""
+    if not cfg.context_mode or gate.mode_edge is None:
+        return 0.0
+    return min(gate.mode_edge, cfg.max_ratio * reference)
 
 
 def _measured_floor(points: np.ndarray, ranges: np.ndarray, values: np.ndarray,
