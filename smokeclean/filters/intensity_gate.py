@@ -6,8 +6,14 @@ tail of the surfaces (snow: 98 % exact zeros; dust: 1-2 counts where rock is 20-
 reads the modes of a log-scale histogram whose bins hold whole intensity levels
 (:func:`quantisation_step`, :func:`intensity_histogram`), and takes the first branch of this
 chain that applies (:func:`intensity_gate`): ``constant``, ``spike``, ``discrete`` / ``mode``,
-``degenerate``, ``paper``, ``quantile``. Scale-free: the same on 0-255 counts, counts x 256 and
-counts / 255. A threshold is a number; the caller makes the mask ``intensity <= I_th``.
+``degenerate``, then without a separate low mode ``reference`` or ``paper`` / ``quantile``.
+Scale-free: the same on 0-255 counts, counts x 256 and counts / 255. A threshold is a number;
+the caller makes the mask ``intensity <= I_th``.
+
+Intensity against range: the surfaces' reference is the median of the farther half of the
+returns (:func:`reference_intensity`), which aerosol near the sensor cannot dominate; a photon
+signal (median falling as r^-2, :func:`range_falloff`, :func:`photon_signal`) is compared as
+I r^2 (:func:`range_compensated`), which is proportional to reflectivity.
 """
 
 from __future__ import annotations
