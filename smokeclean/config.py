@@ -60,7 +60,9 @@ PAPER = {}
 # aerosol stage misses).
 DEFAULT = {
     "range": {"split": False},
-    "aerosol": {"enabled": True},
+    "aerosol": {"enabled": True, "range_compensation": "auto", "no_mode": "reference",
+                "context_mode": True, "floor_bins": 5, "noise_multiple": 1.5,
+                "front_ratio": 0.5, "through_front": 0.7},
     "intensity": {"enabled": False},
     "doscor": {"enabled": False},
     "sg": {"enabled": False},

@@ -6,8 +6,14 @@ tail of the surfaces (snow: 98 % exact zeros; dust: 1-2 counts where rock is 20-
 reads the modes of a log-scale histogram whose bins hold whole intensity levels
 (:func:`quantisation_step`, :func:`intensity_histogram`), and takes the first branch of this
 chain that applies (:func:`intensity_gate`): ``constant``, ``spike``, ``discrete`` / ``mode``,
-``degenerate``, ``paper``, ``quantile``. Scale-free: the same on 0-255 counts, counts x 256 and
-counts / 255. A threshold is a number; the caller makes the mask ``intensity <= I_th``.
+``degenerate``, then without a separate low mode ``reference`` or ``paper`` / ``quantile``.
+Scale-free: the same on 0-255 counts, counts x 256 and counts / 255. A threshold is a number;
+the caller makes the mask ``intensity <= I_th``.
+
+Intensity against range: the surfaces' reference is the median of the farther half of the
+returns (:func:`reference_intensity`), which aerosol near the sensor cannot dominate; a photon
+signal (median falling as r^-2, :func:`range_falloff`, :func:`photon_signal`) is compared as
+I r^2 (:func:`range_compensated`), which is proportional to reflectivity.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ class Gate:
     fit: tuple | None = None      # (shape, scale) of the Weibull behind the quantile
     grid: tuple | None = None     # (q, x0) when the intensities are quantised
     notes: list = field(default_factory=list)
+    mode_edge: float | None = None  # where the lowest mode ends (the valley bin's upper edge)
 
     def scaled(self, ratio: float) -> float:
         """ratio x I_th; on a quantised grid snapped down to a level edge x0 + q (k + 1/2), so a
@@ -46,6 +53,70 @@ class Gate:
         q, x0 = self.grid
         k = np.floor((t - x0) / q - 0.5 + 1e-9)
         return float(max(x0 + q * (k + 0.5), self.threshold))
+
+
+# ---------------------------------------------------------------------------------------------
+# Intensity against range: the surfaces' reference and the photon signal's fall-off
+
+# Range bins (equal counts) of the range profile, and at most this many points sampled for it.
+RANGE_BINS = 10
+PROFILE_SAMPLE = 20000
+# A median intensity falling faster than r^FALLOFF_LIMIT is a photon signal (r^-2), not a
+# calibrated reflectivity (flat: real Velodyne counts fall by r^-0.5 at most).
+FALLOFF_LIMIT = -1.0
+# ... measured over a range span of at least this ratio (r^-2 then falls by 4 times).
+MIN_SPAN = 2.0
+
+
+def range_profile(values: np.ndarray, ranges_m: np.ndarray, bins: int = RANGE_BINS,
+                  sample: int = PROFILE_SAMPLE) -> tuple[np.ndarray, np.ndarray]:
+    """(median range [m], median intensity) of ``bins`` range bins of equal counts, over an
+    evenly strided sample of at most ``sample`` points."""
+    step = max(1, len(values) // sample)
+    r, v = ranges_m[::step], values[::step]
+    order = np.argsort(r, kind="stable")
+    chunks = np.array_split(order, bins)
+    chunks = [c for c in chunks if len(c)]
+    return (np.array([np.median(r[c]) for c in chunks]),
+            np.array([np.median(v[c]) for c in chunks]))
+
+
+def reference_intensity(values: np.ndarray, ranges_m: np.ndarray) -> float:
+    """The surfaces' intensity: the median intensity of the farther half of the returns (range
+    >= the median range). Aerosol returns exist only near the sensor (their backscatter and
+    detection fall with range), so they can be most of the near half (dust around a drone) and
+    the cloud's median can be theirs, but they are a minority of the farther half unless they
+    are three quarters of the scan."""
+    far = ranges_m >= np.median(ranges_m)
+    return float(np.median(values[far]))
+
+
+def range_falloff(values: np.ndarray, ranges_m: np.ndarray) -> float:
+    """Exponent b of median(I) ~ r^b: the least-squares slope of ln median I against ln median r
+    over the farther half of the range bins of :func:`range_profile` (the nearer ones may be
+    aerosol, darker than the surfaces behind it). 0 (not measurable) when fewer than 3 of them
+    have a positive median or when they span less than a range ratio of :data:`MIN_SPAN`: over
+    a short span, patches of dark and bright surfaces mimic any slope. Calibrated reflectivity:
+    b ~ 0; a photon signal (Ouster's ``intensity``): b ~ -2."""
+    r, v = range_profile(values, ranges_m)
+    r, v = r[len(r) // 2:], v[len(v) // 2:]
+    keep = (v > 0) & (r > 0)
+    if keep.sum() < 3 or r[keep][-1] < MIN_SPAN * r[keep][0]:
+        return 0.0
+    return float(np.polyfit(np.log(r[keep]), np.log(v[keep]), 1)[0])
+
+
+def photon_signal(values: np.ndarray, ranges_m: np.ndarray) -> bool:
+    """Whether the intensities are a photon signal: their median falls faster than
+    r^FALLOFF_LIMIT with range (:func:`range_falloff`)."""
+    return len(values) >= 3 * RANGE_BINS and range_falloff(values, ranges_m) <= FALLOFF_LIMIT
+
+
+def range_compensated(values: np.ndarray, ranges_m: np.ndarray) -> np.ndarray:
+    """I r^2 (r in metres). A photon signal is reflectivity over r^2 (inverse-square law), so
+    I r^2 ~ reflectivity: near aerosol, bright in photons, is then as dark as its small
+    equivalent reflectivity, and the surfaces behind it as bright as theirs."""
+    return values * ranges_m * ranges_m
 
 
 # ---------------------------------------------------------------------------------------------
@@ -92,7 +163,7 @@ def quantisation_step(values: np.ndarray, max_levels: int = 256) -> tuple[float,
     return (q, x0) if on_grid.mean() >= 0.9 else None
 
 
-def intensity_histogram(x: np.ndarray, log_bins: int = 96
+def intensity_histogram(x: np.ndarray, log_bins: int = 96, scale: float | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple | None]:
     """(edges, counts, log_widths, grid) of the intensities on a log scale.
 
@@ -104,8 +175,9 @@ def intensity_histogram(x: np.ndarray, log_bins: int = 96
     in u: counts / log_widths is the density the modes are read from (levels have unequal
     widths in u).
     """
-    positive = x[x > 0]
-    scale = float(np.median(positive)) if len(positive) else 1.0
+    if scale is None or not scale > 0:
+        positive = x[x > 0]
+        scale = float(np.median(positive)) if len(positive) else 1.0
     at = int(0.999 * (len(x) - 1))
     top = max(float(np.log1p(max(np.partition(x, at)[at], 0.0) / scale)), 1e-12)
     grid = quantisation_step(x)
@@ -210,11 +282,14 @@ def fit_binned_weibull(edges: np.ndarray, counts: np.ndarray, truncated: bool = 
 
 def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
                    fallback_quantile: float = FALLBACK_QUANTILE,
-                   max_ratio: float = MAX_RATIO) -> Gate:
+                   max_ratio: float = MAX_RATIO, reference: float | None = None,
+                   no_mode: str = "paper") -> Gate:
     """I_th for ``dark = intensity <= I_th``, from the lowest intensity mode; scale-free.
 
-    The histogram is ``intensity_histogram`` (log bins; whole levels per bin when quantised),
-    modes are read from its density. The chain, first branch that applies:
+    ``reference`` is the surfaces' intensity (:func:`reference_intensity`; default the median):
+    the histogram's scale and the cap. The histogram is ``intensity_histogram`` (log bins; whole
+    levels per bin when quantised), modes are read from its density. The chain, first branch
+    that applies:
     * ``constant``  : one distinct value: no threshold (intensity carries no contrast).
     * ``spike``     : the lowest bin is a peak of the density beyond counting noise, with a dip
                       after it: that bin alone is the aerosol mode (snow: 98 % exact zeros);
@@ -224,19 +299,26 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
                       (``fit_binned_weibull``) gives I_th = Q(quantile), at most the mode's upper
                       edge (``discrete`` on a quantised grid, ``mode`` otherwise).
     * ``degenerate``: 1-2 occupied bins below the valley: the mode itself, I_th = its upper edge.
-    * ``paper``     : no separate low mode: Weibull fitted to every value (``fit_weibull``, the
-                      paper's reading), I_th = Q(fallback_quantile).
-    * ``quantile``  : that fit undefined: I_th = the fallback-quantile value (ties included).
-    Finally I_th <= max_ratio x median (``capped`` is noted when this binds), and on a quantised
-    grid I_th moves to the upper edge of the last level whose centre it reaches (halfway between
-    levels, so float noise on integer counts cannot split a level).
+    * no separate low mode, ``no_mode``:
+      ``reference``: I_th = max_ratio x reference: aerosol that dominates the near field (dust
+                      around a drone) or only shows as a shoulder of the surfaces makes no mode
+                      of its own; every point darker than that is a candidate and the geometry
+                      decides (a clean scan has no dark volume to find).
+      ``paper``     : Weibull fitted to every value (``fit_weibull``, the paper's reading),
+                      I_th = Q(fallback_quantile); ``quantile`` when that fit is undefined: the
+                      fallback-quantile value (ties included).
+    Finally I_th <= max_ratio x reference (``capped`` is noted when this binds), and on a
+    quantised grid I_th moves to the upper edge of the last level whose centre it reaches
+    (halfway between levels, so float noise on integer counts cannot split a level).
     """
     x = np.asarray(intensity, dtype=np.float64)
     x = x[np.isfinite(x)]
     if len(x) == 0 or x.min() == x.max():
         return Gate(None, "constant")
-    gate = _mode_gate(x, quantile, fallback_quantile)
-    cap = max_ratio * float(np.median(x))
+    reference = float(np.median(x)) if reference is None else float(reference)
+    cap = max_ratio * reference
+    gate = _mode_gate(x, quantile, fallback_quantile, reference,
+                      cap if no_mode == "reference" else None)
     notes = gate.notes
     threshold = gate.threshold
     if cap > x.min() and threshold > cap:
@@ -244,22 +326,27 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
     if gate.grid is not None:  # dark levels: centre x0 + k q <= threshold (at least level 0)
         q, x0 = gate.grid
         threshold = x0 + q * (max(np.floor((threshold - x0) / q + 1e-9), 0) + 0.5)
-    return Gate(float(threshold), gate.branch, gate.mode_levels, gate.fit, gate.grid, notes)
+    return Gate(float(threshold), gate.branch, gate.mode_levels, gate.fit, gate.grid, notes,
+                gate.mode_edge)
 
 
-def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float) -> Gate:
-    edges, counts, widths, grid = intensity_histogram(x)
+def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float, reference: float,
+               no_mode_threshold: float | None) -> Gate:
+    edges, counts, widths, grid = intensity_histogram(x, scale=reference)
     if _lowest_bin_is_a_mode(counts, widths):
         return Gate(float(edges[1]), "spike", 1, grid=grid)
     valley, branch = lowest_mode_valley(counts, widths), "discrete" if grid else "mode"
     if valley is None or valley < 1:
-        return _fallback(x, fallback_quantile, grid, "no separate low-intensity mode", edges,
-                         counts)
+        why = "no separate low-intensity mode"
+        if no_mode_threshold is not None:
+            return Gate(no_mode_threshold, "reference", 0, None, grid, [why])
+        return _fallback(x, fallback_quantile, grid, why, edges, counts)
     fit = fit_binned_weibull(edges[:valley + 1], counts[:valley].astype(np.float64))
+    mode_edge = float(edges[valley + 1])
     if fit is None:
-        return Gate(float(edges[valley]), "degenerate", valley, grid=grid)
+        return Gate(float(edges[valley]), "degenerate", valley, grid=grid, mode_edge=mode_edge)
     q_p = weibull_quantile(WeibullFit(fit[0], fit[1], 0.0, 0), quantile)
-    return Gate(min(q_p, float(edges[valley])), branch, valley, fit, grid)
+    return Gate(min(q_p, float(edges[valley])), branch, valley, fit, grid, mode_edge=mode_edge)
 
 
 def _fallback(x: np.ndarray, fallback_quantile: float, grid: tuple | None, why: str,
