@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from smokeclean.filters.intensity import WeibullFit
+from smokeclean.filters.intensity_gate import range_compensated
 from smokeclean.io.atomic import atomic_path
 from smokeclean.pipeline import Result
 
@@ -18,19 +19,25 @@ def write_weibull_figure(result: Result, path: str | Path, title: str = "") -> P
     intensity = cloud.column("intensity").astype(np.float64) if cloud.has("intensity") else None
     stage = result.threshold_stage()
     details = stage.details if stage is not None else None
+    label = "intensity"
+    if intensity is not None and getattr(details, "range_compensated", False):
+        # the stage worked on I r^2 (a photon signal made range-free): plot what it saw
+        intensity = range_compensated(intensity, np.linalg.norm(cloud.positions, axis=1))
+        label = "intensity x r^2 (range-compensated)"
     saw_points = stage is not None and len(stage.candidates) and intensity is not None
     sample = intensity[stage.candidates] if saw_points else intensity
     return write_intensity_figure(path, sample, intensity, result.smoke_mask,
                                   fit=getattr(details, "fit", None),
                                   threshold=getattr(details, "threshold", None),
                                   mode_edge=getattr(details, "lowest_mode_upper", None),
-                                  title=title)
+                                  title=title, xlabel=label)
 
 
 def write_intensity_figure(path: str | Path, sample: np.ndarray | None,
                            intensity: np.ndarray | None, removed: np.ndarray, *,
                            fit: WeibullFit | None = None, threshold: float | None = None,
-                           mode_edge: float | None = None, title: str = "") -> Path:
+                           mode_edge: float | None = None, title: str = "",
+                           xlabel: str = "intensity") -> Path:
     """Left: histogram of ``sample`` (the fitted intensities) with the pdf of ``fit`` scaled to
     counts, I_th and the lowest mode's edge. Right: ``intensity`` split by ``removed``."""
     import matplotlib
@@ -60,7 +67,7 @@ def write_intensity_figure(path: str | Path, sample: np.ndarray | None,
             axes[0].axvline(mode_edge, color="b", ls=":",
                             label=f"lowest mode ends at {mode_edge:.4g}")
         axes[0].set_title("fit (Eqs. 3, 4b)" if fit is not None else "no Weibull fit")
-        axes[0].set_xlabel("intensity")
+        axes[0].set_xlabel(xlabel)
         axes[0].set_ylabel("points")
         axes[0].legend(fontsize=8)
         finite_all = np.isfinite(intensity)
@@ -69,7 +76,7 @@ def write_intensity_figure(path: str | Path, sample: np.ndarray | None,
                      label=[f"kept ({int((~mask).sum())})", f"removed ({int(mask.sum())})"],
                      histtype="stepfilled", alpha=0.6)
         axes[1].set_title("after filtering, whole cloud")
-        axes[1].set_xlabel("intensity")
+        axes[1].set_xlabel(xlabel)
         axes[1].legend(fontsize=8)
     if title:
         fig.suptitle(title)
