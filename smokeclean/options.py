@@ -99,3 +99,23 @@ def band_option(default: str):
     """The ``band`` option every stage has: which points of the range split it sees."""
     return option(default, "which points the stage sees: close (r < r_min), long "
                   "(r_min <= r <= r_max) or all", choices=BANDS)
+
+
+def search_bound_option():
+    """``max_distance_m``: how far a k-nearest search looks (a map bounds it by its halo)."""
+    return option(None, "neighbours searched within this distance, farther ones count at it "
+                  "(null: unbounded, as published; maps: the tile halo)", unit="m", lo=0,
+                  lo_open=True, nullable=True)
+
+
+def fixed_mean_option():
+    """``mean_m``: mu of a stage's mean-distance statistic, fixed instead of taken from the
+    cloud (a map fits it once)."""
+    return option(None, "fixed mu of the mean distances (null: from the cloud; maps: fitted "
+                  "once)", unit="m", lo=0, nullable=True)
+
+
+def fixed_std_option():
+    """``std_m``: sigma of the same statistic (with ``mean_m``)."""
+    return option(None, "fixed sigma of the mean distances (with mean_m)", unit="m", lo=0,
+                  nullable=True)

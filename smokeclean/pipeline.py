@@ -18,7 +18,7 @@ from smokeclean.cloud import Cloud
 from smokeclean.config import Config, resolve
 from smokeclean.errors import EmptyCloudError, InputError
 from smokeclean.filters.range import spherical
-from smokeclean.stages import BEYOND_R_MAX, KEPT, REGISTRY, STAGE_NAMES, ScanView, Stage
+from smokeclean.stages import BEYOND_R_MAX, KEPT, REGISTRY, Partition, ScanView, Stage
 from smokeclean.stages.range_split import NAME as SPLIT_NAME
 from smokeclean.stages.range_split import RangeSplit, split_ranges
 
@@ -47,7 +47,7 @@ class StageReport:
 
 
 @dataclass
-class Result:
+class Result(Partition):
     """What a run found: a stage code per input point and the report of every stage."""
 
     cloud: Cloud
@@ -66,19 +66,6 @@ class Result:
         return self.config.base
 
     @property
-    def smoke_mask(self) -> np.ndarray:
-        """One bool per input point: True where a stage removed it."""
-        return self.stage != KEPT
-
-    @property
-    def clean(self) -> Cloud:
-        return self.cloud.select(~self.smoke_mask)
-
-    @property
-    def smoke(self) -> Cloud:
-        return self.cloud.select(self.smoke_mask)
-
-    @property
     def r_min_m(self) -> float | None:
         return self.split.r_min_m
 
@@ -95,10 +82,6 @@ class Result:
         default's) or ``intensity`` (the paper's), whichever ran."""
         return next((r for r in self.stages if r.name in THRESHOLD_STAGES), None)
 
-    def removed_by(self) -> dict[str, int]:
-        """Stage name -> points it removed, for every stage code (zeros included)."""
-        counts = np.bincount(self.stage, minlength=max(STAGE_NAMES) + 1)
-        return {name: int(counts[code]) for code, name in STAGE_NAMES.items() if code != KEPT}
 
 
 def clean(cloud: Cloud, preset: str | None = None, config=None, **overrides) -> Result:

@@ -45,6 +45,7 @@ import numpy as np
 
 from smokeclean.cloud import Cloud
 from smokeclean.errors import ConfigError, InputError
+from smokeclean.stages import Partition
 
 VOXEL_M = 0.2
 END_MARGIN_M = 0.3
@@ -404,7 +405,7 @@ def carve_session(map_cloud: Cloud, scans: list[Cloud], poses: np.ndarray,
 
 
 @dataclass
-class CarveResult:
+class CarveResult(Partition):
     """A map and which of its points carving found transient (stage code CARVE)."""
 
     cloud: Cloud
@@ -413,18 +414,6 @@ class CarveResult:
     hits: np.ndarray
     scans: int
     milliseconds: float
-
-    @property
-    def smoke_mask(self) -> np.ndarray:
-        return self.stage != 0
-
-    @property
-    def clean(self) -> Cloud:
-        return self.cloud.select(~self.smoke_mask)
-
-    @property
-    def smoke(self) -> Cloud:
-        return self.cloud.select(self.smoke_mask)
 
 
 def carve_map(map_cloud: Cloud, scans, **options) -> CarveResult:

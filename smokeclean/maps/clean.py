@@ -33,7 +33,7 @@ from smokeclean.config import Config
 from smokeclean.errors import EmptyCloudError
 from smokeclean.maps.origins import RANGE_EDGES_M, nearest_origins, range_histogram
 from smokeclean.maps.tiles import Tile, make_tiles
-from smokeclean.stages import KEPT, REGISTRY, STAGE_NAMES
+from smokeclean.stages import KEPT, REGISTRY, Partition
 from smokeclean.stages.base import Reach
 
 # Neighbour searches without a bound of their own (SOR's, DSOR's k nearest) look this far.
@@ -42,7 +42,7 @@ SAMPLE_POINTS = 1_000_000
 
 
 @dataclass
-class MapResult:
+class MapResult(Partition):
     """A stage code per map point, the config with its fitted values, and what each stage did."""
 
     cloud: Cloud
@@ -59,21 +59,6 @@ class MapResult:
     trajectory: bool
     sample: np.ndarray  # indices of the points the fits sampled
 
-    @property
-    def smoke_mask(self) -> np.ndarray:
-        return self.stage != KEPT
-
-    @property
-    def clean(self) -> Cloud:
-        return self.cloud.select(~self.smoke_mask)
-
-    @property
-    def smoke(self) -> Cloud:
-        return self.cloud.select(self.smoke_mask)
-
-    def removed_by(self) -> dict[str, int]:
-        counts = np.bincount(self.stage, minlength=max(STAGE_NAMES) + 1)
-        return {name: int(counts[code]) for code, name in STAGE_NAMES.items() if code != KEPT}
 
 
 def map_config(config: Config) -> Config:

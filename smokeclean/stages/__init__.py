@@ -9,6 +9,9 @@ the ``.marked`` codes and the README's tables follow from that entry.
 
 from __future__ import annotations
 
+import numpy as np
+
+from smokeclean.cloud import Cloud
 from smokeclean.stages import aerosol, classic, doscor, intensity, ror2d, savgol
 from smokeclean.stages.base import NEEDS, ScanView, Stage, StageOutput
 from smokeclean.stages.range_split import BEYOND_R_MAX, RangeConfig
@@ -30,6 +33,32 @@ STAGE_NAMES: dict[int, str] = {KEPT: "kept", BEYOND_R_MAX: "beyond_r_max",
                                **{stage.code: stage.name for stage in REGISTRY}, CARVE: "carve"}
 
 
+class Partition:
+    """A stage code per point of ``cloud`` (``stage``): the kept points, the removed ones and
+    which stage removed them. Mixed into the results of a scan, a map and a carved map."""
+
+    cloud: Cloud
+    stage: np.ndarray
+
+    @property
+    def smoke_mask(self) -> np.ndarray:
+        """One bool per input point: True where a stage removed it."""
+        return self.stage != KEPT
+
+    @property
+    def clean(self) -> Cloud:
+        return self.cloud.select(~self.smoke_mask)
+
+    @property
+    def smoke(self) -> Cloud:
+        return self.cloud.select(self.smoke_mask)
+
+    def removed_by(self) -> dict[str, int]:
+        """Stage name -> points it removed, for every stage code (zeros included)."""
+        counts = np.bincount(self.stage, minlength=max(STAGE_NAMES) + 1)
+        return {name: int(counts[code]) for code, name in STAGE_NAMES.items() if code != KEPT}
+
+
 def _check_codes() -> None:
     codes = [KEPT, BEYOND_R_MAX, CARVE, *(stage.code for stage in REGISTRY)]
     if len(set(codes)) != len(codes) or len(BY_NAME) != len(REGISTRY):
@@ -39,4 +68,4 @@ def _check_codes() -> None:
 _check_codes()
 
 __all__ = ["BEYOND_R_MAX", "BY_NAME", "CARVE", "KEPT", "NEEDS", "REGISTRY", "STAGE_NAMES",
-           "RangeConfig", "ScanView", "Stage", "StageOutput"]
+           "Partition", "RangeConfig", "ScanView", "Stage", "StageOutput"]

@@ -35,7 +35,7 @@ from smokeclean.filters.intensity_gate import (
 )
 from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
-from smokeclean.options import Section, band_option, option
+from smokeclean.options import Section, band_option, option, search_bound_option
 from smokeclean.stages.base import GroupTest, ScanView, Stage, StageFit, StageOutput
 
 
@@ -109,9 +109,7 @@ class AerosolConfig(Section):
     surface_floor_m: float | None = option(None, "fixed surface floor, one for all ranges "
                                            "(null: measured; maps: fitted once)", unit="m",
                                            lo=0, nullable=True)
-    max_distance_m: float | None = option(None, "neighbours searched within this distance "
-                                          "(null: unbounded; maps: the tile halo)", unit="m",
-                                          lo=0, lo_open=True, nullable=True)
+    max_distance_m: float | None = search_bound_option()
 
     def check(self) -> None:
         from smokeclean.errors import ConfigError

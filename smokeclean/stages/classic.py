@@ -19,7 +19,14 @@ from smokeclean.filters.statistical import (
     sor_distances,
     sor_keep,
 )
-from smokeclean.options import Section, band_option, option
+from smokeclean.options import (
+    Section,
+    band_option,
+    fixed_mean_option,
+    fixed_std_option,
+    option,
+    search_bound_option,
+)
 from smokeclean.stages.base import Reach, ScanView, Stage, StageFit, StageOutput
 
 
@@ -41,14 +48,9 @@ class SorConfig(Section):
     k: int = option(20, "neighbours, the point itself included (Open3D nb_neighbors)",
                     unit="points", lo=2, hi=256)
     std_ratio: float = option(2.0, "keep mean distance <= mu + std_ratio sigma", lo=0)
-    max_distance_m: float | None = option(None, "neighbours searched within this distance, "
-                                          "farther ones count at it (null: unbounded, as Open3D;"
-                                          " maps: the tile halo)", unit="m", lo=0, lo_open=True,
-                                          nullable=True)
-    mean_m: float | None = option(None, "fixed mu of the mean distances (null: from the cloud; "
-                                  "maps: fitted once)", unit="m", lo=0, nullable=True)
-    std_m: float | None = option(None, "fixed sigma of the mean distances (with mean_m)",
-                                 unit="m", lo=0, nullable=True)
+    max_distance_m: float | None = search_bound_option()
+    mean_m: float | None = fixed_mean_option()
+    std_m: float | None = fixed_std_option()
 
 
 @dataclass(frozen=True)
@@ -75,13 +77,9 @@ class DsorConfig(Section):
     std_mul: float = option(0.01, "s: global threshold mu + s sigma", lo=0)
     range_mul: float = option(0.05, "threshold scaled per point by range_mul x r", unit="1/m",
                               lo=0, lo_open=True)
-    max_distance_m: float | None = option(None, "neighbours searched within this distance "
-                                          "(null: unbounded; maps: the tile halo)", unit="m",
-                                          lo=0, lo_open=True, nullable=True)
-    mean_m: float | None = option(None, "fixed mu of the mean distances (null: from the cloud; "
-                                  "maps: fitted once)", unit="m", lo=0, nullable=True)
-    std_m: float | None = option(None, "fixed sigma of the mean distances (with mean_m)",
-                                 unit="m", lo=0, nullable=True)
+    max_distance_m: float | None = search_bound_option()
+    mean_m: float | None = fixed_mean_option()
+    std_m: float | None = fixed_std_option()
 
 
 @dataclass(frozen=True)

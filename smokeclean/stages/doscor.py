@@ -8,7 +8,7 @@ import numpy as np
 
 from smokeclean.errors import ConfigError
 from smokeclean.filters.statistical import Moments, doscor_distances, doscor_keep
-from smokeclean.options import Section, band_option, option
+from smokeclean.options import Section, band_option, fixed_mean_option, fixed_std_option, option
 from smokeclean.stages.base import ScanView, Stage, StageFit, StageOutput
 
 
@@ -27,10 +27,8 @@ class DoscorConfig(Section):
     c_th: float = option(0.4, "s_th = mu + c_th sigma", lo=0, hi=10, eq="Eq. 5")
     r_th: float = option(0.45, "d_th = s_th r r_th (range-scaled threshold)", unit="1/m", lo=0,
                          hi=10, lo_open=True, eq="Eq. 5")
-    mean_m: float | None = option(None, "fixed mu of the mean distances (null: from the cloud; "
-                                  "maps: fitted once)", unit="m", lo=0, nullable=True)
-    std_m: float | None = option(None, "fixed sigma of the mean distances (with mean_m)",
-                                 unit="m", lo=0, nullable=True)
+    mean_m: float | None = fixed_mean_option()
+    std_m: float | None = fixed_std_option()
 
     def check(self) -> None:
         if self.max_neighbors <= self.min_neighbors:
