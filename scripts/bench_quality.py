@@ -11,7 +11,7 @@ scene, or the ``hdl32`` or ``vlp32c`` sensor; seeds 20 and 21. Scans with no aer
 
 Then the real labelled frames in ../shared/data/ (real-snow, real-dust) when present: every
 preset pooled over each set, ``default`` on each set's halves, and the trade-off of its main knob
-(``aerosol.quantile``): F1 against the environment kept within 5 m, written as a PNG.
+for that set (KNOBS): F1 against the environment kept within 5 m, written as a PNG.
 
     python scripts/bench_quality.py --cache /tmp/bq                 # about 10 minutes
     python scripts/bench_quality.py --cache /tmp/bq --plot docs/img/tradeoff.png
@@ -47,8 +47,11 @@ HELD_OUT = [
 CONTROLS = [("vlp32c", "road", "none", "velodyne"), ("hdl32", "yard", "none", "velodyne"),
             ("vlp16", "tunnel", "none", "velodyne"), ("os1-64", "tunnel", "none", "ouster")]
 REAL_SETS = ("real-snow", "real-dust")
-KNOB = "aerosol.quantile"
-KNOB_VALUES = (0.3, 0.5, 0.6, 0.7, 0.8, 0.9)
+# The default's main knob per real set: how far into the lowest mode's Weibull I_th reaches
+# (dust: the dense branch), and the isolated test's radius in beam spacings (snow: the sparse
+# branch; its gate is the zero spike, which no quantile moves).
+KNOBS = {"real-snow": ("aerosol.beta", (2.0, 2.5, 3.0, 4.0, 5.0)),
+         "real-dust": ("aerosol.quantile", (0.3, 0.5, 0.6, 0.7, 0.8, 0.9))}
 
 
 def variant_name(variant) -> str:
@@ -151,13 +154,14 @@ def real_sets(root: Path, methods):
         parts.append("`default` on the halves: " + "; ".join(
             f"{half} F1 {s.counts.f1:.3f}, env <5 m kept {100 * s.counts.env_kept_near:.2f} %"
             for half, s in halves.items()))
+        knob, values = KNOBS[name]
         curve = []
-        for value in KNOB_VALUES:
-            _, config = resolve("default", overrides={KNOB: value})
+        for value in values:
+            _, config = resolve("default", overrides={knob: value})
             s = scores(clouds, [("default", config)])["default"].counts
             curve.append((value, s.f1, s.env_kept_near, s.env_kept))
-        curves[name] = curve
-        parts.append(_markdown([KNOB, "F1", "env <5 m kept %", "env kept %"],
+        curves[name] = (knob, curve)
+        parts.append(_markdown([knob, "F1", "env <5 m kept %", "env kept %"],
                                [[f"{v:g}", f"{f:.3f}", f"{100 * n:.2f}", f"{100 * e:.2f}"]
                                 for v, f, n, e in curve]))
     return "\n\n".join(parts), curves
@@ -180,7 +184,7 @@ def plot_curves(curves: dict, path: Path) -> None:
 
     fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 4), squeeze=False,
                              constrained_layout=True)
-    for ax, (name, curve) in zip(axes[0], curves.items()):
+    for ax, (name, (knob, curve)) in zip(axes[0], curves.items()):
         values, f1, near = zip(*[(v, f, 100 * n) for v, f, n, _ in curve])
         ax.plot(near, f1, "o-")
         for v, x, y in zip(values, near, f1):
@@ -188,7 +192,7 @@ def plot_curves(curves: dict, path: Path) -> None:
                         fontsize=8)
         ax.set_xlabel("environment kept within 5 m (%)")
         ax.set_ylabel("aerosol F1")
-        ax.set_title(f"{name}: default over {KNOB}")
+        ax.set_title(f"{name}: default over {knob}")
         ax.grid(alpha=0.3)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=100)
