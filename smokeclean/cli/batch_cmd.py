@@ -20,7 +20,10 @@ from smokeclean.errors import SmokecleanError
 
 def _executor(jobs: int, dask: str | None):
     """(executor or None, a function closing it): a local process pool for jobs > 1, or a Dask
-    cluster's executor (``local`` starts a LocalCluster)."""
+    cluster's executor (``local`` starts a LocalCluster). Worker processes run their neighbour
+    queries on one thread each (SMOKECLEAN_QUERY_THREADS=1), so they do not oversubscribe."""
+    if dask is not None or jobs > 1:
+        os.environ.setdefault("SMOKECLEAN_QUERY_THREADS", "1")
     if dask is not None:
         try:
             from dask.distributed import Client, LocalCluster

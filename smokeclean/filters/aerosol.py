@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smokeclean.filters.neighbors import kdtree
+from smokeclean.filters.neighbors import kdtree, query_workers
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,8 @@ def _knn(tree, points: np.ndarray, queries: np.ndarray, k: int,
     """(distances, indices) of the k nearest other points of each query (the query point
     itself left out); beyond ``max_distance_m``: inf and the query's own index."""
     count = min(k + 1, len(points))
-    dist, index = tree.query(points[queries], k=count, distance_upper_bound=max_distance_m)
+    dist, index = tree.query(points[queries], k=count, distance_upper_bound=max_distance_m,
+                             workers=query_workers())
     dist = np.asarray(dist).reshape(len(queries), count)[:, 1:]
     index = np.asarray(index).reshape(len(queries), count)[:, 1:]
     missing = ~np.isfinite(dist)
@@ -150,18 +151,21 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     spacing = alpha_rad * ranges_m
     near = wide[(values[wide] <= threshold) & (ranges_m[wide] <= dense_range_m)]
     band = np.setdiff1d(wide, near, assume_unique=True)
-    near_dist, near_nbr = _knn(tree, points, near, k_nn, max_distance_m)
-    band_dist, band_nbr = _knn(tree, points, band, 1, max_distance_m)
+    # The dark context needs only the k_context nearest points; the k_nn nearest (thickness,
+    # graph, join) are fetched for the candidates that pass it, the only ones that can be seeds.
+    near_dist, near_nbr = _knn(tree, points, near, k_context, max_distance_m)
+    band_dist, _ = _knn(tree, points, band, 1, max_distance_m)
     band_sparse = band[band_dist[:, 0] > beta * spacing[band]]
-    _, sparse_nbr = _knn(tree, points, band_sparse, k_nn, max_distance_m)
+    _, sparse_nbr = _knn(tree, points, band_sparse, k_context, max_distance_m)
     near_sparse = near_dist[:, 0] > beta * spacing[near]
     tested = np.r_[near, band_sparse]
-    neighbours = np.vstack([near_nbr, sparse_nbr])
     is_sparse = np.r_[near_sparse, np.ones(len(band_sparse), dtype=bool)]
     is_dense = ~is_sparse  # near, dark and not sparse: the volume test
     gate = np.where(is_sparse, sparse_threshold, threshold)
-    brightest = values[neighbours[:, :k_context]].max(axis=1)
+    brightest = values[np.vstack([near_nbr, sparse_nbr])].max(axis=1)
     context = (brightest <= np.maximum(context_ratio * gate, context_min)) | geometry_only
+    neighbours = np.repeat(tested[:, None], k_nn, axis=1)
+    neighbours[context] = _knn(tree, points, tested[context], k_nn, max_distance_m)[1]
     thick = np.ones(len(tested), dtype=bool)
     rows = np.flatnonzero(is_dense & context)
     floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m
@@ -189,7 +193,7 @@ def _around(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, k: in
             tree=None) -> np.ndarray:
     """(Q, k) ranges of the k returns nearest to each query in direction, the query left out."""
     tree = tree if tree is not None else direction_tree(points, ranges_m)
-    _, around = tree.query(tree.data[queries], k=k + 1)
+    _, around = tree.query(tree.data[queries], k=k + 1, workers=query_workers())
     return ranges_m[around[:, 1:]]
 
 

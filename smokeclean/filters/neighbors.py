@@ -9,12 +9,20 @@ do, and the 2D ROR needs them: a vertical pole projects onto one spot of the XY 
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
+
+
+def query_workers() -> int:
+    """Threads per k-d tree query: all cores (-1), unless ``SMOKECLEAN_QUERY_THREADS`` says
+    otherwise (a pool of worker processes sets it to 1, so processes and threads do not both
+    fill the cores)."""
+    return int(os.environ.get("SMOKECLEAN_QUERY_THREADS", "-1"))
 
 
 def kdtree(points: np.ndarray) -> cKDTree:
@@ -37,7 +45,8 @@ def neighbor_distances(tree: cKDTree, queries: np.ndarray, k: int,
     radius = np.asarray(radius_m, dtype=np.float64)
     bound = float(radius.max()) if radius.size else np.inf
     k_total = min(k + 1, tree.n)
-    dist, _ = tree.query(queries, k=k_total, distance_upper_bound=bound * (1 + 1e-9), workers=-1)
+    dist, _ = tree.query(queries, k=k_total, distance_upper_bound=bound * (1 + 1e-9),
+                         workers=query_workers())
     dist = np.asarray(dist, dtype=np.float64).reshape(len(queries), k_total)[:, 1:]
     if dist.shape[1] < k:  # fewer points in the tree than k + 1
         dist = np.hstack([dist, np.full((len(queries), k - dist.shape[1]), np.inf)])

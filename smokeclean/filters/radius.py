@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from smokeclean.filters.neighbors import kdtree, neighbor_counts
+from smokeclean.filters.neighbors import kdtree, neighbor_counts, query_workers
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
@@ -41,7 +41,7 @@ def azimuth_ratios(points: np.ndarray, ranges_xy_m: np.ndarray, queries: np.ndar
     if not len(queries):
         return np.zeros(0)
     tree = tree if tree is not None else kdtree(points)
-    dist, _ = tree.query(points[queries], k=min(2, len(points)), workers=-1,
+    dist, _ = tree.query(points[queries], k=min(2, len(points)), workers=query_workers(),
                          distance_upper_bound=max_distance_m)
     ratio = np.asarray(dist).reshape(len(queries), -1)[:, -1] / ranges_xy_m[queries]
     return ratio[(ratio > 0) & np.isfinite(ratio)]
@@ -119,7 +119,7 @@ def sparse_candidates(points: np.ndarray, candidates: np.ndarray, radius_m: np.n
     tree = tree if tree is not None else kdtree(points)
     k = min(min_neighbors + _SPARE_NEIGHBORS + 1, len(points))
     dist, idx = tree.query(points[queried], k=k, distance_upper_bound=float(radius_m.max()),
-                           workers=-1)
+                           workers=query_workers())
     dist, idx = dist.reshape(len(queried), k)[:, 1:], idx.reshape(len(queried), k)[:, 1:]
     within = dist <= radius_m[:, None]
     idx = np.where(within, idx, 0)

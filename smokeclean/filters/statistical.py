@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smokeclean.filters.neighbors import kdtree, neighbor_distances
+from smokeclean.filters.neighbors import kdtree, neighbor_distances, query_workers
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ def sor_distances(points: np.ndarray, *, k: int = 20, max_distance_m: float = np
     (a tile bounds every search by its halo)."""
     index = _queries(points, queries)
     count = min(k, len(points))
-    dist, _ = kdtree(points).query(points[index], k=count, workers=-1,
+    dist, _ = kdtree(points).query(points[index], k=count, workers=query_workers(),
                                    distance_upper_bound=max_distance_m)
     dist = np.minimum(np.asarray(dist, dtype=np.float64).reshape(len(index), count),
                       max_distance_m)

@@ -202,6 +202,8 @@ def _pool_map(function: Callable, count: int, jobs: int, advance: Callable[[int]
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
+    os.environ.setdefault("SMOKECLEAN_QUERY_THREADS", "1")  # processes fill the cores
+
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as pool:
         for value in pool.map(function, range(count), chunksize=1):
             yield value
