@@ -246,3 +246,62 @@ def test_dsor_and_sor_keep_everything_without_a_statistic():
         warnings.simplefilter("error")
         assert dsor_keep(same, np.linalg.norm(same, axis=1), k=4).all()
         assert sor_keep(same[:1], k=20).all()
+
+
+# --- w_opt (Eq. 8), rings, fixed moments: known answers ------------------------------------------
+
+def _w_opt(sigma2: float, nu: float, n: int) -> float:
+    from math import factorial
+
+    constant = 2 * (n + 2) * factorial(2 * n + 3) ** 2 / factorial(n + 1) ** 2
+    return (constant * sigma2 / nu) ** (1 / (2 * n + 5))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_optimal_window_follows_eq_8(n):
+    from math import comb
+
+    from smokeclean.filters.smoothing import optimal_window
+
+    # A polynomial of degree n + 2 has a constant (n+2)-th difference, the nu of Eq. 8; with
+    # noise of known variance, w_opt is Eq. 8 of the estimated sigma^2 and nu, made odd.
+    x = np.arange(400, dtype=float)
+    poly = 1e-7 * x ** (n + 2)
+    smallest = n + 2 if (n + 2) % 2 else n + 3
+    rng = np.random.default_rng(n)
+    noisy = poly + rng.normal(0, 0.01, len(x))
+    d2 = np.diff(noisy, 2)
+    sigma2 = (1.4826 * np.median(np.abs(d2 - np.median(d2)))) ** 2 / 6
+    nu = max(np.median(np.diff(noisy, n + 2) ** 2) - comb(2 * n + 4, n + 2) * sigma2, 1e-12)
+    expected = int(np.clip(np.floor(_w_opt(sigma2, nu, n)), smallest, 201))
+    expected = expected if expected % 2 else expected - 1
+    assert optimal_window([noisy], n, 201) == max(expected, smallest)
+    assert optimal_window([noisy], n, smallest + 2) <= smallest + 2  # the bound holds
+    assert optimal_window([noisy[:n + 3]], n, 201) == smallest  # too short: the smallest
+    assert optimal_window([noisy], n, 201) % 2 == 1
+
+
+def test_rings_from_elevation_gaps_and_order():
+    from smokeclean.filters.smoothing import rings_from_elevation
+
+    elevation = np.deg2rad(np.repeat([-10.0, -5.0, 0.0, 5.0], 50))
+    jitter = np.random.default_rng(0).normal(0, np.deg2rad(0.005), len(elevation))
+    rings = rings_from_elevation(np.pi / 2 - (elevation + jitter))
+    assert np.array_equal(rings, np.repeat([0, 1, 2, 3], 50))  # ring 0 is the lowest beam
+    assert rings_from_elevation(np.zeros(0)).shape == (0,)
+    one = rings_from_elevation(np.full(10, np.pi / 2))
+    assert (one == 0).all()
+
+
+def test_fixed_moments_decide_like_the_measured_ones():
+    from smokeclean.filters.statistical import Moments, sor_distances, sor_keep
+
+    points, _ = _wall_and_isolated()
+    measured = Moments.of(sor_distances(points, k=20))
+    assert np.array_equal(sor_keep(points, k=20, moments=measured), sor_keep(points, k=20))
+    fixed = Moments.fixed(measured.mean, measured.std)
+    assert fixed.mean == pytest.approx(measured.mean) and fixed.std == pytest.approx(measured.std)
+    strict = Moments.fixed(measured.mean, 0.0)
+    assert sor_keep(points, k=20, moments=strict).sum() < sor_keep(points, k=20).sum()
+    parts = [np.array([1.0, 2.0]), np.array([3.0])]
+    assert Moments.pooled(parts) == Moments.pooled(parts[::-1]) == Moments.of([1.0, 2.0, 3.0])
