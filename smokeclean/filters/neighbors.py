@@ -29,7 +29,7 @@ def kdtree(points: np.ndarray) -> cKDTree:
     """A k-d tree of ``points`` (scipy imported on first use, so the CLI starts fast)."""
     from scipy.spatial import cKDTree
 
-    return cKDTree(points)
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
 
 
 def neighbor_distances(tree: cKDTree, queries: np.ndarray, k: int,
