@@ -3,7 +3,8 @@
 writing), against a peer doing the same job in the same run.
 
 A session of ``--scans`` scans is built per sensor: ``--distinct`` simulated scans of a drift
-with smoke (realistic intensities), repeated under new names, with TUM poses at 10 Hz and 1.2 m/s.
+with ``--aerosol`` (realistic intensities), repeated under new names, with TUM poses at 10 Hz
+and 1.2 m/s.
 Then, each timed as a subprocess:
 
 * ``smokeclean batch`` (default preset, ``-j`` all cores): scans per second;
@@ -43,7 +44,8 @@ for path in sorted(pathlib.Path(sys.argv[1]).glob("*.pcd")):
 """
 
 
-def build_session(folder: Path, sensor: str, scans: int, distinct: int) -> Path:
+def build_session(folder: Path, sensor: str, scans: int, distinct: int,
+                  aerosol: str = "smoke+dust") -> Path:
     import smokeclean
     from smokeclean.sessions.poses import Trajectory, write_poses
     from smokeclean.sim import simulate_scan
@@ -52,7 +54,7 @@ def build_session(folder: Path, sensor: str, scans: int, distinct: int) -> Path:
     sources = []
     for seed in range(distinct):
         path = folder / f"source{seed}.pcd"
-        smokeclean.save(simulate_scan(sensor, "tunnel", "smoke+dust", seed=seed), path)
+        smokeclean.save(simulate_scan(sensor, "tunnel", aerosol, seed=seed), path)
         sources.append(path)
     for i in range(scans):
         shutil.copyfile(sources[i % distinct], folder / "scans" / f"{i:06d}.pcd")
@@ -79,6 +81,9 @@ def main(argv=None) -> int:
     parser.add_argument("--sensors", default="vlp16,os1-64")
     parser.add_argument("--scans", type=int, default=300)
     parser.add_argument("--distinct", type=int, default=10)
+    parser.add_argument("--aerosol", default="smoke+dust",
+                        help="the sessions' aerosol (smoke+dust: the drone's dust around the "
+                             "sensor, the heaviest case)")
     parser.add_argument("--no-dask", action="store_true")
     args = parser.parse_args(argv)
 
@@ -89,7 +94,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for sensor in args.sensors.split(","):
             session = build_session(Path(tmp) / sensor / "session", sensor, args.scans,
-                                    args.distinct)
+                                    args.distinct, args.aerosol)
             out = Path(tmp) / sensor / "out"
             first = timed([*smokeclean, "batch", str(session), "-o", str(out)])
             rerun = timed([*smokeclean, "batch", str(session), "-o", str(out)])
@@ -107,8 +112,8 @@ def main(argv=None) -> int:
             rows.append([sensor, "peer: Open3D read + ROR(6, 0.15) + write, one process",
                          f"{args.scans / peer:.1f}", f"{peer:.1f}",
                          f"smokeclean {peer / first:.2f}x faster"])
-    print(f"Batch throughput, {args.scans}-scan sessions, whole process (start, read, clean, "
-          "write)\n")
+    print(f"Batch throughput, {args.scans}-scan sessions (tunnel, {args.aerosol}), whole process "
+          "(start, read, clean, write)\n")
     print(markdown_table(["sensor", "run", "scans/s", "seconds", "note"], rows,
                          [False, False, True, True, False]))
     return 0
