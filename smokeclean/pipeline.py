@@ -29,6 +29,16 @@ THRESHOLD_STAGES = ("aerosol", "intensity")
 Origins = str | np.ndarray
 
 
+def preload() -> None:
+    """Import the filters' lazily imported dependencies now (scipy's submodules take up to
+    seconds on a busy machine), so that a timed run or a forked worker does not pay for them."""
+    import scipy.ndimage  # noqa: F401
+    import scipy.optimize  # noqa: F401
+    import scipy.signal  # noqa: F401
+    import scipy.sparse.csgraph  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
+
 @dataclass(frozen=True)
 class StageReport:
     """What one stage did in one run. ``candidates``: the indices of the points it saw."""

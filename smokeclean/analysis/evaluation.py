@@ -63,10 +63,13 @@ def score_cloud(file_name: str, cloud, methods: Sequence[tuple[str, object]], *,
                 run: Callable | None = None) -> list[Score]:
     """Every method's Score on one cloud. ``methods`` are (name, Config) pairs (resolve presets
     first, so the timing excludes config resolution); ``run(cloud, config) -> Result`` defaults
-    to :func:`smokeclean.pipeline.run`. Each run is timed with ``time.perf_counter``; I/O is not
-    part of it."""
+    to :func:`smokeclean.pipeline.run`. Each run is timed with ``time.perf_counter``; I/O and
+    the one-off imports of the filters' dependencies are not part of it."""
+    from smokeclean.pipeline import preload
+
     if run is None:
         from smokeclean.pipeline import run
+    preload()
     labels = cloud.column(label_field, "pass --label-field with the name of the ground-truth "
                           "field")
     if len(cloud) == 0:  # an empty cloud counts nothing and removes nothing

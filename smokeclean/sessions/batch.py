@@ -320,13 +320,11 @@ def _write_scan_poses(run: SessionRun) -> None:
 
 def _preload() -> None:
     """Import what cleaning needs before the worker processes fork, so each does not pay the
-    imports (scipy's submodules take seconds on a busy machine)."""
-    import scipy.signal  # noqa: F401
-    import scipy.sparse.csgraph  # noqa: F401
-    import scipy.spatial  # noqa: F401
-
+    imports."""
     import smokeclean.outputs.files  # noqa: F401
-    import smokeclean.pipeline  # noqa: F401
+    from smokeclean.pipeline import preload
+
+    preload()
 
 
 def _write_summary(run: SessionRun, config: Config) -> None:
