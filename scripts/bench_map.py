@@ -4,9 +4,11 @@
 labelled simulated session map against every classic preset.
 
 The large map: a simulated OS1-64 session (tunnel, smoke and dust, realistic intensities) whose
-raw scans are put into the world frame by their poses, as FAST-LIO's dense ``scans.pcd`` holds
-them, repeated side by side (each copy 40 m apart, with its own copy of the trajectory) until
-it holds ``--points`` points. Binary PCD, x y z intensity (float32) and label (uint8).
+raw scans are put into the world frame by their poses and thinned to one point per 0.1 m voxel
+(a DLO-style map, denser than DLO's 0.25-0.5 m), repeated side by side (each copy 40 m apart,
+with its own copy of the trajectory) until it holds ``--points`` points. Binary PCD, x y z
+intensity (float32) and label (uint8). The quality table uses one such map (another seed) with
+its labels.
 
     python scripts/bench_map.py                        # 10 million points
     python scripts/bench_map.py --points 2000000 --frames 20
@@ -34,20 +36,23 @@ _, kept = cloud.to_legacy().remove_radius_outlier(nb_points=6, radius=0.15)
 o3d.t.io.write_point_cloud(sys.argv[2], cloud.select_by_index(kept))
 """
 CLASSIC = ("ror", "sor", "dror", "dsor", "lior", "lidror")
+VOXEL_M = 0.1
 
 
-def session_map(frames: int, seed: int = 0):
-    """(labelled dense map Cloud, trajectory positions (S, 3)) of one simulated session."""
+def session_map(frames: int, seed: int = 0, voxel_m: float = VOXEL_M):
+    """(labelled map Cloud, trajectory positions (S, 3)) of one simulated session: every raw
+    scan in the world frame, the first point of each ``voxel_m`` voxel kept (as a DLO map)."""
     from smokeclean.cloud import Cloud
-    from smokeclean.maps.accumulate import to_world
+    from smokeclean.maps.accumulate import first_per_voxel, to_world
     from smokeclean.sim import simulate_session
 
     session = simulate_session("os1-64", "tunnel", "smoke+dust", frames=frames, seed=seed)
     world = np.concatenate([to_world(scan, pose) for scan, pose in zip(session.scans,
                                                                        session.poses)])
-    fields = {name: np.concatenate([s.fields[name] for s in session.scans])
+    keep = first_per_voxel(world, voxel_m)
+    fields = {name: np.concatenate([s.fields[name] for s in session.scans])[keep]
               for name in ("intensity", "label")}
-    cloud = Cloud.from_arrays(world.astype(np.float32), **fields)
+    cloud = Cloud.from_arrays(world[keep].astype(np.float32), **fields)
     return cloud, session.poses[:, :3, 3]
 
 
@@ -102,8 +107,9 @@ def quality(frames: int) -> list[list[str]]:
         started = time.perf_counter()
         result = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=20.0, jobs=2)
         seconds = time.perf_counter() - started
-        ranges = np.linalg.norm(cloud.positions[:, None, :] - trajectory[None, ::5, :],
-                                axis=2).min(axis=1)
+        from smokeclean.maps.origins import nearest_origins
+
+        ranges = nearest_origins(cloud.positions, trajectory)[1]
         c = count(labels, result.smoke_mask, None)
         env = labels != 1
         near = env & (ranges < 5.0)
@@ -150,7 +156,7 @@ def main(argv=None) -> int:
                          rows, [False, True, True, True, True]))
     if not args.skip_quality:
         print(f"\nQuality on a labelled simulated session map ({args.frames} OS1-64 frames, "
-              "tunnel, smoke and dust, raw scans accumulated)\n")
+              "tunnel, smoke and dust, first point per 0.1 m voxel, tiles of 20 m)\n")
         print(markdown_table(["preset", "P", "R", "F1", "env kept %", "env <5 m kept %",
                               "objects kept %", "seconds"], quality(args.frames),
                              [False] + [True] * 7))
