@@ -36,17 +36,20 @@ _, kept = cloud.to_legacy().remove_radius_outlier(nb_points=6, radius=0.15)
 o3d.t.io.write_point_cloud(sys.argv[2], cloud.select_by_index(kept))
 """
 CLASSIC = ("ror", "sor", "dror", "dsor", "lior", "lidror")
+# photon-count intensities (OS1-64), integer 0-255 (VLP-16), an outdoor scene (HDL-32)
+QUALITY_MAPS = (("os1-64", "tunnel"), ("vlp16", "tunnel"), ("hdl32", "yard"))
 VOXEL_M = 0.1
 
 
-def session_map(frames: int, seed: int = 0, voxel_m: float = VOXEL_M):
+def session_map(frames: int, seed: int = 0, voxel_m: float = VOXEL_M, sensor: str = "os1-64",
+                scene: str = "tunnel"):
     """(labelled map Cloud, trajectory positions (S, 3)) of one simulated session: every raw
     scan in the world frame, the first point of each ``voxel_m`` voxel kept (as a DLO map)."""
     from smokeclean.cloud import Cloud
     from smokeclean.maps.accumulate import first_per_voxel, to_world
     from smokeclean.sim import simulate_session
 
-    session = simulate_session("os1-64", "tunnel", "smoke+dust", frames=frames, seed=seed)
+    session = simulate_session(sensor, scene, "smoke+dust", frames=frames, seed=seed)
     world = np.concatenate([to_world(scan, pose) for scan, pose in zip(session.scans,
                                                                        session.poses)])
     keep = first_per_voxel(world, voxel_m)
@@ -95,44 +98,38 @@ def timed(command: list[str]) -> tuple[float, float]:
 
 
 def quality(frames: int) -> list[list[str]]:
-    """Pooled scores of every preset on one labelled session map (tiles of 20 m)."""
+    """Pooled scores of every preset on a labelled session map of each sensor (tiles of 20 m)."""
     from smokeclean.analysis.metrics import count
     from smokeclean.config import preset_config
     from smokeclean.maps.clean import clean_map
+    from smokeclean.maps.origins import nearest_origins
 
-    cloud, trajectory = session_map(frames, seed=7)
-    labels = cloud.column("label")
     rows = []
-    for preset in ("default", "paper", *CLASSIC):
-        started = time.perf_counter()
-        result = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=20.0, jobs=2)
-        seconds = time.perf_counter() - started
-        from smokeclean.maps.origins import nearest_origins
-
-        ranges = nearest_origins(cloud.positions, trajectory)[1]
-        c = count(labels, result.smoke_mask, None)
-        env = labels != 1
-        near = env & (ranges < 5.0)
-        rows.append([preset, f"{c.precision:.3f}", f"{c.recall:.3f}", f"{c.f1:.3f}",
-                     f"{100 * c.env_kept:.2f}",
-                     f"{100 * (~result.smoke_mask[near]).mean():.2f}",
-                     f"{100 * c.objects_kept_frac:.2f}", f"{seconds:.1f}"])
+    for sensor, scene in QUALITY_MAPS:
+        cloud, trajectory = session_map(frames, seed=7, sensor=sensor, scene=scene)
+        labels = cloud.column("label")
+        near = (labels != 1) & (nearest_origins(cloud.positions, trajectory)[1] < 5.0)
+        for preset in ("default", "paper", *CLASSIC):
+            started = time.perf_counter()
+            result = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=20.0,
+                               jobs=2)
+            seconds = time.perf_counter() - started
+            c = count(labels, result.smoke_mask, None)
+            rows.append([f"{sensor} {scene}", preset, f"{c.precision:.3f}", f"{c.recall:.3f}",
+                         f"{c.f1:.3f}",
+                         f"{100 * c.env_kept:.2f}",
+                         f"{100 * (~result.smoke_mask[near]).mean():.2f}",
+                         f"{100 * c.objects_kept_frac:.2f}", f"{seconds:.1f}"])
     return rows
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--points", type=int, default=10_000_000)
-    parser.add_argument("--frames", type=int, default=40)
-    parser.add_argument("--skip-quality", action="store_true")
-    args = parser.parse_args(argv)
-
+def speed(points: int, frames: int) -> None:
+    """Throughput and peak memory of each run on one large map (see the module docstring)."""
     from smokeclean.outputs.tables import markdown_table
 
-    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        path, trajectory = big_map(folder, args.points, args.frames)
+        path, trajectory = big_map(folder, points, frames)
         size_mb = path.stat().st_size / 2**20
         runs = [("smokeclean map (default, all cores)",
                  [sys.executable, "-m", "smokeclean", "map", str(path), "--trajectory",
@@ -146,20 +143,34 @@ def main(argv=None) -> int:
             runs.append(("PCL pcl_outlier_removal -method radius -radius 0.15 -min_pts 6",
                          ["pcl_outlier_removal", str(path), str(folder / "pcl.pcd"),
                           "-method", "radius", "-radius", "0.15", "-min_pts", "6"]))
-        for name, command in runs:
-            seconds, peak_mb = timed(command)
-            rows.append([name, f"{args.points / seconds / 1e6:.2f}", f"{seconds:.1f}",
-                         f"{peak_mb:.0f}", f"{peak_mb / size_mb:.1f}"])
-    print(f"Map cleaning, {args.points / 1e6:.1f} million points ({size_mb:.0f} MB binary PCD),"
-          " whole process\n")
-    print(markdown_table(["run", "M points/s", "seconds", "peak MB", "peak / file size"],
-                         rows, [False, True, True, True, True]))
+        measured = [(name, *timed(command)) for name, command in runs]
+    open3d_s = measured[2][1]
+    rows = [[name, f"{points / seconds / 1e6:.2f}", f"{seconds:.1f}", f"{open3d_s / seconds:.2f}",
+             f"{peak_mb:.0f}", f"{peak_mb / size_mb:.1f}"] for name, seconds, peak_mb in measured]
+    print(f"Map cleaning, {points / 1e6:.1f} million points ({size_mb:.0f} MB binary PCD),"
+          f" whole process; memory target 3 x file + 400 MB = {3 * size_mb + 400:.0f} MB\n")
+    print(markdown_table(["run", "M points/s", "seconds", "speed-up over Open3D", "peak MB",
+                          "peak / file size"], rows, [False] + [True] * 5))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--points", type=int, default=10_000_000)
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--skip-quality", action="store_true")
+    parser.add_argument("--skip-speed", action="store_true")
+    args = parser.parse_args(argv)
+
+    from smokeclean.outputs.tables import markdown_table
+
+    if not args.skip_speed:
+        speed(args.points, args.frames)
     if not args.skip_quality:
-        print(f"\nQuality on a labelled simulated session map ({args.frames} OS1-64 frames, "
-              "tunnel, smoke and dust, first point per 0.1 m voxel, tiles of 20 m)\n")
-        print(markdown_table(["preset", "P", "R", "F1", "env kept %", "env <5 m kept %",
+        print(f"\nQuality on labelled simulated session maps ({args.frames} frames, "
+              "smoke and dust, first point per 0.1 m voxel, tiles of 20 m)\n")
+        print(markdown_table(["map", "preset", "P", "R", "F1", "env kept %", "env <5 m kept %",
                               "objects kept %", "seconds"], quality(args.frames),
-                             [False] + [True] * 7))
+                             [False, False] + [True] * 7))
     return 0
 
 

@@ -204,3 +204,26 @@ def test_neighbours_within_the_aerosol_mode_count_as_dark():
     mode = aerosol_seeds(ball, ranges, intensity, context_min=3.0, **common)
     assert len(strict.rows) < 100
     assert set(mode.rows.tolist()) == set(np.flatnonzero(intensity <= 1.0).tolist())
+
+
+def test_a_voxel_maps_dark_surface_is_not_isolated_once_the_spacing_has_a_floor():
+    """A dark wall sampled every 0.1 m (a voxel map), 1 m from the trajectory, with the map's
+    alpha (0.01 rad: 1 cm at 1 m): without s_min every point's nearest neighbour (0.1 m) is
+    farther than beta alpha r (3 cm) and the wall is one big isolated component; with s_min =
+    0.1 m it is a surface and nothing is a seed."""
+    grid = np.stack(np.meshgrid(np.arange(30) * 0.1, np.arange(30) * 0.1), -1).reshape(-1, 2)
+    wall = np.column_stack([np.full(len(grid), 1.0), grid[:, 0] - 1.5, grid[:, 1] - 1.5])
+    ranges = np.full(len(wall), 1.0)  # to the nearest trajectory pose
+    intensity = np.ones(len(wall))
+    common = dict(threshold=2.0, sparse_threshold=4.0, alpha_rad=0.01, floor_m=0.005)
+    assert len(aerosol_seeds(wall, ranges, intensity, **common).rows) == len(wall)
+    assert len(aerosol_seeds(wall, ranges, intensity, min_spacing_m=0.1, **common).rows) == 0
+
+
+def test_a_maps_spacing_floor_is_the_nearer_halfs_nearest_neighbour_distance():
+    from smokeclean.stages.aerosol import _min_spacing_m
+
+    nearest = np.r_[np.full(50, 0.1), np.full(50, 0.5), np.inf, 0.0]
+    ranges = np.r_[np.linspace(0.5, 5, 50), np.linspace(5.5, 40, 50), 1.0, 1.0]
+    assert _min_spacing_m(nearest, ranges) == pytest.approx(0.1)
+    assert _min_spacing_m(np.full(3, np.inf), np.ones(3)) == 0.0

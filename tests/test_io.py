@@ -939,6 +939,7 @@ def test_las_writer_refusals(tmp_path):
         (base.with_field("wide", np.ones((3, 4))), "'wide' .*shape \\(3, 4\\)"),
         (base.with_field("n" * 33, np.ones(3)), "cannot be a LAS extra-bytes name"),
         (base.with_field("X", np.ones(3)), "'X' cannot be a LAS extra-bytes name"),
+        (base.with_field("offsets", np.ones(3)), "'offsets' cannot be a LAS extra-bytes"),
         (base.with_field("return_num", np.ones(3)), "laspy reserves"),  # laspy's old alias
         (base.with_field("intensity", np.array([0.5, 1, 2])),
          "'intensity' holds values LAS intensity cannot hold exactly"),

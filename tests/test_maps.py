@@ -39,7 +39,7 @@ def big_map() -> tuple[Cloud, np.ndarray]:
 def test_tiles_cover_every_point_once_and_halos_reach_far_enough():
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 100, (5000, 2))
-    tiles = make_tiles(xy, 20.0, 2.0)
+    tiles = make_tiles(xy[:, 0], xy[:, 1], 20.0, 2.0)
     cores = np.concatenate([t.core for t in tiles])
     assert np.array_equal(np.sort(cores), np.arange(5000))
     for tile in tiles:
@@ -195,3 +195,47 @@ def test_a_carved_session_map_partitions_the_map(tmp_path):
     assert report["scores"]["tp"] > 0  # some of what carving removed is the drifted smoke
     no_session = invoke(DATA / "map.pcd", "--carve", "-o", tmp_path / "x")
     assert no_session.exit_code == 1 and "--session" in no_session.stderr
+
+
+def test_default_cleans_the_bundled_session_map_best_and_keeps_the_environment():
+    """The bundled labelled map (first point per voxel, VLP-16 integer intensities): the
+    aerosol stage, with the map's spacing floor fitted, beats DROR and keeps >= 99 % of the
+    environment."""
+    from smokeclean.analysis.metrics import count
+
+    cloud = smokeclean.load(DATA / "map.pcd")
+    trajectory = read_trajectory(DATA / "poses.txt").positions_m
+    labels = cloud.column("label")
+    scores = {}
+    for preset in ("default", "dror"):
+        result = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=20.0)
+        scores[preset] = count(labels, result.smoke_mask, None)
+        if preset == "default":
+            assert 0.03 < result.fitted["aerosol"]["min_spacing_m"] < 0.2
+    assert scores["default"].f1 > 0.9 > scores["dror"].f1
+    assert scores["default"].env_kept >= 0.99
+
+
+def test_a_dark_panel_in_a_voxel_map_is_a_surface():
+    """A 0.1 m voxel map of a room (bright walls 6 m either side of the trajectory, alpha
+    fitted ~0.017 rad) with a dark 2 x 2 m panel 1 m from it: the panel's points are 0.1 m
+    apart, farther than beta alpha r (5 cm); only the map's spacing floor (s_min ~0.1 m) keeps
+    them from being one isolated component."""
+    def grid(width_m, height_m):
+        a, b = np.meshgrid(np.arange(0, width_m, 0.1), np.arange(0, height_m, 0.1))
+        return a.ravel(), b.ravel()
+
+    a, b = grid(20, 6)
+    walls = np.vstack([np.column_stack([a, np.full_like(a, 6.0), b - 1]),
+                       np.column_stack([a, np.full_like(a, -6.0), b - 1]),
+                       np.column_stack([a, b * 2 - 6, np.full_like(a, -3.0)])])
+    a, b = grid(2, 2)
+    panel = np.column_stack([a + 9, np.full_like(a, 1.0), b - 1])
+    rng = np.random.default_rng(0)
+    intensity = np.r_[rng.integers(60, 140, len(walls)), rng.integers(1, 4, len(panel))]
+    cloud = Cloud.from_arrays(np.vstack([walls, panel]).astype(np.float32),
+                              intensity=intensity.astype(np.float32))
+    trajectory = np.column_stack([np.arange(0, 20, 0.5), np.zeros(40), np.zeros(40)])
+    result = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=20.0)
+    assert result.fitted["aerosol"]["min_spacing_m"] == pytest.approx(0.1, abs=1e-3)
+    assert not result.smoke_mask.any()

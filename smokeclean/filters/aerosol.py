@@ -6,13 +6,15 @@
 
 Per candidate (intensity at or below the sparse gate), from its k nearest points:
 
-* sparse: its nearest other point is farther than beta alpha r (DROR's radius; alpha r is the beam
-  spacing at range r, alpha the scan's angular spacing);
+* sparse: its nearest other point is farther than beta s(r) (DROR's radius), s(r) = max(alpha r,
+  s_min) the point spacing at range r: alpha r the beam spacing (alpha the scan's angular
+  spacing), s_min the spacing below which a cloud holds no points (a voxel-filtered map's voxel;
+  0 in a scan);
 * dark context: all of its ``k_context`` nearest points are darker than max(context_ratio x its
   branch's gate, ``context_min``: the end of the aerosol's intensity mode) (aerosol returns are
   weak, so are their neighbours; a dropout on a surface has brighter neighbours);
 * volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
-  max(thickness alpha r, noise_multiple floor), floor = how thick this sensor's surfaces look
+  max(thickness s(r), noise_multiple floor), floor = how thick this sensor's surfaces look
   (:func:`surface_floor_m`), at the candidate's range (:func:`floor_by_range`) or one for all;
   a surface has lambda_3 ~ (range noise)^2, a volume of scattered returns lambda_3 ~ lambda_1;
   or, on a scan, in front (:func:`in_front`): a return that a beam beside it (in direction)
@@ -128,7 +130,7 @@ def floor_by_range(ranges_m: np.ndarray, sample_ranges_m: np.ndarray,
 
 def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarray, *,
                   threshold: float, sparse_threshold: float, alpha_rad: float,
-                  floor_m: float | np.ndarray,
+                  floor_m: float | np.ndarray, min_spacing_m: float = 0.0,
                   k_nn: int = 16, k_context: int = 8, context_ratio: float = 1.5,
                   context_min: float = 0.0,
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
@@ -148,7 +150,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     if len(wide) == 0 or len(points) <= 1:
         return Seeds(wide, empty, np.zeros((0, k_nn), np.int64))
     tree = tree if tree is not None else kdtree(points)
-    spacing = alpha_rad * ranges_m
+    spacing = np.maximum(alpha_rad * ranges_m, min_spacing_m)
     near = wide[(values[wide] <= threshold) & (ranges_m[wide] <= dense_range_m)]
     band = np.setdiff1d(wide, near, assume_unique=True)
     # The dark context needs only the k_context nearest points; the k_nn nearest (thickness,

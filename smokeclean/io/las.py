@@ -328,10 +328,16 @@ def _standard_dimensions() -> dict[str, set[int]]:
 @functools.cache
 def _reserved_names() -> set[str]:
     """Names an extra-bytes dimension cannot take: the raw X, Y, Z, laspy's packed bytes
-    (``bit_fields``, ``raw_classification``, ...) and its old aliases (``return_num``, ...)."""
-    dims = _laspy().point.dims
+    (``bit_fields``, ``raw_classification``, ...), its old aliases (``return_num``, ...) and
+    the attributes of its point records (``offsets``, ``scales``, ...: a dimension of that name
+    would shadow them)."""
+    laspy = _laspy()
+    dims = laspy.point.dims
     packed = {name for fmt in FORMAT_ORDER for name in dims.COMPOSED_FIELDS[fmt]}
-    return set(_RAW) | packed | set(dims.OLD_LASPY_NAMES)
+    attributes = {name for kind in (laspy.ScaleAwarePointRecord, laspy.LasData)
+                  for name in dir(kind) if not name.startswith("_")}
+    attributes |= {"array", "header", "offsets", "scales", "sub_fields_dict"}
+    return set(_RAW) | packed | set(dims.OLD_LASPY_NAMES) | attributes
 
 
 def _fits(values: np.ndarray, dimension) -> bool:

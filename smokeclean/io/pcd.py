@@ -557,13 +557,16 @@ def _number(value: float) -> str:
     return str(int(value)) if value.is_integer() else repr(value)
 
 
-def _write_binary(f, fields: dict[str, np.ndarray], n: int) -> None:
+def _write_binary(f, fields: dict[str, np.ndarray], n: int, chunk: int = 1 << 20) -> None:
+    """Interleave the fields into records ``chunk`` points at a time (a large map is never
+    copied whole)."""
     record = np.dtype([(k, v.dtype) if v.ndim == 1 else (k, v.dtype, (v.shape[1],))
                        for k, v in fields.items()])
-    records = np.empty(n, dtype=record)
-    for field, values in fields.items():
-        records[field] = values
-    f.write(records.tobytes())
+    for start in range(0, n, chunk):
+        records = np.empty(min(chunk, n - start), dtype=record)
+        for field, values in fields.items():
+            records[field] = values[start:start + chunk]
+        f.write(memoryview(records).cast("B"))
 
 
 def write_ascii_table(f, fields: dict[str, np.ndarray]) -> None:

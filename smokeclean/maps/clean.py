@@ -38,7 +38,7 @@ from smokeclean.stages.base import Reach
 
 # Neighbour searches without a bound of their own (SOR's, DSOR's k nearest) look this far.
 KNN_BOUND_M = 1.0
-SAMPLE_POINTS = 1_000_000
+SAMPLE_POINTS = 200_000
 
 
 @dataclass
@@ -223,8 +223,8 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
         raise EmptyCloudError("the map holds 0 points; there is nothing to clean")
     config = map_config(config)
     have_origin = trajectory_positions_m is not None
-    xy = np.column_stack([cloud.fields["x"], cloud.fields["y"]]).astype(np.float64)
-    valid = np.isfinite(xy).all(axis=1) & np.isfinite(cloud.fields["z"])
+    x, y = cloud.fields["x"], cloud.fields["y"]
+    valid = np.isfinite(x) & np.isfinite(y) & np.isfinite(cloud.fields["z"])
     origin_index, ranges = None, np.zeros(0)
     if have_origin:
         trajectory_positions_m = np.asarray(trajectory_positions_m, dtype=np.float64)
@@ -239,7 +239,7 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     try:
         if _STATE.fits:
             _STATE.halo_m = KNN_BOUND_M
-            _STATE.tiles = make_tiles(xy, max(tile_size_m, KNN_BOUND_M), KNN_BOUND_M)
+            _STATE.tiles = make_tiles(x, y, max(tile_size_m, KNN_BOUND_M), KNN_BOUND_M)
             parts = list(_pool_map(_gather_tile, len(_STATE.tiles), jobs, advance))
             for stage in REGISTRY:
                 if stage.name in _STATE.fits:
@@ -253,7 +253,7 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
         r_min = config.range.min_range_m if config.range.split else None
         halo = max(_reach_of(config, Reach(max_range, np.deg2rad(0.2), r_min)), KNN_BOUND_M)
         _STATE.halo_m = halo
-        _STATE.tiles = tiles = make_tiles(xy, max(tile_size_m, halo), halo)
+        _STATE.tiles = tiles = make_tiles(x, y, max(tile_size_m, halo), halo)
         _STATE.codes = np.zeros(len(cloud), dtype=np.uint8)
         per_stage: dict[str, dict] = {}
         notes, warnings = [], []

@@ -149,7 +149,7 @@ def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pc
             cloud = mark_low_noise(cloud, result.smoke_mask)
         clouds["marked"] = cloud
     sample = result.sample
-    intensity = result.cloud.column("intensity").astype("float64")[sample] \
+    intensity = result.cloud.column("intensity")[sample].astype("float64") \
         if result.cloud.has("intensity") else None
     threshold = result.fitted.get("intensity", {}).get("threshold")
     pictures = {"weibull": lambda path: write_intensity_figure(

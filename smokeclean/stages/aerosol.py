@@ -33,7 +33,7 @@ from smokeclean.filters.intensity_gate import (
     range_compensated,
     reference_intensity,
 )
-from smokeclean.filters.neighbors import kdtree
+from smokeclean.filters.neighbors import kdtree, query_workers
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
 from smokeclean.options import Section, band_option, option, search_bound_option
 from smokeclean.stages.base import GroupTest, ScanView, Stage, StageFit, StageOutput
@@ -106,6 +106,10 @@ class AerosolConfig(Section):
                                             "threshold)", nullable=True)
     beam_spacing_rad: float = option(0.0, "alpha (0: measured from the cloud; maps: fitted "
                                      "once)", unit="rad", lo=0, hi=0.2)
+    min_spacing_m: float = option(0.0, "s_min: the point spacing is at least this, s(r) = "
+                                  "max(alpha r, s_min) (maps: fitted once, the median "
+                                  "nearest-neighbour distance of the nearer half of the map)",
+                                  unit="m", lo=0)
     surface_floor_m: float | None = option(None, "fixed surface floor, one for all ranges "
                                            "(null: measured; maps: fitted once)", unit="m",
                                            lo=0, nullable=True)
@@ -206,6 +210,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
         floor = _measured_floor(points, ranges, values, reference, sparse_threshold, tree, cfg)
     seeds = aerosol_seeds(points, ranges, values, threshold=threshold,
                           sparse_threshold=sparse_threshold, alpha_rad=alpha, floor_m=floor,
+                          min_spacing_m=cfg.min_spacing_m,
                           k_nn=cfg.k_nn, k_context=cfg.k_context,
                           context_ratio=cfg.context_ratio, beta=cfg.beta,
                           context_min=_context_min(gate, reference, cfg),
@@ -292,25 +297,41 @@ def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig) -> tuple[np.ndarra
 
 def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: AerosolConfig,
             bound_m: float) -> tuple[np.ndarray, ...]:
-    """The sampled points' intensities and ranges, beam-spacing ratios, and the thickness of
-    their neighbourhoods within the volume test's range (with their intensities and ranges)."""
+    """The sampled points' intensities and ranges, beam-spacing ratios, nearest-neighbour
+    distances, and the thickness of their neighbourhoods within the volume test's range (with
+    their intensities and ranges)."""
     values, ranges = scan.intensity[index], scan.ranges_m[index]
     points = scan.positions[index]
-    ratios = azimuth_ratios(points, scan.ranges_xy_m[index], sample, max_distance_m=bound_m)
+    tree = kdtree(points)
+    ratios = azimuth_ratios(points, scan.ranges_xy_m[index], sample, tree=tree,
+                            max_distance_m=bound_m)
+    nearest = np.full(len(sample), np.inf)
+    if len(sample) and len(points) > 1:
+        nearest = tree.query(points[sample], k=2, distance_upper_bound=bound_m,
+                             workers=query_workers())[0][:, 1]
     near = sample[ranges[sample] <= cfg.dense_range_m]
     mask = np.zeros(len(index), dtype=bool)
     mask[near] = True
     picks, floors = surface_floor_m(points, mask, cfg.k_nn, sample=len(near),
-                                    max_distance_m=bound_m)
-    return values[sample], ranges[sample], ratios, floors, values[picks], ranges[picks]
+                                    max_distance_m=bound_m, tree=tree)
+    return (values[sample], ranges[sample], ratios, nearest, floors, values[picks],
+            ranges[picks])
+
+
+def _min_spacing_m(nearest_m: np.ndarray, ranges_m: np.ndarray) -> float:
+    """s_min of a map: the median nearest-neighbour distance of the sampled points nearer than
+    the median range (a voxel map's voxel size; small for a map of overlapping raw scans)."""
+    found = np.isfinite(nearest_m) & (nearest_m > 0)
+    near = found & (ranges_m <= np.median(ranges_m)) if found.any() else found
+    return float(np.median(nearest_m[near])) if near.any() else 0.0
 
 
 def _combine(parts: list, cfg: AerosolConfig) -> dict:
     """Over the pooled sample: whether to range-compensate (``auto`` decided once), I_th, alpha
-    (median ratio) and the surface floor (median thickness of the sampled neighbourhoods
-    brighter than the surfaces' reference)."""
-    values, ranges, ratios, floors, floor_values, floor_ranges = (
-        np.concatenate([p[i] for p in parts]) if parts else np.zeros(0) for i in range(6))
+    (median ratio), s_min (:func:`_min_spacing_m`) and the surface floor (median thickness of
+    the sampled neighbourhoods brighter than the surfaces' reference)."""
+    values, ranges, ratios, nearest, floors, floor_values, floor_ranges = (
+        np.concatenate([p[i] for p in parts]) if parts else np.zeros(0) for i in range(7))
     on = _compensates(values, ranges, cfg)
     if on:
         values = range_compensated(values, ranges)
@@ -318,6 +339,7 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
     reference = _reference(values, ranges)
     bright = floor_values > reference
     out = {"beam_spacing_rad": float(np.median(ratios)) if len(ratios) else np.deg2rad(0.2),
+           "min_spacing_m": _min_spacing_m(nearest, ranges) if len(ranges) else 0.0,
            "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0,
            "range_compensation": "on" if on else "off"}
     threshold, sparse, _ = _gate(values, reference, cfg) if len(values) else (None, None, None)
