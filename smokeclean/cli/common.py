@@ -71,6 +71,9 @@ def guarded(command):
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        # Ctrl-C raises KeyboardInterrupt even when started with SIGINT ignored (a background
+        # job of a non-interactive shell inherits SIG_IGN)
+        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             return command(*args, **kwargs)
         except SmokecleanError as error:
@@ -84,6 +87,7 @@ def guarded(command):
             sys.exit(143)
         finally:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
 
     return wrapper
 

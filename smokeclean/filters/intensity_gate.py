@@ -131,10 +131,20 @@ def quantisation_step(values: np.ndarray, max_levels: int = 256) -> tuple[float,
     separates the two kinds. The levels are the runs between the large gaps; q = median spacing
     of their centres, x0 the lowest. Quantised when >= 90 % of the lower half lies within q / 4
     of the grid, over at least :data:`MIN_LEVELS` levels; a grid finer than ``max_levels`` steps
-    up to the median counts as continuous.
+    up to the median counts as continuous. A scan so dark that its lower half holds fewer levels
+    (median 2 counts: levels 0, 1, 2) is examined again up to its 90th percentile.
     """
-    half = len(values) // 2
-    low = np.sort(np.partition(values, half)[: half + 1])
+    for share in (0.5, 0.9):
+        top = int(share * (len(values) - 1))
+        grid = _grid_of(np.sort(np.partition(values, top)[: top + 1]), max_levels)
+        if grid != "few levels":
+            return grid
+    return None
+
+
+def _grid_of(low: np.ndarray, max_levels: int) -> tuple[float, float] | str | None:
+    """:func:`quantisation_step` on the sorted values ``low``: (q, x0), None, or "few levels"
+    when they sit on fewer than :data:`MIN_LEVELS` levels."""
     gaps = np.diff(low)
     if len(gaps) < 8 or low[-1] <= low[0]:
         return None
@@ -153,7 +163,7 @@ def quantisation_step(values: np.ndarray, max_levels: int = 256) -> tuple[float,
     starts, ends = np.r_[0, breaks + 1], np.r_[breaks, len(low) - 1]
     centres = low[(starts + ends) // 2]
     if len(centres) < MIN_LEVELS:  # two or three clusters are modes, not a grid
-        return None
+        return "few levels"
     q = float(np.median(np.diff(centres)))
     x0 = float(centres[0])
     if q <= tiny:
