@@ -9,6 +9,7 @@ for the split; each option is declared once in its stage's module with
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -104,7 +105,9 @@ def _merge(base: Config, overrides: dict, source: str) -> Config:
     return replace(base, **changes)
 
 
+@functools.cache
 def preset_config(name: str) -> Config:
+    """The preset's Config (frozen, so one instance per preset is shared)."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset '{name}'; choose one of {', '.join(PRESETS)}")
     return replace(_merge(Config(), PRESETS[name][1], f"preset {name}"), base=name)

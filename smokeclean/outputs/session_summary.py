@@ -69,7 +69,16 @@ def summary_texts(header: dict, rows: list[dict]) -> tuple[str, str]:
     writer.writeheader()
     for row in rows:
         writer.writerow({k: "" if v is None else v for k, v in row.items()})
-    return json.dumps(data, indent=2) + "\n", buffer.getvalue()
+    return _one_scan_per_line(data) + "\n", buffer.getvalue()
+
+
+def _one_scan_per_line(data: dict) -> str:
+    """The summary as JSON, indented, with each scan's row on one line (json's indenting
+    encoder is pure Python: a thousand rows of nested fields took a third of a second)."""
+    head = json.dumps({k: v for k, v in data.items() if k != "scans"}, indent=2)
+    rows = ",\n".join("    " + json.dumps(row) for row in data["scans"])
+    return head[:-2] + (',\n  "scans": [\n' + rows + "\n  ]\n}" if rows else
+                        ',\n  "scans": []\n}')
 
 
 def write_session_histogram(path: Path, reports: list[dict], title: str) -> Path:

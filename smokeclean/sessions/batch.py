@@ -138,13 +138,13 @@ def plan_session(session: Session, config: Config, velocity_mps: float,
     return plans
 
 
-def is_up_to_date(plan: ScanPlan, out_dir: Path) -> bool:
-    """The scan's output set is complete (sizes and times as its report records) and was made
-    from what the plan says."""
+def up_to_date_report(plan: ScanPlan, out_dir: Path) -> dict | None:
+    """The scan's report when its output set is complete (sizes and times as the report
+    records) and was made from what the plan says; else None."""
     from smokeclean.outputs.files import complete_report
 
     report = complete_report(out_dir / f"{plan.ref.name}.report.json", checksums=False)
-    return report is not None and report.get("made_from") == plan.made_from
+    return report if report is not None and report.get("made_from") == plan.made_from else None
 
 
 def choose_r_min(session: Session, plans: list[ScanPlan], wanted: list[int]) -> list[ScanPlan]:
@@ -275,8 +275,10 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
         remove_stale_temporaries(folder)
     plans = plan_session(session, config, velocity_mps, histograms)
     run = SessionRun(session, out, plans)
-    wanted = [i for i, p in enumerate(plans) if force or not is_up_to_date(p, scans_dir)]
-    run.up_to_date = [p.ref.name for i, p in enumerate(plans) if i not in set(wanted)]
+    finished = {} if force else {p.ref.name: r for p in plans
+                                 if (r := up_to_date_report(p, scans_dir)) is not None}
+    wanted = [i for i, p in enumerate(plans) if p.ref.name not in finished]
+    run.up_to_date = list(finished)
     advance(len(run.up_to_date))
     plans = choose_r_min(session, plans, wanted)
     if wanted and executor is not None:
@@ -292,7 +294,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
             else:
                 run.failed[scan.item] = scan.error
         advance(len(task.plans))
-    _write_summary(run, config)
+    _write_summary(run, config, finished)
     _write_scan_poses(run)
     if session.kind == "bag" and not run.failed:
         _write_bag(run)
@@ -327,7 +329,9 @@ def _preload() -> None:
     preload()
 
 
-def _write_summary(run: SessionRun, config: Config) -> None:
+def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -> None:
+    """summary.json, summary.csv and the session histogram; ``finished``: the reports of the
+    scans found up to date (the others are read back from disk)."""
     from smokeclean.outputs.session_summary import (
         summary_row,
         summary_texts,
@@ -339,8 +343,8 @@ def _write_summary(run: SessionRun, config: Config) -> None:
     reports, rows = [], []
     for plan in run.plans:
         ref = plan.ref
-        report = None if ref.name in run.failed else _read_report(scans_dir /
-                                                                  f"{ref.name}.report.json")
+        report = None if ref.name in run.failed else finished.get(ref.name) or \
+            _read_report(scans_dir / f"{ref.name}.report.json")
         if report is not None:
             reports.append(report)
         rows.append(summary_row(ref.name, ref.index, ref.time_s, report,
