@@ -151,12 +151,21 @@ def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pc
     sample = result.sample
     intensity = result.cloud.column("intensity")[sample].astype("float64") \
         if result.cloud.has("intensity") else None
-    threshold = result.fitted.get("intensity", {}).get("threshold")
+    threshold = _map_threshold(result.fitted)
     pictures = {"weibull": lambda path: write_intensity_figure(
         path, intensity, intensity, result.smoke_mask[sample], threshold=threshold,
         title=f"{input_path.name} ({len(sample)} sampled points)")}
     report = map_report_dict(result, input_path, trajectory)
     return write_set(paths, clouds, report, pictures=pictures)
+
+
+def _map_threshold(fitted: dict) -> float | None:
+    """The I_th a map's histogram shows: the intensity stage's, else the aerosol stage's when
+    it gates I itself (not I r^2)."""
+    if fitted.get("intensity", {}).get("threshold") is not None:
+        return fitted["intensity"]["threshold"]
+    aerosol = fitted.get("aerosol", {})
+    return aerosol.get("threshold") if aerosol.get("range_compensation") == "off" else None
 
 
 def write_carve_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",
