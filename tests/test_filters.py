@@ -30,6 +30,15 @@ def test_rss_distance_matches_hand_computation():
     assert max_range_m(3.0) == 10.0 and max_range_m(500.0) == 100.0
 
 
+def test_rss_distance_at_values_where_no_term_is_one():
+    """eta = 2, a_min = 0.5, v_f = 2, a_max = 1 make eta^2 = 2 eta, 2 a_min = 1, v_f^2 = 2 v_f
+    and 2 a_max = 2 / a_max: other values, so each term is checked. v=10, eta=0.5, a=3,
+    a_min=4, v_f=5, a_max=8: 5 + 0.375 + 11.5^2 / 8 - 25 / 16 = 5 + 0.375 + 16.53125 - 1.5625."""
+    d = rss_safe_distance_m(10.0, response_time_s=0.5, accel_mps2=3.0, min_brake_mps2=4.0,
+                            obstacle_max_brake_mps2=8.0, obstacle_velocity_mps=5.0)
+    assert d == pytest.approx(5 + 0.375 + 16.53125 - 1.5625)
+
+
 def test_spherical_coordinates():
     r, inclination, azimuth = spherical(np.array([[0.0, 2.0, 0.0], [0.0, 0.0, 3.0]]))
     assert r == pytest.approx([2.0, 3.0])
@@ -44,6 +53,8 @@ def test_adaptive_min_range_keeps_at_most_max_points_close():
     assert (ranges < r_min + 0.05).sum() > 300  # the largest such value
     assert adaptive_min_range_m(ranges, max_points=5000) == 10.0  # few points: upper bound
     assert adaptive_min_range_m(ranges, max_points=10) == 2.0  # crowded: lower bound
+    assert adaptive_min_range_m(ranges, max_points=1000) == 10.0  # exactly max_points: all fit
+    assert adaptive_min_range_m(ranges, max_points=999) == 10.0  # the 1000th is beyond 10 m
 
 
 # --- intensity --------------------------------------------------------------------------------
@@ -194,6 +205,122 @@ def test_sparse_candidates_thin_a_cluster_over_passes_but_keep_a_dense_patch():
     assert many[:5].all() and not many[5:].any()
     not_tested = sparse_candidates(points, np.zeros(len(points), bool), radius, 2)
     assert not not_tested.any()
+
+
+
+def test_ror_tests_only_its_candidates_against_every_point():
+    points = np.array([[0, 0, 0], [0.1, 0, 0], [5, 5, 5], [9, 9, 9]], dtype=float)
+    candidates = np.array([True, False, True, False])
+    keep = ror_keep(points, radius_m=0.15, min_neighbors=1, candidates=candidates)
+    assert keep.tolist() == [True, True, False, True]  # 1 and 3 untested; 0 counts 1
+    assert ror_keep(points[:1], radius_m=0.15, min_neighbors=1).tolist() == [False]
+
+
+def test_dror_defaults_are_the_published_ones_and_use_the_horizontal_range():
+    """Charron et al.: beta 3, SR_min 0.04 m, k_min 3 (the point and two others). With alpha
+    0.2 deg, SR = 3 x 0.00349 x r_xy: 0.209 m at r_xy = 20 m, where r is 54 m (z = 50)."""
+    points = np.array([
+        [-20, 0, 50], [-20, 0.1, 50], [-20, 0.2, 50],  # others at 0.1 and 0.2 <= SR: kept
+        [20, 0, 50], [20, 0.3, 50], [20, 0.6, 50],     # 0.3 > SR: removed (SR from r: 0.56)
+        [0, 20, 0], [0.12, 20, 0], [0.24, 20, 0],      # the ends' second at 0.24 > SR (beta 4: in)
+        [0, -1, 0], [0.05, -1, 0], [0.1, -1, 0],       # SR_min 0.04 < 0.05: removed
+    ], dtype=float)
+    keep = dror_keep(points, azimuth_resolution_deg=0.2)
+    assert keep.tolist() == [True] * 3 + [False] * 3 + [False, True, False] + [False] * 3
+    only_first = np.zeros(len(points), dtype=bool)
+    only_first[3:6] = True
+    tested = dror_keep(points, azimuth_resolution_deg=0.2, candidates=only_first)
+    assert tested.tolist() == [True] * 3 + [False] * 3 + [True] * 6
+    # alpha measured (0) rather than given: a ring of points 0.5 deg apart at 10 m
+    angles = np.deg2rad(np.arange(0, 360, 0.5))
+    ring = np.c_[10 * np.cos(angles), 10 * np.sin(angles), np.zeros(len(angles))]
+    assert dror_keep(ring).all()  # SR = 3 x 0.5 deg x 10 m = 0.26 m: both neighbours within
+    assert not dror_keep(ring, azimuth_resolution_deg=0.1).any()  # SR = 0.05 m: none
+    assert dror_keep(points[:1]).tolist() == [False]  # alone: no neighbour
+    # horizontal ranges from another origin (a map's poses): the 0.3 m triple seen from 60 m
+    far = np.full(len(points), 60.0)
+    assert dror_keep(points, azimuth_resolution_deg=0.2, ranges_xy_m=far).all()
+    assert len(dror_keep(points[:0])) == 0
+
+
+def test_the_lior_gate_counts_ties_and_has_a_value_for_no_points():
+    from smokeclean.filters.radius import low_intensity
+
+    dark, threshold = low_intensity(np.array([0.0, 0, 0, 5, 9, 12]), 0.10)
+    assert threshold == 0.0 and dark.tolist() == [True, True, True, False, False, False]
+    dark, threshold = low_intensity(np.zeros(0), 0.10)
+    assert threshold == 0.0 and len(dark) == 0
+    dark, threshold = low_intensity(np.arange(1.0, 11.0), 0.10)
+    assert threshold == pytest.approx(1.9) and dark.tolist() == [True] + [False] * 9
+    dark, threshold = low_intensity(np.array([1.0, 2.0, 3.0]), 0.10, threshold=2.0)
+    assert dark.tolist() == [True, True, False]
+
+
+def test_sparse_candidates_count_neighbours_at_exactly_the_radius_and_pass_once_by_default():
+    chain = np.c_[np.arange(5) * 0.125, np.zeros(5), np.zeros(5)]  # exact in binary
+    candidates = np.ones(5, dtype=bool)
+    exact = sparse_candidates(chain, candidates, np.full(5, 0.125), min_neighbors=2)
+    assert exact.tolist() == [True, False, False, False, True]  # one pass, 0.125 m counts
+    wide = sparse_candidates(chain, candidates, np.full(5, 0.3), min_neighbors=4)
+    assert wide.tolist() == [True, True, False, True, True]  # four within 0.25 m: the middle
+
+
+def test_neighbor_distances_leave_out_the_point_and_what_is_beyond_the_radius():
+    from smokeclean.filters.neighbors import kdtree, neighbor_distances
+
+    points = np.array([[0, 0, 0], [0.125, 0, 0], [0.375, 0, 0], [0.375, 0, 0]])  # exact
+    tree = kdtree(points)
+    dist = neighbor_distances(tree, points[:2], k=2, radius_m=0.25)
+    assert dist[0].tolist() == [0.125, np.inf]
+    assert dist[1].tolist() == [0.125, 0.25]  # at the radius: in
+    per_query = neighbor_distances(tree, points[:2], k=1, radius_m=np.array([0.0625, 0.5]))
+    assert per_query[:, 0].tolist() == [np.inf, 0.125]
+    twins = neighbor_distances(tree, points[2:3], k=2, distinct=True)
+    assert twins[0, 0] == np.inf and twins[0, 1] == 0.25
+    assert neighbor_distances(tree, points[:0], k=3).shape == (0, 3)
+    assert neighbor_distances(tree, points[:1], k=6).shape == (1, 6)  # more than the tree holds
+    assert np.isinf(neighbor_distances(tree, points[:1], k=6)[0, 3:]).all()
+
+
+
+def _ring(radius_m: float, step_deg: float) -> np.ndarray:
+    angles = np.deg2rad(np.arange(0, 360, step_deg))
+    return np.c_[radius_m * np.cos(angles), radius_m * np.sin(angles), np.zeros(len(angles))]
+
+
+def test_azimuth_ratios_are_nearest_distance_over_range_beyond_one_metre():
+    from smokeclean.filters.radius import azimuth_ratios
+
+    ring = _ring(10.0, 0.5)                                  # ratio 2 sin(0.25 deg)
+    inner = _ring(1.5, 10.0)                                 # 1 < r <= 2: in
+    edge = np.array([[1.0, 0, 0], [0.5, 0, 0]])              # r <= 1 m: out
+    twins = np.array([[0, 5.0, 3], [0, 5.0, 3]])             # ratio 0: out
+    triple = np.array([[0, -20.0, 7], [0.1, -20.0, 7], [0.4, -20.0, 7]])  # ends: 0.1, 0.3
+    alone = np.array([[0, 50.0, 0]])                         # none within the bound: out
+    points = np.vstack([ring, inner, edge, twins, triple, alone])
+    r_xy = np.hypot(points[:, 0], points[:, 1])
+    ratios = azimuth_ratios(points, r_xy, np.arange(len(points)), max_distance_m=2.0)
+    expected = np.r_[np.full(len(ring), 2 * np.sin(np.deg2rad(0.25))),
+                     np.full(len(inner), 2 * np.sin(np.deg2rad(5.0))),
+                     np.array([0.1, 0.1, 0.3]) / r_xy[-4:-1]]
+    np.testing.assert_allclose(np.sort(ratios), np.sort(expected), rtol=1e-6)
+    assert len(azimuth_ratios(points, r_xy, np.array([len(ring) + len(inner)]))) == 0
+
+
+def test_azimuth_resolution_falls_back_to_0_2_degrees_with_too_little_to_measure():
+    from smokeclean.filters.radius import azimuth_resolution_rad
+
+    nine = _ring(10.0, 40.0)                                  # 9 points beyond 1 m
+    assert azimuth_resolution_rad(nine, np.hypot(nine[:, 0], nine[:, 1])) == np.deg2rad(0.2)
+    ten = _ring(10.0, 36.0)                                   # 10: measured
+    measured = azimuth_resolution_rad(ten, np.hypot(ten[:, 0], ten[:, 1]))
+    assert measured == pytest.approx(2 * np.sin(np.deg2rad(18.0)))
+    stack = np.repeat(_ring(10.0, 30.0), 2, axis=0)           # only duplicates: no ratio
+    assert azimuth_resolution_rad(stack, np.hypot(stack[:, 0], stack[:, 1])) == \
+        np.deg2rad(0.2)
+    near = np.vstack([_ring(1.5, 1.0), _ring(0.5, 1.0)])      # 1 < r <= 2 counts as far
+    assert azimuth_resolution_rad(near, np.hypot(near[:, 0], near[:, 1])) == \
+        pytest.approx(2 * np.sin(np.deg2rad(0.5)))
 
 
 # --- Savitzky-Golay -----------------------------------------------------------------------------

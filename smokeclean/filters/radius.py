@@ -118,7 +118,9 @@ def sparse_candidates(points: np.ndarray, candidates: np.ndarray, radius_m: np.n
         return sparse
     tree = tree if tree is not None else kdtree(points)
     k = min(min_neighbors + _SPARE_NEIGHBORS + 1, len(points))
-    dist, idx = tree.query(points[queried], k=k, distance_upper_bound=float(radius_m.max()),
+    # the bound is exclusive in scipy: widened a hair so a neighbour at the radius counts
+    dist, idx = tree.query(points[queried], k=k,
+                           distance_upper_bound=float(radius_m.max()) * (1 + 1e-9),
                            workers=query_workers())
     dist, idx = dist.reshape(len(queried), k)[:, 1:], idx.reshape(len(queried), k)[:, 1:]
     within = dist <= radius_m[:, None]
