@@ -432,3 +432,106 @@ def test_fixed_moments_decide_like_the_measured_ones():
     assert sor_keep(points, k=20, moments=strict).sum() < sor_keep(points, k=20).sum()
     parts = [np.array([1.0, 2.0]), np.array([3.0])]
     assert Moments.pooled(parts) == Moments.pooled(parts[::-1]) == Moments.of([1.0, 2.0, 3.0])
+
+
+# --- statistical filters against a brute-force reference ---------------------------------------
+
+def _pairwise(points: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+
+
+def _doscor_reference(points, ranges, radius_m, radius_per_m, min_neighbors, max_neighbors,
+                      c_th, r_th):
+    """Eq. 5 written out: m_i over the distinct ball neighbours, s_th = mu + c_th sigma."""
+    d = _pairwise(points)
+    radius = np.maximum(radius_m, radius_per_m * ranges) if radius_per_m > 0 else \
+        np.full(len(points), radius_m)
+    mean = np.full(len(points), np.inf)
+    for i in range(len(points)):
+        near = np.sort(d[i][(d[i] > 0) & (d[i] <= radius[i])])[:max_neighbors]
+        if len(near) > min_neighbors:
+            mean[i] = near.mean()
+    finite = np.isfinite(mean)
+    if finite.sum() < 2:
+        return finite
+    s_th = mean[finite].mean() + c_th * mean[finite].std(ddof=1)
+    return finite & (mean <= s_th * ranges * r_th)
+
+
+def _clustered_cloud(seed: int, n: int = 300) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-3, 3, (6, 3)) + [6.0, 0.0, 0.0]
+    points = centres[rng.integers(0, 6, n)] + rng.normal(0, 0.06, (n, 3))
+    points[:20] = rng.uniform(-3, 3, (20, 3)) + [6.0, 0.0, 0.0]  # scattered
+    points[20:24] = points[24:28]  # duplicates
+    return points
+
+
+@pytest.mark.parametrize("params", [
+    dict(radius_m=0.05, radius_per_m=0.0, min_neighbors=6, max_neighbors=32, c_th=0.4,
+         r_th=0.45),
+    dict(radius_m=0.08, radius_per_m=0.02, min_neighbors=3, max_neighbors=5, c_th=1.5,
+         r_th=0.2),
+    dict(radius_m=0.1, radius_per_m=0.0, min_neighbors=2, max_neighbors=8, c_th=-0.5,
+         r_th=0.3),
+])
+def test_doscor_equals_equation_5_written_out(params):
+    points = _clustered_cloud(11)
+    ranges = np.linalg.norm(points, axis=1)
+    keep = doscor_keep(points, ranges, **params)
+    expected = _doscor_reference(points, ranges, **params)
+    assert 0 < keep.sum() < len(points)
+    np.testing.assert_array_equal(keep, expected)
+
+
+@pytest.mark.parametrize("k, std_ratio, max_distance_m", [(20, 2.0, np.inf), (5, 0.5, 0.1),
+                                                           (8, 1.0, 0.3)])
+def test_sor_equals_its_definition_written_out(k, std_ratio, max_distance_m):
+    """Open3D's SOR: mean distance to the k nearest points, the point itself included, a
+    neighbour beyond the bound counting at it; keep m_i <= mu + std_ratio sigma (ddof 1)."""
+    points = _clustered_cloud(12)
+    d = np.minimum(np.sort(_pairwise(points), axis=1)[:, :k], max_distance_m)
+    mean = d.mean(axis=1)
+    expected = mean <= mean.mean() + std_ratio * mean.std(ddof=1)
+    keep = sor_keep(points, k=k, std_ratio=std_ratio, max_distance_m=max_distance_m)
+    assert 0 < keep.sum() < len(points)
+    np.testing.assert_array_equal(keep, expected)
+    few = points[:k - 1]
+    assert sor_keep(few, k=k).all()  # fewer than k points: nothing to compare
+    from smokeclean.filters.statistical import Moments
+
+    # three points, k = 5, moments given: the two missing neighbours count at the bound
+    padded = sor_keep(points[:3], k=5, max_distance_m=1.0, moments=Moments.fixed(0.5, 0.01))
+    d3 = np.minimum(np.sort(_pairwise(points[:3]), axis=1), 1.0)
+    m3 = np.c_[d3, np.ones((3, 2))].mean(axis=1)
+    np.testing.assert_array_equal(padded, m3 <= 0.5 + 2.0 * 0.01)
+
+
+def test_statistical_filters_on_tiny_inputs_return_bool_masks_and_queries_select():
+    from smokeclean.filters.statistical import doscor_distances, sor_distances
+
+    empty = np.zeros((0, 3))
+    for keep in (doscor_keep(empty, np.zeros(0)), sor_keep(empty), dsor_keep(empty, np.zeros(0))):
+        assert keep.dtype == bool and keep.shape == (0,)
+    few = _clustered_cloud(13)[:5]
+    for keep in (sor_keep(few, k=20), dsor_keep(few, np.linalg.norm(few, axis=1), k=8)):
+        assert keep.dtype == bool and keep.all()
+    points = _clustered_cloud(14)
+    ranges = np.linalg.norm(points, axis=1)
+    picks = np.array([3, 50, 120, 299])
+    np.testing.assert_array_equal(
+        doscor_distances(points, ranges, radius_m=0.1, radius_per_m=0.02, queries=picks),
+        doscor_distances(points, ranges, radius_m=0.1, radius_per_m=0.02)[picks])
+    np.testing.assert_array_equal(sor_distances(points, k=6, queries=picks),
+                                  sor_distances(points, k=6)[picks])
+
+
+def test_doscor_with_exactly_two_dense_points_applies_the_threshold():
+    """Two points 0.01 m apart at 5 m: m = 0.01 for both, sigma 0, s_th = mu = 0.01; with
+    r_th 0.1, d_th = 0.01 x 5 x 0.1 = 0.005 < m: both go (two values are enough moments)."""
+    points = np.array([[5.0, 0, 0], [5.01, 0, 0]])
+    ranges = np.linalg.norm(points, axis=1)
+    keep = doscor_keep(points, ranges, radius_m=0.05, min_neighbors=0, c_th=0.0, r_th=0.1)
+    assert keep.tolist() == [False, False]
+    keep = doscor_keep(points, ranges, radius_m=0.05, min_neighbors=0, c_th=0.0, r_th=1.0)
+    assert keep.tolist() == [True, True]  # d_th = 0.05 >= m

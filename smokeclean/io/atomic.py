@@ -49,17 +49,36 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
             break
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp-{_HOST}-{os.getpid()}-",
-                                    suffix=target.suffix, dir=folder)
-    os.close(fd)
-    tmp = Path(tmp_name)
+    tmp = None
     try:
+        with _signals_held():  # a Ctrl-C between creating the file and naming it would leave it
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp-{_HOST}-{os.getpid()}-",
+                                            suffix=target.suffix, dir=folder)
+            tmp = Path(tmp_name)
+            os.close(fd)
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         os.replace(tmp, target)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back (delivered on leaving), where the OS allows it."""
+    import signal
+
+    held = {signal.SIGINT, signal.SIGTERM}
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _running(pid: int) -> bool:
