@@ -17,7 +17,7 @@ from smokeclean.filters.neighbors import kdtree, neighbor_distances, query_worke
 
 @dataclass(frozen=True)
 class Moments:
-    """Count, sum and sum of squares of a statistic; parts add up (``a + b``)."""
+    """Count, sum and sum of squares of a statistic (tiles pool theirs with :meth:`pooled`)."""
 
     count: int = 0
     total: float = 0.0
@@ -41,9 +41,6 @@ class Moments:
         """Two values with this mean and sample standard deviation."""
         return cls(2, 2 * mean, 2 * mean * mean + std * std)
 
-    def __add__(self, other: Moments) -> Moments:
-        return Moments(self.count + other.count, self.total + other.total,
-                       self.total_sq + other.total_sq)
 
     @property
     def mean(self) -> float:
