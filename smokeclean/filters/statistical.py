@@ -41,7 +41,6 @@ class Moments:
         """Two values with this mean and sample standard deviation."""
         return cls(2, 2 * mean, 2 * mean * mean + std * std)
 
-
     @property
     def mean(self) -> float:
         return self.total / self.count if self.count else float("nan")
