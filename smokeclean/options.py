@@ -89,10 +89,22 @@ class Section:
                 object.__setattr__(self, f.name, checked)
             else:
                 object.__setattr__(self, f.name, _check_scalar(where, value, meta, default))
+        _check_together(name, self)
         self.check()
 
     def check(self) -> None:
         """Cross-field checks; override where needed."""
+
+
+TOGETHER = (("mean_m", "std_m"),)  # options that are set both or neither
+
+
+def _check_together(name: str, section: Section) -> None:
+    for first, second in TOGETHER:
+        values = getattr(section, first, None), getattr(section, second, None)
+        if (values[0] is None) != (values[1] is None):
+            raise ConfigError(f"{name}.{first} and {name}.{second} are set together (both or "
+                              f"neither); got {first}={values[0]!r}, {second}={values[1]!r}")
 
 
 def band_option(default: str):

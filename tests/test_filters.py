@@ -507,6 +507,43 @@ def test_sor_equals_its_definition_written_out(k, std_ratio, max_distance_m):
     np.testing.assert_array_equal(padded, m3 <= 0.5 + 2.0 * 0.01)
 
 
+@pytest.mark.parametrize("k, std_mul, range_mul, max_distance_m", [
+    (4, 0.01, 0.05, np.inf), (6, 1.0, 0.08, 0.2), (3, -0.5, 0.3, 0.05)])
+def test_dsor_equals_its_definition_written_out(k, std_mul, range_mul, max_distance_m):
+    """DSOR: m_i = mean distance to the k nearest others within the bound, duplicates among
+    them left out (inf when none is left); T = mu + std_mul sigma (ddof 1) over the finite m_i;
+    keep m_i <= T range_mul r_i."""
+    points = _clustered_cloud(15)
+    ranges = np.linalg.norm(points, axis=1)
+    nearest = np.sort(_pairwise(points), axis=1)[:, 1:k + 1]
+    nearest[(nearest == 0) | (nearest > max_distance_m)] = np.inf
+    counts = np.isfinite(nearest).sum(axis=1)
+    mean = np.full(len(points), np.inf)
+    mean[counts > 0] = np.where(np.isfinite(nearest), nearest, 0).sum(axis=1)[counts > 0] \
+        / counts[counts > 0]
+    finite = mean[np.isfinite(mean)]
+    threshold = finite.mean() + std_mul * finite.std(ddof=1)
+    expected = mean <= threshold * range_mul * ranges
+    keep = dsor_keep(points, ranges, k=k, std_mul=std_mul, range_mul=range_mul,
+                     max_distance_m=max_distance_m)
+    assert 0 < keep.sum() < len(points)
+    np.testing.assert_array_equal(keep, expected)
+
+
+def test_dsor_with_moments_given_tests_even_a_tiny_input():
+    """Moments from elsewhere (a map's pooled values) apply to a tile of k points or fewer."""
+    from smokeclean.filters.statistical import Moments
+
+    points = np.array([[5.0, 0, 0], [5.1, 0, 0], [5.0, 0.3, 0]])
+    ranges = np.linalg.norm(points, axis=1)
+    # k = 2: m = 0.2, 0.208, 0.308; T = 5 (given) -> bound 5 * 0.01 * r = about 0.25 m
+    keep = dsor_keep(points, ranges, k=2, std_mul=0.0, range_mul=0.01,
+                     moments=Moments.fixed(5.0, 0.0))
+    m = np.array([0.2, (0.1 + np.hypot(0.1, 0.3)) / 2, (0.3 + np.hypot(0.1, 0.3)) / 2])
+    np.testing.assert_array_equal(keep, m <= 5.0 * 0.01 * ranges)
+    np.testing.assert_array_equal(keep, [True, True, False])
+
+
 def test_statistical_filters_on_tiny_inputs_return_bool_masks_and_queries_select():
     from smokeclean.filters.statistical import doscor_distances, sor_distances
 

@@ -15,6 +15,7 @@ from functools import cached_property
 import numpy as np
 
 from smokeclean.cloud import Cloud
+from smokeclean.filters.statistical import Moments
 from smokeclean.options import Section
 
 # What a stage may need from its input; the pipeline skips a stage (with a warning) when a need
@@ -65,6 +66,12 @@ class StageOutput:
 
 
 Apply = Callable[[ScanView, np.ndarray, Section, Mapping[str, object]], StageOutput]
+
+
+def fixed_moments(cfg: Section) -> Moments | None:
+    """The moments fixed by a section's ``mean_m`` and ``std_m`` (set together, as
+    :class:`~smokeclean.options.Section` checks); None: from the cloud."""
+    return None if cfg.mean_m is None else Moments.fixed(cfg.mean_m, cfg.std_m)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from smokeclean.options import (
     option,
     search_bound_option,
 )
-from smokeclean.stages.base import Reach, ScanView, Stage, StageFit, StageOutput
+from smokeclean.stages.base import Reach, ScanView, Stage, StageFit, StageOutput, fixed_moments
 
 
 @dataclass(frozen=True)
@@ -121,12 +121,6 @@ class GateDetails:
     dark_points: int
 
 
-def _moments(cfg) -> Moments | None:
-    if cfg.mean_m is None or cfg.std_m is None:
-        return None
-    return Moments.fixed(cfg.mean_m, cfg.std_m)
-
-
 def _bound(cfg) -> float:
     return np.inf if cfg.max_distance_m is None else cfg.max_distance_m
 
@@ -138,13 +132,13 @@ def _ror(scan: ScanView, index: np.ndarray, cfg: RorConfig, earlier) -> StageOut
 
 def _sor(scan: ScanView, index: np.ndarray, cfg: SorConfig, earlier) -> StageOutput:
     return StageOutput(sor_keep(scan.positions[index], k=cfg.k, std_ratio=cfg.std_ratio,
-                                max_distance_m=_bound(cfg), moments=_moments(cfg)))
+                                max_distance_m=_bound(cfg), moments=fixed_moments(cfg)))
 
 
 def _dsor(scan: ScanView, index: np.ndarray, cfg: DsorConfig, earlier) -> StageOutput:
     return StageOutput(dsor_keep(scan.positions[index], scan.ranges_m[index], k=cfg.k,
                                  std_mul=cfg.std_mul, range_mul=cfg.range_mul,
-                                 max_distance_m=_bound(cfg), moments=_moments(cfg)))
+                                 max_distance_m=_bound(cfg), moments=fixed_moments(cfg)))
 
 
 def _dror_mask(scan: ScanView, index: np.ndarray, cfg: DrorConfig,

@@ -9,7 +9,7 @@ import numpy as np
 from smokeclean.errors import ConfigError
 from smokeclean.filters.statistical import Moments, doscor_distances, doscor_keep
 from smokeclean.options import Section, band_option, fixed_mean_option, fixed_std_option, option
-from smokeclean.stages.base import ScanView, Stage, StageFit, StageOutput
+from smokeclean.stages.base import ScanView, Stage, StageFit, StageOutput, fixed_moments
 
 
 @dataclass(frozen=True)
@@ -42,10 +42,8 @@ def _ball(cfg: DoscorConfig) -> dict:
 
 
 def apply(scan: ScanView, index: np.ndarray, cfg: DoscorConfig, earlier) -> StageOutput:
-    moments = None if cfg.mean_m is None or cfg.std_m is None else Moments.fixed(cfg.mean_m,
-                                                                                  cfg.std_m)
     return StageOutput(doscor_keep(scan.positions[index], scan.ranges_m[index], c_th=cfg.c_th,
-                                   r_th=cfg.r_th, moments=moments, **_ball(cfg)))
+                                   r_th=cfg.r_th, moments=fixed_moments(cfg), **_ball(cfg)))
 
 
 def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: DoscorConfig,
