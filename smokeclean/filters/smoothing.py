@@ -17,16 +17,16 @@ def rings_from_elevation(inclination_rad: np.ndarray, min_gap_deg: float = 0.08)
     """Ring index per point from its elevation, for clouds without a ring field.
 
     Beams sit at fixed elevations: sorted elevations form tight clusters separated by gaps of
-    about the beam spacing. A gap counts when it exceeds ``min_gap_deg`` and 5x the median of the
-    non-zero gaps. Ring 0 is the lowest beam.
+    about the beam spacing. A gap counts when it exceeds ``min_gap_deg`` and 5x the median gap
+    (zero gaps included: a beam whose points share one elevation exactly is a tight cluster too).
+    Ring 0 is the lowest beam.
     """
     if len(inclination_rad) == 0:
         return np.zeros(0, dtype=np.int64)
     elevation = np.pi / 2 - inclination_rad
     order = np.argsort(elevation, kind="stable")
     gaps = np.diff(elevation[order])
-    nonzero = gaps[gaps > 0]
-    threshold = max(np.deg2rad(min_gap_deg), 5 * np.median(nonzero) if len(nonzero) else 0)
+    threshold = max(np.deg2rad(min_gap_deg), 5 * np.median(gaps) if len(gaps) else 0)
     ring_sorted = np.concatenate([[0], np.cumsum(gaps > threshold)])
     rings = np.empty(len(order), dtype=np.int64)
     rings[order] = ring_sorted
@@ -42,7 +42,8 @@ def scan_line_order(rings: np.ndarray, azimuth_rad: np.ndarray) -> tuple[np.ndar
 
 
 def optimal_window(signal_segments: list[np.ndarray], polyorder: int, max_window: int) -> int:
-    """w_opt (paper Eq. 8, exponent read as 1/(2n+5)), rounded to an odd integer in range.
+    """w_opt (paper Eq. 8, exponent read as 1/(2n+5)), rounded to an odd integer in range: at most
+    ``max_window`` and at least the smallest window for order n (n + 2 made odd), which wins.
 
     w_opt = [2(n+2) ((2n+3)!)^2 / ((n+1)!)^2 * sigma^2 / nu_n]^(1/(2n+5)), with sigma^2 the noise
     variance (from the MAD of second differences: var(D^2 eps) = 6 sigma^2) and nu_n the mean
@@ -61,8 +62,8 @@ def optimal_window(signal_segments: list[np.ndarray], polyorder: int, max_window
     nu = max(np.median(dm**2) - comb(2 * m, m) * sigma2, 1e-12)
     constant = 2 * (n + 2) * factorial(2 * n + 3) ** 2 / factorial(n + 1) ** 2
     w = (constant * sigma2 / nu) ** (1 / (2 * n + 5)) if sigma2 > 0 else smallest
-    w = int(np.clip(np.floor(w), smallest, max_window))
-    return w if w % 2 else w - 1 if w - 1 >= smallest else w + 1
+    w = int(max(min(np.floor(w), max_window), smallest))
+    return w if w % 2 else w - 1  # an even w is above the (odd) smallest
 
 
 def _residuals(signal: np.ndarray, starts: np.ndarray, band: np.ndarray, polyorder: list[int],
