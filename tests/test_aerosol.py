@@ -3,8 +3,11 @@ answers on crafted clouds."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
+from scipy import stats
 
 import smokeclean
 from smokeclean.analysis.metrics import count
@@ -14,7 +17,9 @@ from smokeclean.filters.aerosol import (
     direction_tree,
     floor_by_range,
     in_front,
+    resolve_seeds,
     seen_through,
+    surface_floor_m,
 )
 from smokeclean.filters.intensity_gate import (
     intensity_gate,
@@ -23,6 +28,10 @@ from smokeclean.filters.intensity_gate import (
     range_falloff,
     reference_intensity,
 )
+from smokeclean.filters.radius import azimuth_resolution_rad
+from smokeclean.filters.range import spherical
+from smokeclean.stages.aerosol import STAGE, AerosolConfig, apply
+from smokeclean.stages.base import ScanView
 
 from conftest import box_tunnel_scan
 
@@ -227,3 +236,469 @@ def test_a_maps_spacing_floor_is_the_nearer_halfs_nearest_neighbour_distance():
     ranges = np.r_[np.linspace(0.5, 5, 50), np.linspace(5.5, 40, 50), 1.0, 1.0]
     assert _min_spacing_m(nearest, ranges) == pytest.approx(0.1)
     assert _min_spacing_m(np.full(3, np.inf), np.ones(3)) == 0.0
+
+
+# --- the stage's options reach the gate and the geometry -------------------------------------
+
+
+def _view(positions: np.ndarray, intensity: np.ndarray) -> tuple[ScanView, np.ndarray]:
+    """A scan view with the sensor at the origin, and every point a candidate."""
+    positions = np.asarray(positions, dtype=np.float64)
+    r, inclination, azimuth = spherical(positions)
+    view = ScanView(None, positions, r, inclination, azimuth, np.asarray(intensity, np.float64))
+    return view, np.arange(len(positions))
+
+
+def _tunnel_view(intensity_scale: float = 1.0, **scene) -> tuple[ScanView, np.ndarray]:
+    cloud = box_tunnel_scan(**scene)
+    return _view(cloud.positions, cloud.fields["intensity"] * intensity_scale)
+
+
+def test_stage_removes_what_the_geometry_finds_with_the_stages_options():
+    """A fixed gate, alpha, spacing floor and surface floor and non-default tests: the stage
+    removes what aerosol_seeds and resolve_seeds called with those options find, and reports
+    their counts. Intensities x 0.1 (smoke 0-0.5, walls 4 +- 0.8) keep the gates below 1."""
+    view, index = _tunnel_view(0.1)
+    geometry = dict(k_nn=12, k_context=5, context_ratio=1.2, beta=2.0, thickness=0.6,
+                    noise_multiple=2.0, dense_range_m=3.5, max_distance_m=0.3)
+    cfg = AerosolConfig(threshold=0.25, sparse_threshold=0.4, beam_spacing_rad=0.015,
+                        min_spacing_m=0.02, surface_floor_m=0.004, min_component=20,
+                        join_share=0.5, **geometry)
+    out = apply(view, index, cfg, {})
+    seeds = aerosol_seeds(view.positions, view.ranges_m, view.intensity, threshold=0.25,
+                          sparse_threshold=0.4, alpha_rad=0.015, floor_m=0.004,
+                          min_spacing_m=0.02, **geometry)
+    removed, kept = resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, len(index),
+                                  min_component=20, join_share=0.5, k_nn=12)
+    assert 100 < removed.sum() < 400  # of the 400 smoke returns
+    np.testing.assert_array_equal(out.keep, ~removed)
+    d = out.details
+    assert (d.branch, d.threshold, d.sparse_threshold, d.alpha_rad, d.floor_m, d.fit) == \
+        ("fixed", 0.25, 0.4, 0.015, 0.004, None)
+    assert (d.candidates, d.seeds_dense, d.seeds_sparse, d.seeds_kept, d.seen_through) == \
+        (len(seeds.candidates), seeds.dense, seeds.sparse, kept, 0)
+    assert not d.range_compensated and out.notes == ()
+
+
+def test_a_fixed_threshold_alone_gates_the_isolated_test_at_sparse_ratio_times_it():
+    view, index = _tunnel_view()
+    details = apply(view, index, AerosolConfig(threshold=3.0, sparse_ratio=1.5), {}).details
+    assert (details.branch, details.threshold, details.sparse_threshold) == ("fixed", 3.0, 4.5)
+    assert details.candidates == int((view.intensity <= 4.5).sum())
+
+
+def _brighter_with_range() -> tuple[ScanView, np.ndarray]:
+    """The tunnel without smoke, its walls brighter with range (one intensity mode): the
+    surfaces' reference, the median of the farther half, is well above the median of all."""
+    cloud = box_tunnel_scan(smoke_points=0)
+    r = np.linalg.norm(cloud.positions, axis=1)
+    return _view(cloud.positions, cloud.fields["intensity"] * (1 + r / 5))
+
+
+def test_no_mode_reference_gates_at_max_ratio_times_the_surfaces_intensity():
+    view, index = _brighter_with_range()
+    reference = reference_intensity(view.intensity, view.ranges_m)
+    assert reference > 1.2 * np.median(view.intensity)
+    d = apply(view, index, AerosolConfig(no_mode="reference", max_ratio=0.3), {}).details
+    assert d.branch == "reference" and d.threshold == pytest.approx(0.3 * reference)
+    assert d.sparse_threshold == pytest.approx(0.6 * reference)
+
+
+@pytest.mark.parametrize("options, smoke", [({"fallback_quantile": 0.2, "max_ratio": 0.9}, 0),
+                                            ({"quantile": 0.5}, 400)])
+def test_stage_gate_is_the_intensity_gate_with_the_stages_quantiles(options, smoke):
+    """Without smoke (no low mode) the paper's fallback quantile sets I_th, with the smoke the
+    quantile of its mode's Weibull: both as intensity_gate called with the stage's options and
+    the surfaces' reference."""
+    view, index = _tunnel_view(smoke_points=smoke)
+    values, ranges = view.intensity, view.ranges_m
+    gate = intensity_gate(values, reference=reference_intensity(values, ranges), **options)
+    default = intensity_gate(values, reference=reference_intensity(values, ranges),
+                             max_ratio=options.get("max_ratio", 0.5))
+    assert gate.threshold != pytest.approx(default.threshold, rel=0.05)
+    details = apply(view, index, AerosolConfig(**options), {}).details
+    assert details.branch == gate.branch and details.threshold == gate.threshold
+
+
+def test_reported_fit_stands_for_the_smoke_below_the_gate():
+    """The mode's Weibull, with n = the returns at or below I_th over its cdf there: about the
+    400 smoke returns of the tunnel (Weibull(2, 2) intensities)."""
+    view, index = _tunnel_view()
+    d = apply(view, index, AerosolConfig(), {}).details
+    gate = intensity_gate(view.intensity,
+                          reference=reference_intensity(view.intensity, view.ranges_m))
+    shape, scale = gate.fit
+    below = (view.intensity <= d.threshold).sum()
+    n = int(below / stats.weibull_min.cdf(d.threshold, shape, scale=scale))
+    assert (d.fit.shape, d.fit.scale, d.fit.location, d.fit.n) == (shape, scale, 0.0, n)
+    assert below < 350 < n < 450
+
+
+def test_range_compensation_on_gates_i_r_squared():
+    view, index = _tunnel_view()
+    compensated = range_compensated(view.intensity, view.ranges_m)
+    gate = intensity_gate(compensated, reference=reference_intensity(compensated, view.ranges_m))
+    out = apply(view, index, AerosolConfig(range_compensation="on"), {})
+    assert out.details.range_compensated and out.details.threshold == gate.threshold
+    assert "range-compensated: I r^2" in out.notes
+
+
+def test_constant_intensity_removes_nothing_unless_geometry_tests_every_point():
+    cloud = box_tunnel_scan()
+    smoke = cloud.fields["label"] == 1
+    flat, index = _view(cloud.positions, np.full(len(smoke), 7.0))
+    off = apply(flat, index, AerosolConfig(), {})
+    assert off.keep.all() and "aerosol.constant_intensity" in off.skipped
+    assert off.details.branch == "constant"
+    geometry = apply(flat, index, AerosolConfig(constant_intensity="geometry"), {})
+    assert geometry.details.threshold == np.inf
+    assert (~geometry.keep)[smoke].mean() > 0.5 and (~geometry.keep)[~smoke].mean() < 0.01
+    # with contrast the option changes nothing
+    contrast, _ = _view(cloud.positions, cloud.fields["intensity"])
+    np.testing.assert_array_equal(
+        apply(contrast, index, AerosolConfig(constant_intensity="geometry"), {}).keep,
+        apply(contrast, index, AerosolConfig(), {}).keep)
+
+
+def test_context_mode_counts_neighbours_within_the_mode_as_dark():
+    """context_min = the end of the lowest mode, at most max_ratio x the surfaces' intensity;
+    0 (context_ratio alone) without context_mode."""
+    view, index = _tunnel_view(0.1)
+    values, ranges, points = view.intensity, view.ranges_m, view.positions
+    reference = reference_intensity(values, ranges)
+    gate = intensity_gate(values, reference=reference, max_ratio=0.15)
+    assert 0.15 * reference < gate.mode_edge  # the cap binds
+    for mode, context_min in ((False, 0.0), (True, 0.15 * reference)):
+        cfg = AerosolConfig(context_mode=mode, max_ratio=0.15, surface_floor_m=0.004,
+                            min_component=1)
+        out = apply(view, index, cfg, {})
+        seeds = aerosol_seeds(points, ranges, values, threshold=out.details.threshold,
+                              sparse_threshold=out.details.sparse_threshold,
+                              alpha_rad=out.details.alpha_rad, floor_m=0.004,
+                              context_min=context_min)
+        removed, _ = resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours,
+                                   len(index), min_component=1)
+        np.testing.assert_array_equal(out.keep, ~removed)
+
+
+def test_measured_alpha_is_the_azimuth_resolution_of_500_points():
+    view, index = _tunnel_view()
+    d = apply(view, index, AerosolConfig(), {}).details
+    assert d.alpha_rad == azimuth_resolution_rad(view.positions, view.ranges_xy_m, sample=500)
+    assert d.alpha_rad == pytest.approx(2 * np.pi / 512, rel=0.2)  # 512 columns
+
+
+@pytest.mark.parametrize("bins, bound", [(0, np.inf), (5, 0.05)])
+def test_measured_floor_is_the_thickness_of_the_bright_surfaces_near_the_candidates(bins,
+                                                                                  bound):
+    """The k_nn neighbourhoods of the points brighter than the surfaces' reference within the
+    candidates' 90th-percentile range: their median thickness (one floor), or the floor by
+    range, reported as its median over the candidates."""
+    view, index = _tunnel_view()
+    values, ranges, points = view.intensity, view.ranges_m, view.positions
+    cfg = AerosolConfig(floor_bins=bins, max_distance_m=None if bins == 0 else bound,
+                        k_nn=12, k_context=4)
+    d = apply(view, index, cfg, {}).details
+    dark = values <= d.sparse_threshold
+    near = ranges <= np.percentile(ranges[dark], 90)
+    bright = values > reference_intensity(values, ranges)
+    picks, floors = surface_floor_m(points, bright & near, 12, max_distance_m=bound)
+    assert len(picks) == 500
+    if bins:
+        by_range = floor_by_range(ranges, ranges[picks], floors, bins)
+        expected = np.median(by_range[dark])
+        assert expected != pytest.approx(np.median(by_range), rel=0.01)  # not over all points
+        unbounded = surface_floor_m(points, bright & near, 12)[1]
+        assert np.median(floors) != pytest.approx(np.median(unbounded), rel=0.01)
+    else:
+        expected = np.median(floors)
+        assert 0.003 < expected < 0.02  # the walls' 1 cm range noise
+    assert d.floor_m == pytest.approx(expected, rel=1e-12)
+
+
+def test_smoke_with_no_surface_near_it_is_found_by_its_thickness_alone():
+    """A ball of smoke 1 m ahead: no wall point within the candidates' ranges, so no surface
+    floor (0) and the volume test is thickness alone."""
+    view, index = _tunnel_view(smoke_center=(1.0, 0.0, 0.2), smoke_radius_m=0.4)
+    out = apply(view, index, AerosolConfig(), {})
+    assert out.details.floor_m == 0.0
+    assert (~out.keep)[-400:].mean() > 0.8 and out.keep[:-400].all()
+
+
+def test_a_gate_below_every_intensity_tests_nothing():
+    view, index = _tunnel_view()
+    out = apply(view, index, AerosolConfig(threshold=0.0), {})
+    assert out.keep.all() and out.details.candidates == 0 and out.details.floor_m == 0.0
+
+
+def _smoke_before_wall(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A single-return scan of a wall 6 m ahead (a 0.4 degree grid of directions) with smoke at
+    1.5-4 m before it: every beam of one patch returns from the smoke (a front filling the
+    view), every other beam of the patch beside it; nine dark returns at 5 m, 2 degrees apart,
+    in the dense patch. (points, intensity, the nine.)"""
+    rng = np.random.default_rng(seed)
+    az, el = np.meshgrid(np.arange(-30, 30, 0.4), np.arange(-10, 10, 0.4))
+    az, el = az.ravel(), el.ravel()
+    d = np.c_[np.cos(np.deg2rad(el)) * np.cos(np.deg2rad(az)),
+              np.cos(np.deg2rad(el)) * np.sin(np.deg2rad(az)), np.sin(np.deg2rad(el))]
+    ranges = 6.0 / d[:, 0] + rng.normal(0, 0.01, len(d))
+    intensity = rng.normal(40, 8, len(d))
+    band = np.abs(el) < 5
+    smoke = band & (((az > 2) & (az < 12)) | ((az >= 12) & (az < 20) & (rng.random(len(d)) < 0.5)))
+    ranges[smoke] = rng.uniform(1.5, 4.0, smoke.sum())
+    intensity[smoke] = 2 * rng.weibull(2.0, smoke.sum())
+    far = np.flatnonzero(np.isin(np.rint(az / 0.4), [12, 17, 22])
+                         & np.isin(np.rint(el / 0.4), [-5, 0, 5]))
+    ranges[far] = 5.0
+    return d * ranges[:, None], intensity, far
+
+
+def test_front_and_seen_through_options_reach_the_scan_tests():
+    """front_ratio rescues dense candidates that fail a strict volume test, the seen-through
+    test keeps the farthest removed returns with smoke well in front: both with the stage's
+    direction_k and ratios, as the filter functions called directly find. The nine returns at
+    5 m are isolated seeds and are removed, though nothing lies behind them."""
+    points, intensity, far = _smoke_before_wall()
+    view, index = _view(points, intensity)
+    fixed = dict(threshold=2.2, sparse_threshold=4.4, beam_spacing_rad=0.007,
+                 surface_floor_m=0.003)
+    cfg = AerosolConfig(thickness=4.0, front_ratio=0.6, direction_k=6, through_front=0.6,
+                        through_back=0.9, min_component=20, **fixed)
+    out = apply(view, index, cfg, {})
+    ranges = view.ranges_m
+    directions = direction_tree(points, ranges)
+    common = dict(threshold=2.2, sparse_threshold=4.4, alpha_rad=0.007, floor_m=0.003,
+                  thickness=4.0)
+    strict = aerosol_seeds(points, ranges, intensity, **common)
+    seeds = aerosol_seeds(points, ranges, intensity, front_ratio=0.6, front_k=6,
+                          directions=directions, **common)
+    assert seeds.dense > strict.dense + 50
+    removed, kept = resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, len(index),
+                                  min_component=20)
+    tested = removed.copy()
+    tested[seeds.rows[seeds.isolated]] = False
+    rows = np.flatnonzero(tested)
+    surface = rows[seen_through(points, ranges, rows, k=6, back_ratio=0.9, front_ratio=0.6,
+                                tree=directions)]
+    removed[surface] = False
+    assert 20 < len(surface) < removed.sum()
+    np.testing.assert_array_equal(out.keep, ~removed)
+    assert (out.details.seeds_kept, out.details.seen_through) == (kept, len(surface))
+    assert removed[far].all()
+    assert seen_through(points, ranges, far, k=6, back_ratio=0.9, front_ratio=0.6).all()
+    # front_ratio alone: no seen-through test
+    front_only = apply(view, index, replace(cfg, through_front=0.0), {})
+    removed, _ = resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, len(index),
+                               min_component=20)
+    np.testing.assert_array_equal(front_only.keep, ~removed)
+
+
+def test_tile_seeds_test_only_the_tiles_core():
+    view, index = _tunnel_view()
+    core = np.arange(0, len(index), 2)
+    seeds = STAGE.groups.seeds(view, index, core, AerosolConfig())
+    whole = STAGE.groups.seeds(view, index, index, AerosolConfig())
+    assert np.isin(seeds.candidates, core).all() and np.isin(seeds.rows, core).all()
+    np.testing.assert_array_equal(seeds.candidates, whole.candidates[whole.candidates % 2 == 0])
+
+
+# --- maps: the fit over a sample, pooled over the tiles --------------------------------------
+
+
+def test_a_maps_spacing_floor_leaves_duplicate_points_out():
+    from smokeclean.stages.aerosol import _min_spacing_m
+
+    nearest = np.r_[np.zeros(30), np.full(20, 0.05), np.full(50, 0.5)]  # 30 duplicates
+    ranges = np.r_[np.linspace(0.5, 5, 50), np.linspace(5.5, 40, 50)]
+    assert _min_spacing_m(nearest, ranges) == pytest.approx(0.05)
+
+
+def _gathered(bound_m: float, sample: np.ndarray | None = None, n: int = 600):
+    """A tile of a map: n points scattered over a floor 1-15 m from the trajectory (2 cm
+    bumps), every third sampled; the volume test within 8 m, k_nn 8."""
+    from smokeclean.stages.aerosol import _gather
+
+    rng = np.random.default_rng(7)
+    points = np.c_[rng.uniform(1, 15, n), rng.uniform(-2, 2, n), rng.normal(-1, 0.02, n)]
+    view, index = _view(points, rng.normal(40, 8, n))
+    sample = np.arange(0, n, 3) if sample is None else sample
+    cfg = AerosolConfig(dense_range_m=8.0, k_nn=8)
+    return view, sample, cfg, _gather(view, index, sample, cfg, bound_m)
+
+
+def test_a_maps_sample_is_gathered_within_the_tiles_halo():
+    """Nearest-neighbour distances, beam-spacing ratios and the floor's neighbourhoods all
+    stop at the halo (0.3 m: beyond it, no neighbour); the floor samples the sampled points
+    within the volume test's range."""
+    from smokeclean.filters.radius import azimuth_ratios
+
+    view, sample, cfg, part = _gathered(0.3)
+    values, ranges, ratios, nearest, floors, floor_values, floor_ranges = part
+    points = view.positions
+    np.testing.assert_array_equal(values, view.intensity[sample])
+    np.testing.assert_array_equal(ranges, view.ranges_m[sample])
+    np.testing.assert_array_equal(
+        ratios, azimuth_ratios(points, view.ranges_xy_m, sample, max_distance_m=0.3))
+    exact = np.sort(np.linalg.norm(points[sample][:, None] - points[None], axis=2), 1)[:, 1]
+    np.testing.assert_allclose(nearest, np.where(exact <= 0.3, exact, np.inf))
+    assert np.isinf(nearest).any() and np.isfinite(nearest).any()
+    mask = np.zeros(len(points), dtype=bool)
+    mask[sample[view.ranges_m[sample] <= 8.0]] = True
+    picks, expected = surface_floor_m(points, mask, 8, sample=mask.sum(), max_distance_m=0.3)
+    assert len(picks) == mask.sum() > 50
+    np.testing.assert_array_equal(floors, expected)
+    np.testing.assert_array_equal(floor_values, view.intensity[picks])
+    np.testing.assert_array_equal(floor_ranges, view.ranges_m[picks])
+
+
+def test_a_tile_with_two_points_or_no_sample_adds_what_it_has():
+    from smokeclean.stages.aerosol import _combine, _gather
+
+    pair, index = _view(np.array([[2.0, 0.0, 0.0], [2.0, 0.3, 0.0]]), np.array([1.0, 5.0]))
+    nearest = _gather(pair, index, index, AerosolConfig(), np.inf)[3]
+    np.testing.assert_allclose(nearest, [0.3, 0.3])
+    _, _, cfg, part = _gathered(np.inf)
+    _, _, _, empty = _gathered(np.inf, sample=np.zeros(0, dtype=np.int64))
+    assert [len(a) for a in empty] == [0] * 7
+    assert _combine([empty, part], cfg) == _combine([part], cfg)
+
+
+def _parts(rng) -> list:
+    """Two tiles' samples: surfaces brighter with range (one mode), beam-spacing ratios, nearest
+    distances (some beyond the halo), and floor neighbourhoods half bright, half dark."""
+    parts = []
+    for _ in range(2):
+        ranges = rng.uniform(1, 20, 1000)
+        values = rng.normal(40, 8, 1000) * (1 + ranges / 5)
+        nearest = np.where(rng.random(1000) < 0.1, np.inf, rng.uniform(0.02, 0.2, 1000))
+        floor_ranges = rng.uniform(1, 8, 100)
+        floor_values = np.where(np.arange(100) % 2 == 0, 5000.0, 5.0)
+        parts.append((values, ranges, rng.uniform(0.01, 0.02, 300), nearest,
+                      rng.uniform(0.005, 0.03, 100), floor_values, floor_ranges))
+    return parts
+
+
+def test_a_maps_fit_pools_the_tiles_samples():
+    from smokeclean.stages.aerosol import _combine, _min_spacing_m
+
+    parts = _parts(np.random.default_rng(8))
+    values, ranges, ratios, nearest, floors, floor_values, _ = (
+        np.concatenate([p[i] for p in parts]) for i in range(7))
+    reference = reference_intensity(values, ranges)
+    fitted = _combine(parts, AerosolConfig(no_mode="reference", sparse_ratio=3.0))
+    assert fitted == pytest.approx({
+        "beam_spacing_rad": np.median(ratios), "min_spacing_m": _min_spacing_m(nearest, ranges),
+        "surface_floor_m": np.median(floors[floor_values > reference]),
+        "range_compensation": "off", "threshold": 0.5 * reference,
+        "sparse_threshold": 1.5 * reference})
+    assert _combine([], AerosolConfig()) == {
+        "beam_spacing_rad": np.deg2rad(0.2), "min_spacing_m": 0.0, "surface_floor_m": 0.0,
+        "range_compensation": "off"}
+
+
+def test_a_maps_fit_with_range_compensation_gates_and_floors_i_r_squared():
+    """I r^2 for the gate and for which floor neighbourhoods are brighter than the surfaces:
+    the bright floor samples (5000 at 1-8 m) compensated to 5e3-3e5 against the walls' I r^2."""
+    from smokeclean.stages.aerosol import _combine
+
+    parts = _parts(np.random.default_rng(9))
+    values, ranges, _, _, floors, floor_values, floor_ranges = (
+        np.concatenate([p[i] for p in parts]) for i in range(7))
+    compensated = range_compensated(values, ranges)
+    reference = reference_intensity(compensated, ranges)
+    bright = range_compensated(floor_values, floor_ranges) > reference
+    assert 0 < bright.sum() < (floor_values > 100).sum()  # compensation changes which
+    fitted = _combine(parts, AerosolConfig(no_mode="reference", range_compensation="on"))
+    assert fitted["range_compensation"] == "on"
+    assert fitted["threshold"] == pytest.approx(0.5 * reference)
+    assert fitted["surface_floor_m"] == pytest.approx(np.median(floors[bright]))
+
+
+# --- the direction tests on a fan of beams --------------------------------------------------
+
+
+def _fan(ranges: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Beams in one plane at azimuths 0, 1, 1.9, 2.7, 3.4, 4 degrees (gaps shrinking by 0.1):
+    every beam's nearest beams in direction are unambiguous (for beam 3: 4, 2, 5, 1, 0)."""
+    az = np.deg2rad([0.0, 1.0, 1.9, 2.7, 3.4, 4.0])
+    ranges = np.asarray(ranges, dtype=np.float64)
+    return np.c_[np.cos(az), np.sin(az), np.zeros(6)] * ranges[:, None], ranges
+
+
+def test_seen_through_compares_with_the_k_returns_nearest_in_direction():
+    """Beam 3 at 5 m: its two nearest beams are 4 (2 m, well in front) and 2 (5.1 m, about as
+    far): a surface seen through aerosol. Its third nearest, 5, reaches 8 m: with k = 3 it is
+    not the farthest."""
+    points, ranges = _fan([1.0, 1.0, 5.1, 5.0, 2.0, 8.0])
+    three = np.array([3])
+    assert seen_through(points, ranges, three, k=2).tolist() == [True]
+    assert seen_through(points, ranges, three, k=3).tolist() == [False]
+    assert in_front(points, ranges, three, k=3, ratio=0.7).tolist() == [True]  # 5 < 0.7 x 8
+    assert in_front(points, ranges, three, k=2, ratio=0.7).tolist() == [False]
+
+
+def test_direction_tests_judge_each_query_by_its_own_neighbours():
+    """Beams 3 and 4 at once: 4 (2 m) floats in front of beams 3 and 5; 3 does not, and is the
+    farthest of beams 4 and 2 whatever 5 (8 m, not among its two nearest) reaches."""
+    points, ranges = _fan([1.0, 1.0, 5.1, 5.0, 2.0, 8.0])
+    both = np.array([3, 4])
+    assert in_front(points, ranges, both, k=2, ratio=0.7).tolist() == [False, True]
+    assert seen_through(points, ranges, both, k=2).tolist() == [True, False]
+
+
+def test_direction_tests_need_more_returns_than_they_compare_with():
+    points, ranges = _fan([1.0, 1.0, 5.1, 5.0, 2.0, 8.0])
+    for k in (6, 7):  # 5 other returns at most
+        for test in (in_front, seen_through):
+            found = test(points, ranges, np.arange(6), k=k)
+            assert found.dtype == bool and not found.any()
+    assert in_front(points, ranges, np.arange(6), k=5, ratio=0.7).any()
+
+
+def test_returns_nearer_than_a_metre_have_directions_too():
+    """The smoke of the wall scene at 0.5 m instead of 2 m (dust around a drone): it still
+    floats in front of the wall that the beams beside it reach."""
+    points, ranges, smoke, _ = _wall_behind_smoke()
+    ranges = np.where(smoke, 0.5, ranges)
+    points = points / np.linalg.norm(points, axis=1)[:, None] * ranges[:, None]
+    floating = in_front(points, ranges, np.arange(len(points)), k=8, ratio=0.5)
+    np.testing.assert_array_equal(floating, smoke)
+
+
+def test_floor_by_range_below_a_first_knot_nearer_than_a_metre():
+    sample_r = np.repeat([0.5, 2.0], 100)
+    sample_floor = np.repeat([0.004, 0.010], 100)
+    floor = floor_by_range(np.array([0.25, 0.5, 1.25, 3.0]), sample_r, sample_floor, bins=2)
+    np.testing.assert_allclose(floor, [0.002, 0.004, 0.007, 0.010])
+
+
+def test_surface_floor_needs_three_k_bright_points_and_then_samples_each():
+    rng = np.random.default_rng(10)
+    points = np.c_[rng.uniform(0, 2, (200, 2)), rng.normal(0, 0.01, 200)]
+    bright = np.arange(200) < 48  # 3 x 16
+    picks, floors = surface_floor_m(points, bright, 16)
+    np.testing.assert_array_equal(picks, np.arange(48))
+    assert len(floors) == 48 and (floors < 0.02).all()
+    bright[0] = False
+    picks, floors = surface_floor_m(points, bright, 16)
+    assert len(picks) == len(floors) == 0
+
+
+def test_seeds_resolve_into_components_and_join_the_listed_candidates():
+    """Ten points, k_nn 2. Seeds 0, 1, 2 (1 lists 0 and candidate 3; 2 lists 1 and 3; 0 lists
+    nothing), seeds 5, 6 (6 lists 5 and candidate 9) and seed 8 alone: components of 3, 2 and
+    1. A candidate joins when one kept seed lists it (join_share 0.5 x 2)."""
+    rows = np.array([0, 1, 2, 5, 6, 8])
+    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
+    candidates = np.array([3, 4, 9])
+
+    def resolve(min_component, rows=rows, neighbours=neighbours):
+        removed, kept = resolve_seeds(candidates, rows, neighbours, 10,
+                                      min_component=min_component, join_share=0.5, k_nn=2)
+        return np.flatnonzero(removed).tolist(), kept
+
+    assert resolve(3) == ([0, 1, 2, 3], 3)
+    assert resolve(2) == ([0, 1, 2, 3, 5, 6, 9], 5)
+    assert resolve(1) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
+    assert resolve(1, rows[-1:], neighbours[-1:]) == ([8], 1)
+    assert resolve(1, rows[:0], neighbours[:0]) == ([], 0)
