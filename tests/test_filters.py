@@ -371,8 +371,26 @@ def test_dsor_and_sor_keep_everything_without_a_statistic():
     same = np.ones((50, 3))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert dsor_keep(same, np.linalg.norm(same, axis=1), k=4).all()
-        assert sor_keep(same[:1], k=20).all()
+        for keep in (dsor_keep(same, np.linalg.norm(same, axis=1), k=4), sor_keep(same[:1], k=20)):
+            assert keep.dtype == bool and keep.all()
+
+
+def test_sor_tests_a_cloud_of_exactly_k_points_and_dsor_needs_k_plus_one():
+    """SOR counts the point itself, so k points are enough (Open3D); DSOR needs k others."""
+    points = np.vstack([np.c_[np.linspace(5, 5.19, 19), np.zeros(19), np.zeros(19)],
+                        [[9.0, 3.0, 0.0]]])
+    ranges = np.linalg.norm(points, axis=1)
+    np.testing.assert_array_equal(sor_keep(points, k=20), np.arange(20) < 19)
+    # five points on a line: the ends' mean distance 2.5 d is above T = mu = 2 d (0.2 r = 1)
+    line = dict(k=4, std_mul=0.0, range_mul=0.2)
+    assert dsor_keep(points[:4], ranges[:4], **line).all()
+    np.testing.assert_array_equal(dsor_keep(points[:5], ranges[:5], **line),
+                                  [False, True, True, True, False])
+
+
+def test_doscor_of_one_point_removes_it():
+    keep = doscor_keep(np.array([[5.0, 0.0, 0.0]]), np.array([5.0]))
+    np.testing.assert_array_equal(keep, [False])
 
 
 # --- w_opt (Eq. 8), rings, fixed moments: known answers ------------------------------------------
@@ -501,10 +519,12 @@ def test_sor_equals_its_definition_written_out(k, std_ratio, max_distance_m):
     from smokeclean.filters.statistical import Moments
 
     # three points, k = 5, moments given: the two missing neighbours count at the bound
-    padded = sor_keep(points[:3], k=5, max_distance_m=1.0, moments=Moments.fixed(0.5, 0.01))
-    d3 = np.minimum(np.sort(_pairwise(points[:3]), axis=1), 1.0)
-    m3 = np.c_[d3, np.ones((3, 2))].mean(axis=1)
+    three = np.array([[5.0, 0.0, 0.0], [5.1, 0.0, 0.0], [5.0, 0.1, 0.0]])
+    padded = sor_keep(three, k=5, max_distance_m=1.0, moments=Moments.fixed(0.5, 0.01))
+    d3 = np.minimum(np.sort(_pairwise(three), axis=1), 1.0)
+    m3 = np.c_[d3, np.ones((3, 2))].mean(axis=1)  # 0.44 to 0.45
     np.testing.assert_array_equal(padded, m3 <= 0.5 + 2.0 * 0.01)
+    assert padded.all()
 
 
 @pytest.mark.parametrize("k, std_mul, range_mul, max_distance_m", [
@@ -545,7 +565,7 @@ def test_dsor_with_moments_given_tests_even_a_tiny_input():
 
 
 def test_statistical_filters_on_tiny_inputs_return_bool_masks_and_queries_select():
-    from smokeclean.filters.statistical import doscor_distances, sor_distances
+    from smokeclean.filters.statistical import doscor_distances, dsor_distances, sor_distances
 
     empty = np.zeros((0, 3))
     for keep in (doscor_keep(empty, np.zeros(0)), sor_keep(empty), dsor_keep(empty, np.zeros(0))):
@@ -561,6 +581,8 @@ def test_statistical_filters_on_tiny_inputs_return_bool_masks_and_queries_select
         doscor_distances(points, ranges, radius_m=0.1, radius_per_m=0.02)[picks])
     np.testing.assert_array_equal(sor_distances(points, k=6, queries=picks),
                                   sor_distances(points, k=6)[picks])
+    np.testing.assert_array_equal(dsor_distances(points, k=6, queries=picks),
+                                  dsor_distances(points, k=6)[picks])
 
 
 def test_doscor_with_exactly_two_dense_points_applies_the_threshold():
