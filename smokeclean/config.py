@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from dataclasses import field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -136,14 +137,14 @@ def resolve(preset: str | None = None, config: Config | dict | str | Path | None
         preset = preset or config.base
     else:
         data = {}
-        if isinstance(config, (str, Path)):
+        if isinstance(config, (str, os.PathLike)):
             file_preset, data = load_yaml(config)
             if preset and file_preset and preset != file_preset:
                 raise ConfigError(f"{config} is based on preset '{file_preset}' but preset "
                                   f"'{preset}' was asked for; drop one of them")
             preset = preset or file_preset
-        elif isinstance(config, dict):
-            data = config
+        elif config is not None:
+            data = config  # a mapping; anything else is _merge's error, not silently ignored
         preset = preset or "default"
         result = _merge(preset_config(preset), data, str(config) if config else "config")
     if overrides:

@@ -1,0 +1,148 @@
+"""Config resolution: overrides, YAML files and what their errors say, and the printed YAML."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import yaml
+
+from smokeclean.config import (
+    SECTIONS,
+    Config,
+    dump_yaml,
+    flat_overrides,
+    load_yaml,
+    preset_config,
+    resolve,
+)
+from smokeclean.errors import ConfigError
+
+
+def test_resolve_names_the_base_preset_of_a_config_object():
+    ror = preset_config("ror")
+    assert resolve(None, ror) == ("ror", ror)
+    assert resolve("ror", ror)[0] == "ror"
+    # base is not part of equality: an equal Config labelled otherwise is still the asked preset
+    relabelled = dataclasses.replace(ror, base="paper")
+    assert resolve("ror", relabelled)[0] == "ror"
+    assert resolve(None, relabelled)[0] == "paper"
+
+
+def test_overrides_split_at_the_first_separator_only():
+    assert flat_overrides({"doscor_radius_m": 0.1, "range.max_range_m": 20.0,
+                           "range_min_range_m": 4.0}) == {
+        "doscor": {"radius_m": 0.1}, "range": {"max_range_m": 20.0, "min_range_m": 4.0}}
+    assert flat_overrides({"doscor.radius.m": 0.1}) == {"doscor": {"radius.m": 0.1}}
+    with pytest.raises(ConfigError, match=r"unknown option 'doscor\.radius\.m'"):
+        resolve("paper", overrides={"doscor.radius.m": 0.1})
+
+
+@pytest.mark.parametrize("key", ["nosuch_radius_m", "nosuch.radius_m", "doscor", "radius"])
+def test_an_override_naming_no_section_is_rejected(key):
+    with pytest.raises(ConfigError) as error:
+        flat_overrides({key: 1})
+    message = str(error.value)
+    assert f"'{key}'" in message and "<section>_<option>" in message
+    assert ", ".join(SECTIONS) in message
+
+
+def test_unknown_sections_and_options_list_the_known_ones():
+    with pytest.raises(ConfigError) as error:
+        resolve("paper", {"nosuch": {"enabled": True}})
+    assert "unknown section 'nosuch'" in str(error.value)
+    assert ", ".join(SECTIONS) in str(error.value)
+    with pytest.raises(ConfigError) as error:
+        resolve("paper", overrides={"doscor_nosuch": 1})
+    assert "unknown option 'doscor.nosuch'" in str(error.value)
+    assert "radius_m" in str(error.value) and "max_neighbors" in str(error.value)
+    with pytest.raises(ConfigError, match="section 'doscor' must be a mapping of options"):
+        resolve("paper", {"doscor": 0.1})
+
+
+@pytest.mark.parametrize("config", [["doscor"], [], 0.1])
+def test_a_config_that_is_no_mapping_is_an_error_not_ignored(config):
+    with pytest.raises(ConfigError) as error:
+        resolve("paper", config)
+    assert f"expected a mapping of sections, got {type(config).__name__}" in str(error.value)
+
+
+def _write(tmp_path, text, name="c.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_any_path_like_names_a_yaml_file(tmp_path):
+    class Location:
+        def __init__(self, path):
+            self.path = path
+
+        def __fspath__(self):
+            return str(self.path)
+
+    path = _write(tmp_path, "preset: paper\ndoscor:\n  radius_m: 0.07\n")
+    preset, config = resolve(None, Location(path))
+    assert preset == "paper" and config.doscor.radius_m == 0.07
+
+
+def test_errors_in_a_yaml_file_name_the_file(tmp_path):
+    path = _write(tmp_path, "doscor:\n  nosuch: 1\n")
+    with pytest.raises(ConfigError) as error:
+        resolve(None, path)
+    assert str(error.value).startswith(f"{path}: unknown option 'doscor.nosuch'")
+
+
+def test_a_yaml_syntax_error_names_its_line(tmp_path):
+    path = _write(tmp_path, "range:\n  split: true\ndoscor: radius_m: 0.1\n")
+    with pytest.raises(ConfigError) as error:
+        load_yaml(path)
+    assert str(error.value) == f"config file {path} is not valid YAML (line 3)"
+
+
+def test_a_yaml_error_without_a_position_is_still_a_config_error(tmp_path):
+    """A control character fails in PyYAML's reader, whose error carries no line."""
+    path = _write(tmp_path, "doscor:\n  radius_m: 0.1\x07\n")
+    with pytest.raises(ConfigError) as error:
+        load_yaml(path)
+    assert f"config file {path} is not valid YAML" in str(error.value)
+    assert "(line" not in str(error.value)
+
+
+def test_an_unreadable_config_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError) as error:
+        resolve(None, tmp_path)
+    assert str(error.value).startswith(f"cannot read config file {tmp_path}: ")
+
+
+def test_a_yaml_file_must_hold_a_mapping_of_sections(tmp_path):
+    path = _write(tmp_path, "- doscor\n- sg\n")
+    with pytest.raises(ConfigError) as error:
+        load_yaml(path)
+    assert str(error.value) == f"config file {path} must hold a mapping of sections"
+
+
+def test_a_yaml_file_naming_an_unknown_preset_lists_the_presets(tmp_path):
+    path = _write(tmp_path, "preset: nosuch\ndoscor:\n  radius_m: 0.1\n")
+    with pytest.raises(ConfigError) as error:
+        load_yaml(path)
+    message = str(error.value)
+    assert message.startswith(f"{path}: unknown preset 'nosuch'")
+    assert "default, paper, ror" in message
+
+
+def test_printed_config_lists_preset_then_sections_and_options_in_declared_order():
+    config = preset_config("lior")
+    printed = yaml.safe_load(dump_yaml(config, "lior"))
+    assert list(printed) == ["preset", *SECTIONS] and printed["preset"] == "lior"
+    for name, section in SECTIONS.items():
+        assert list(printed[name]) == [f.name for f in dataclasses.fields(section)]
+    assert list(yaml.safe_load(dump_yaml(config))) == list(SECTIONS)  # no preset: no key
+
+
+def test_printed_config_is_block_style_one_value_per_line():
+    text = dump_yaml(Config(), "paper")
+    assert "[" not in text and "{" not in text
+    assert "  max_range_bounds_m:\n  - 10.0\n  - 100.0\n" in text
+    assert all(line.startswith(("  ", "- ")) or line.endswith(":") or line == "preset: paper"
+               for line in text.splitlines())
