@@ -205,8 +205,8 @@ def intensity_histogram(x: np.ndarray, log_bins: int = 96, scale: float | None =
     last = np.unique(np.clip(np.round((log_edges - x0) / q - 0.5), 0, len(per_level) - 1)
                      ).astype(np.int64)
     starts = np.r_[0, last[:-1] + 1]
-    counts = np.add.reduceat(per_level, starts)
-    counts[-1] += per_level[last[-1] + 1:].sum()  # levels above the 99.9th percentile
+    # Levels above the last edge (the 99.9th percentile) are left out, as np.histogram does.
+    counts = np.add.reduceat(per_level[:last[-1] + 1], starts)
     edges = np.r_[max(0.0, x0 - 0.5 * q), x0 + q * (last + 0.5)]
     # Widths from the full level [x0 - q/2, ...): a level at 0 is not half as wide as the rest.
     widths = np.diff(np.log1p(np.r_[max(x0 - 0.5 * q, -0.5 * scale), edges[1:]] / scale))
