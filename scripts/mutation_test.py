@@ -39,7 +39,7 @@ SLICES = {
     "aerosol": (["filters/aerosol.py", "stages/aerosol.py"],
                 ["test_aerosol.py", "test_filters.py"]),
     "smoothing": (["filters/smoothing.py", "stages/savgol.py", "stages/ror2d.py"],
-                  ["test_smoothing.py", "test_filters.py"]),
+                  ["test_smoothing.py", "test_filters.py", "test_stages.py"]),
     "stages": (["stages/classic.py", "stages/doscor.py", "stages/base.py", "stages/__init__.py",
                 "stages/range_split.py"], ["test_stages.py", "test_pipeline.py"]),
     "pipeline": (["pipeline.py"], ["test_pipeline.py", "test_stages.py", "test_empty.py"]),
