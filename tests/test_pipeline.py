@@ -8,11 +8,14 @@ import numpy as np
 import pytest
 
 import smokeclean
+from smokeclean import pipeline
 from smokeclean._open3d import open3d
 from smokeclean.cloud import Cloud
-from smokeclean.config import PRESETS
-from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError
-from smokeclean.stages import BEYOND_R_MAX, STAGE_NAMES
+from smokeclean.config import PRESETS, resolve
+from smokeclean.errors import ConfigError, EmptyCloudError, InputError, MissingFieldError
+from smokeclean.pipeline import adaptive_r_min, prepare, run, run_prepared
+from smokeclean.stages import BEYOND_R_MAX, BY_NAME, KEPT, STAGE_NAMES
+from smokeclean.stages.range_split import RangeConfig, split_ranges
 
 from conftest import LOWEST_MODE, box_tunnel_scan
 
@@ -240,3 +243,281 @@ def test_classic_presets_agree_with_open3d_over_the_whole_outdoor_cloud(path):
     expected = np.ones(len(cloud), dtype=bool)
     expected[kept] = False
     assert (smokeclean.clean(cloud, preset="sor").smoke_mask != expected).sum() <= 5
+
+
+# --- the range split, the report of every stage, origins, timing ---------------------------------
+
+def _config(preset: str = "paper", **overrides):
+    return resolve(preset, None, overrides)[1]
+
+
+def test_split_ranges_bands_at_fixed_ranges_include_both_bounds_and_skip_no_returns():
+    """r_min = 3 and r_max = 10: close is r < 3, long is 3 <= r <= 10, beyond is r > 10; the
+    two invalid points (ranges 0 and 20) are in no band and not beyond."""
+    ranges = np.array([1.0, 3.0, 5.0, 10.0, 10.5, 0.0, 20.0])
+    valid = np.array([True, True, True, True, True, False, False])
+    split = split_ranges(ranges, valid, RangeConfig(max_range_m=10.0, min_range_m=3.0))
+    np.testing.assert_array_equal(split.bands["close"], [1, 0, 0, 0, 0, 0, 0])
+    np.testing.assert_array_equal(split.bands["long"], [0, 1, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(split.bands["all"], [1, 1, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(split.beyond, [0, 0, 0, 0, 1, 0, 0])
+    assert split.details() == {"r_max_m": 10.0, "d_lon_m": pytest.approx(31.44, abs=0.01),
+                               "r_min_m": 3.0, "close_points": 1, "long_points": 3,
+                               "beyond_r_max_points": 1}
+
+
+def test_split_ranges_options_reach_the_bands():
+    """Ranges 1..20 m: at most 5 close points puts r_min at the 6th range (6 m) when the bounds
+    allow it, at the upper bound (4 m) when not; r_max is d_lon = 31.44 m clamped to its bounds;
+    without a split one band holds every point up to r_max, without r_max every point."""
+    ranges = np.arange(1.0, 21.0)
+    valid = np.ones(20, dtype=bool)
+    adaptive = split_ranges(ranges, valid, RangeConfig(close_max_points=5))
+    assert adaptive.r_min_m == 6.0 and adaptive.bands["close"].sum() == 5
+    assert adaptive.r_max_m == pytest.approx(31.44, abs=0.01)
+    bounded = split_ranges(ranges, valid, RangeConfig(close_max_points=5,
+                                                      min_range_bounds_m=[1.0, 4.0],
+                                                      max_range_bounds_m=[10.0, 15.0]))
+    assert bounded.r_min_m == 4.0 and bounded.r_max_m == 15.0
+    assert bounded.details()["long_points"] == 12 and bounded.beyond.sum() == 5
+    one_band = split_ranges(ranges, valid, RangeConfig(split=False, max_range_m=12.0))
+    assert one_band.r_min_m is None and one_band.r_max_m == 12.0
+    for band in ("close", "long", "all"):
+        np.testing.assert_array_equal(one_band.bands[band], ranges <= 12.0)
+    assert one_band.details() == {"r_max_m": 12.0, "d_lon_m": pytest.approx(31.44, abs=0.01),
+                                  "r_min_m": None, "close_points": None, "long_points": None,
+                                  "beyond_r_max_points": 8}
+    everything = split_ranges(ranges, valid, RangeConfig(apply_max_range=False, min_range_m=5.0))
+    assert everything.r_max_m is None and not everything.beyond.any()
+    assert everything.bands["long"].sum() == 16
+
+
+def test_equal_range_bounds_fix_the_range_and_reversed_bounds_are_rejected(tunnel):
+    result = smokeclean.clean(tunnel, preset="paper", range_max_range_bounds_m=[20.0, 20.0],
+                              range_min_range_bounds_m=[3.0, 3.0])
+    assert result.r_max_m == 20.0 and result.r_min_m == 3.0
+    for option in ("range_max_range_bounds_m", "range_min_range_bounds_m"):
+        with pytest.raises(ConfigError, match="increasing"):
+            smokeclean.clean(tunnel, preset="paper", **{option: [20.0, 3.0]})
+
+
+def test_adaptive_r_min_is_the_r_min_a_run_chooses(tunnel):
+    """The close band may hold 2000 points: r_min is the 2001st smallest valid range."""
+    positions = tunnel.positions.astype(np.float32)
+    positions[:50] = np.nan
+    positions[50:100] = 0.0
+    cloud = Cloud({**tunnel.fields, **{a: positions[:, i] for i, a in enumerate("xyz")}})
+    config = _config(range_close_max_points=2000)
+    ranges = np.linalg.norm(positions[100:].astype(np.float64), axis=1)
+    expected = np.sort(ranges)[2000]
+    assert 2.0 < expected < 10.0
+    assert adaptive_r_min(cloud, config) == pytest.approx(expected, rel=1e-12)
+    assert adaptive_r_min(cloud, config) == pytest.approx(run(cloud, config).r_min_m, rel=1e-12)
+    assert adaptive_r_min(cloud, _config(range_split=False)) is None
+
+
+def test_range_split_report_counts_the_points_beyond_r_max_it_removed(tunnel):
+    positions = tunnel.positions.astype(np.float32)
+    positions[:30] = np.nan
+    cloud = Cloud({**tunnel.fields, **{a: positions[:, i] for i, a in enumerate("xyz")}})
+    ranges = np.linalg.norm(cloud.positions, axis=1)
+    beyond = ranges > 10.0  # False at NaN
+    for choice, removed in (("keep", 0), ("remove", int(beyond.sum()))):
+        result = smokeclean.clean(cloud, preset="paper", range_max_range_m=10.0,
+                                  range_min_range_m=4.0, range_beyond_max_range=choice)
+        split = result.report("range_split")
+        assert (split.name, split.code, split.band) == ("range_split", BEYOND_R_MAX, "all")
+        assert split.points_in == len(cloud) - 30 and split.removed == removed
+        assert split.details == {"r_max_m": 10.0, "d_lon_m": pytest.approx(31.44, abs=0.01),
+                                 "r_min_m": 4.0, "close_points": int((ranges < 4.0).sum()),
+                                 "long_points": int(((ranges >= 4.0) & ~beyond).sum()),
+                                 "beyond_r_max_points": int(beyond.sum())}
+        np.testing.assert_array_equal(result.stage == BEYOND_R_MAX, beyond & (choice == "remove"))
+
+
+def test_each_stage_sees_the_points_of_its_band_that_earlier_stages_kept(tunnel):
+    result = smokeclean.clean(tunnel, preset="paper")
+    ran = result.stages[1:]
+    assert [(r.name, r.band) for r in ran] == [("intensity", "close"), ("doscor", "close"),
+                                               ("sg", "all"), ("ror2d", "long")]
+    for i, report in enumerate(ran):
+        assert report.skipped is None and report.removed > 0
+        not_earlier = np.isin(result.stage, [KEPT] + [r.code for r in ran[i:]])
+        np.testing.assert_array_equal(
+            report.candidates, np.flatnonzero(result.split.bands[report.band] & not_earlier))
+        assert report.points_in == len(report.candidates)
+        assert report.removed == (result.stage[report.candidates] == report.code).sum()
+
+
+def test_a_later_stage_reads_the_details_of_the_stage_it_declares(tunnel):
+    """sg.dark_only needs the intensity stage's I_th: it gets it, and removes only points
+    darker than it."""
+    result = smokeclean.clean(tunnel, preset="paper", sg_dark_only=True)
+    threshold = result.report("intensity").details.threshold
+    sg = result.report("sg")
+    assert threshold is not None and sg.skipped is None and sg.removed > 0
+    removed = result.stage == sg.code
+    assert (tunnel.fields["intensity"][removed] < threshold).all()
+
+
+def test_stages_skipped_for_an_empty_band_report_nothing_done(tunnel):
+    few = tunnel.select(np.linalg.norm(tunnel.positions, axis=1) > 12)
+    result = smokeclean.clean(few, preset="paper", range_min_range_m=0.5)
+    for name, code in (("intensity", 2), ("doscor", 5)):
+        report = result.report(name)
+        assert (report.code, report.band, report.points_in, report.removed) == \
+            (code, "close", 0, 0)
+        assert report.milliseconds == 0.0 and report.details is None
+        assert report.candidates.dtype == np.int64 and len(report.candidates) == 0
+        assert report.skipped == "no points left in the close band"
+    assert result.warnings == [f"{n}: no points left in the close band"
+                               for n in ("intensity", "doscor")]
+
+
+# intensity, lior, doscor, sor, sg, ror2d: what each needs beyond the positions
+_NEEDS = {"intensity": {"intensity", "origin"}, "lior": {"intensity"}, "doscor": {"origin"},
+          "sor": set(), "sg": {"origin", "scan_lines"}, "ror2d": set()}
+
+
+@pytest.mark.parametrize("kind, have", [("sensor", {"intensity", "origin", "scan_lines"}),
+                                        ("unknown", {"intensity"}),
+                                        ("array", {"intensity", "origin"})],
+                         ids=["sensor", "unknown", "array"])
+def test_origins_decide_which_stages_can_run(tunnel, kind, have):
+    origins = np.zeros((len(tunnel), 3)) if kind == "array" else kind
+    config = _config(lior_enabled=True, sor_enabled=True)
+    result = run(tunnel, config, origins=origins)
+    assert [r.name for r in result.stages[1:]] == list(_NEEDS)
+    not_run = [name for name, needs in _NEEDS.items() if needs - have]
+    assert [w.split(":")[0] for w in result.warnings if "not run" in w] == not_run
+    for name in not_run:
+        report = result.report(name)
+        missing = sorted(_NEEDS[name] - have)
+        assert report.skipped.startswith("not run: needs ")
+        assert all(need in report.skipped for need in missing)
+        assert (report.removed, report.milliseconds, report.details) == (0, 0.0, None)
+        assert report.code == BY_NAME[name].code
+        assert report.band == ("all" if kind == "unknown" else getattr(config, name).band)
+        assert report.points_in == len(report.candidates) > 0
+        assert not (result.stage == report.code).any()
+    if kind == "unknown":  # no ranges to split by: one band of every point, no r_min or r_max
+        assert {r.band for r in result.stages} == {"all"}
+        assert result.r_min_m is None and result.r_max_m is None
+        assert result.report("lior").points_in == len(tunnel)
+        for band in ("close", "long", "all"):
+            assert result.split.bands[band].all()
+        assert result.split.beyond.shape == (len(tunnel),) and not result.split.beyond.any()
+        assert np.isnan(result.report("range_split").details["d_lon_m"])
+    else:
+        assert result.r_min_m is not None and result.report("intensity").band == "close"
+
+
+def test_unknown_origins_remove_nothing_beyond_a_range():
+    rng = np.random.default_rng(1)
+    cloud = Cloud.from_arrays(rng.uniform(-30, 30, (400, 3)), intensity=rng.uniform(0, 50, 400))
+    result = run(cloud, _config("ror", range_max_range_m=10.0, range_beyond_max_range="remove"),
+                 origins="unknown")
+    assert not (result.stage == BEYOND_R_MAX).any()
+    assert result.report("range_split").details["beyond_r_max_points"] == 0
+
+
+def test_ranges_are_measured_from_the_given_origins(tunnel):
+    offset = np.array([4.0, -2.0, 1.0])
+    moved = Cloud.from_arrays(tunnel.positions + offset, intensity=tunnel.fields["intensity"])
+    config = _config(range_min_range_m=4.0, range_max_range_m=15.0)
+    result = run(moved, config, origins=np.tile(offset, (len(moved), 1)).tolist())
+    ranges = np.linalg.norm(moved.positions - offset, axis=1)
+    assert result.report("range_split").details["beyond_r_max_points"] == (ranges > 15).sum()
+    np.testing.assert_array_equal(result.split.bands["close"], ranges < 4.0)
+    np.testing.assert_array_equal(result.split.bands["long"], (ranges >= 4.0) & (ranges <= 15))
+    with pytest.raises(InputError, match="shape"):
+        run(moved, config, origins=np.zeros((len(moved) - 1, 3)))
+    with pytest.raises(ValueError, match="origins"):
+        run(moved, config, origins="trajectory")
+
+
+def test_guard_all_off_lets_a_stage_remove_every_point():
+    rng = np.random.default_rng(0)
+    sparse = Cloud.from_arrays(rng.uniform(-20, 20, (300, 3)), intensity=rng.uniform(0, 50, 300))
+    config = _config("ror")
+    unguarded = run(sparse, config, guard_all=False)
+    assert (unguarded.stage == BY_NAME["ror"].code).all() and unguarded.warnings == []
+    assert unguarded.report("ror").removed == 300
+    for guarded in (run(sparse, config), run_prepared(prepare(sparse, config))):
+        assert not guarded.smoke_mask.any() and guarded.report("ror").removed == 0
+        assert guarded.warnings == ["ror: would remove all 300 points of the all band; passed "
+                                    "through (try a larger radius or fewer neighbours)"]
+
+
+def test_run_prepared_runs_the_given_stages_on_the_points_the_given_codes_keep(tunnel):
+    prepared = prepare(tunnel, _config())
+    codes = np.zeros(len(tunnel), np.uint8)
+    codes[::3] = BY_NAME["sor"].code
+    before = codes.copy()
+    result = run_prepared(prepared, stages=[BY_NAME["ror2d"]], codes=codes)
+    np.testing.assert_array_equal(codes, before)
+    assert [r.name for r in result.stages] == ["range_split", "ror2d"]
+    assert (result.stage[::3] == BY_NAME["sor"].code).all()
+    ror2d = result.report("ror2d")
+    assert ror2d.removed > 0 and not np.isin(ror2d.candidates, np.arange(0, len(tunnel), 3)).any()
+    np.testing.assert_array_equal(
+        ror2d.candidates, np.flatnonzero(result.split.bands["long"] & (before == KEPT)))
+    assert result.milliseconds >= ror2d.milliseconds >= 0
+
+
+class _Clock:
+    """A perf_counter that advances one second at every reading."""
+
+    def __init__(self):
+        self.readings: list[float] = []
+
+    def perf_counter(self) -> float:
+        self.readings.append(100.0 + len(self.readings))
+        return self.readings[-1]
+
+
+def test_milliseconds_cover_the_whole_run_and_each_stage(tunnel, monkeypatch):
+    """With a clock ticking one second per reading and preparing the input taking one tick: the
+    range split's time runs from the start to after the preparation (2 s), each of the four
+    stages reads the clock before and after (1 s), the run's time spans every reading (11 s)."""
+    clock = _Clock()
+    monkeypatch.setattr(pipeline, "time", clock)
+    real_prepare = pipeline.prepare
+
+    def slow_prepare(*args):
+        clock.perf_counter()
+        return real_prepare(*args)
+
+    monkeypatch.setattr(pipeline, "prepare", slow_prepare)
+    result = run(tunnel, _config())
+    assert len(clock.readings) == 1 + 1 + 1 + 2 * 4 + 1
+    assert result.milliseconds == 11_000.0
+    assert [r.milliseconds for r in result.stages] == [2000.0] + [1000.0] * 4
+
+
+def test_one_point_is_a_cloud_and_zero_points_an_empty_result_when_asked():
+    one = smokeclean.clean(Cloud.from_arrays(np.array([[3.0, 1.0, 0.5]]), intensity=[5.0]),
+                           preset="ror")
+    assert one.stage.tolist() == [KEPT] and "would remove all 1 points" in one.warnings[0]
+    empty = Cloud.from_arrays(np.zeros((0, 3), np.float32), intensity=np.zeros(0, np.float32))
+    with pytest.raises(EmptyCloudError, match="0 points"):
+        run(empty, _config())
+    result = run(empty, _config(), empty_ok=True)
+    assert result.stage.dtype == np.uint8 and result.stage.shape == (0,)
+    assert len(result.clean) == len(result.smoke) == 0 and result.stages == []
+    assert result.notes == [] and len(result.warnings) == 1 and result.no_return_points == 0
+    assert result.r_min_m is None and result.r_max_m is None
+    for mask in (*result.split.bands.values(), result.split.beyond):
+        assert mask.dtype == bool and mask.shape == (0,)
+    assert sorted(result.split.bands) == ["all", "close", "long"]
+    details = result.split.details()
+    assert np.isnan(details.pop("d_lon_m"))
+    assert details == {"r_max_m": None, "r_min_m": None, "close_points": None,
+                       "long_points": None, "beyond_r_max_points": 0}
+
+
+def test_report_and_threshold_stage_of_a_run(tunnel):
+    default = smokeclean.clean(tunnel)
+    assert default.report("sor") is None and default.threshold_stage().name == "aerosol"
+    assert smokeclean.clean(tunnel, preset="paper").threshold_stage().name == "intensity"
+    assert smokeclean.clean(tunnel, preset="ror").threshold_stage() is None
