@@ -17,6 +17,7 @@ from smokeclean.filters.aerosol import (
     direction_tree,
     floor_by_range,
     in_front,
+    local_thickness,
     resolve_seeds,
     seen_through,
     surface_floor_m,
@@ -388,7 +389,7 @@ def test_measured_alpha_is_the_azimuth_resolution_of_500_points():
     assert d.alpha_rad == pytest.approx(2 * np.pi / 512, rel=0.2)  # 512 columns
 
 
-@pytest.mark.parametrize("bins, bound", [(0, np.inf), (5, 0.05)])
+@pytest.mark.parametrize("bins, bound", [(0, np.inf), (5, 0.05), (3, 0.05)])
 def test_measured_floor_is_the_thickness_of_the_bright_surfaces_near_the_candidates(bins,
                                                                                   bound):
     """The k_nn neighbourhoods of the points brighter than the surfaces' reference within the
@@ -702,3 +703,206 @@ def test_seeds_resolve_into_components_and_join_the_listed_candidates():
     assert resolve(1) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
     assert resolve(1, rows[-1:], neighbours[-1:]) == ([8], 1)
     assert resolve(1, rows[:0], neighbours[:0]) == ([], 0)
+
+
+# --- the geometry on tiny crafted clouds ------------------------------------------------------
+
+
+def test_local_thickness_is_the_smallest_eigenvalue_of_each_neighbourhoods_covariance():
+    """Sheared, rotated Gaussian blobs (every covariance entry nonzero), many at once: the
+    closed form agrees with numpy's eigenvalues row by row."""
+    rng = np.random.default_rng(11)
+    blobs = rng.normal(size=(40, 12, 3)) * [1.0, 0.3, 0.05] @ rng.normal(size=(40, 3, 3))
+    points = (blobs + rng.uniform(-5, 5, (40, 1, 3))).reshape(-1, 3)
+    neighbours = np.arange(len(points)).reshape(40, 12)
+    centred = blobs - blobs.mean(axis=1, keepdims=True)
+    covariance = np.einsum("mki,mkj->mij", centred, centred) / 12
+    expected = np.sqrt(np.linalg.eigvalsh(covariance)[:, 0])
+    np.testing.assert_allclose(local_thickness(points, neighbours), expected, rtol=1e-6)
+
+
+def test_a_square_grid_patch_has_no_thickness_in_any_orientation():
+    """A 4 x 4 grid (a voxel map's surface): two equal eigenvalues and a zero one, where the
+    closed form's arccos argument is -1 and rounding can take it past."""
+    from scipy.spatial.transform import Rotation
+
+    grid = np.c_[np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), -1).reshape(-1, 2),
+                 np.zeros(16)]
+    rotations = Rotation.random(50, random_state=0).as_matrix()
+    points = (np.einsum("rij,nj->rni", rotations, 0.1 * grid) + 3.0).reshape(-1, 3)
+    thickness = local_thickness(points, np.arange(len(points)).reshape(50, 16))
+    assert np.isfinite(thickness).all() and thickness.max() < 1e-6
+
+
+def _tiny_scene() -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Nine points, sensor at the origin, gates 10 (dense) and 20 (isolated), alpha 0.005,
+    k_context 2, thickness 0: 0-3 a dark volume 2 m ahead (nearest 1.5-3 cm < beta alpha r =
+    3 cm: dense seeds); 4 dark and 5 in the isolated band, 0.5 m apart 5 m to the left, with
+    6 (I 30 = context_ratio x the isolated gate, still dark context) beside them: isolated
+    seeds; 7 dark and isolated but beside 8 (bright): tested, no seed."""
+    points = np.array([[2.0, 0.0, 0.0], [2.015, 0.0, 0.0], [2.0, 0.02, 0.0], [2.0, 0.0, 0.025],
+                       [0.0, 5.0, 0.0], [0.0, 5.5, 0.0], [0.0, 6.2, 0.0],
+                       [0.0, -5.0, 0.0], [0.0, -5.5, 0.0]])
+    intensity = np.array([5.0, 5, 5, 5, 5, 15, 30, 5, 100])
+    options = dict(threshold=10.0, sparse_threshold=20.0, alpha_rad=0.005, floor_m=0.0,
+                   k_context=2, thickness=0.0)
+    return points, np.linalg.norm(points, axis=1), intensity, options
+
+
+@pytest.mark.parametrize("k_nn", [9, 16])
+def test_seeds_of_a_cloud_smaller_than_k_nn_list_every_other_point(k_nn):
+    """With at most k_nn other points, each seed lists all of them, nearest first, and -1 for
+    the rest; the counts and the isolated flags follow the branches (see _tiny_scene)."""
+    points, ranges, intensity, options = _tiny_scene()
+    seeds = aerosol_seeds(points, ranges, intensity, k_nn=k_nn, **options)
+    np.testing.assert_array_equal(seeds.candidates, [0, 1, 2, 3, 4, 5, 7])
+    np.testing.assert_array_equal(seeds.rows, [0, 1, 2, 3, 4, 5])
+    assert (seeds.dense, seeds.sparse) == (4, 2)
+    np.testing.assert_array_equal(seeds.isolated, [False] * 4 + [True] * 2)
+    distance = np.linalg.norm(points[:, None] - points[None], axis=2)
+    nearest = np.argsort(distance, axis=1, kind="stable")[:, 1:]
+    expected = np.hstack([nearest[seeds.rows], np.full((6, k_nn - 8), -1)])
+    np.testing.assert_array_equal(seeds.neighbours, expected)
+
+
+def test_lone_dark_returns_are_isolated_seeds_when_there_is_another_point():
+    """Two dark returns 10 m apart, k_context and k_nn above the one other point."""
+    points = np.array([[0.0, 5.0, 0.0], [0.0, -5.0, 0.0]])
+    ranges, dark = np.full(2, 5.0), np.full(2, 1.0)
+    options = dict(threshold=2.0, sparse_threshold=4.0, alpha_rad=0.005, floor_m=0.0, k_nn=3,
+                   k_context=2)
+    both = aerosol_seeds(points, ranges, dark, **options)
+    assert both.rows.tolist() == [0, 1] and both.sparse == 2
+    one = aerosol_seeds(points, ranges, dark, queries=np.array([1]), **options)
+    assert one.rows.tolist() == [1] and one.candidates.tolist() == [1]
+    alone = aerosol_seeds(points[:1], ranges[:1], dark[:1], **options)
+    assert alone.candidates.tolist() == [0] and len(alone.rows) == 0
+
+
+def test_a_cloud_without_candidates_adds_nothing_to_another_clouds_seeds():
+    """As a map pools its tiles' seeds: a tile with no dark point gives empty integer rows and
+    (0, k_nn) neighbours, which concatenate with another tile's to the same components."""
+    from smokeclean.filters.aerosol import Seeds
+
+    points, ranges, intensity, options = _tiny_scene()
+    found = aerosol_seeds(points, ranges, intensity, k_nn=9, **options)
+    bright = aerosol_seeds(points, ranges, np.full(9, 50.0), k_nn=9, **options)
+    assert bright.rows.dtype.kind == bright.neighbours.dtype.kind == "i"
+    assert bright.neighbours.shape == (0, 9) and len(bright.candidates) == 0
+    merged = Seeds(np.r_[bright.candidates, found.candidates], np.r_[bright.rows, found.rows],
+                   np.vstack([bright.neighbours, found.neighbours]))
+    for seeds in (merged, found):  # every seed lists every other point: one component
+        removed, kept = resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, 9,
+                                      min_component=6, join_share=0.375, k_nn=9)
+        assert np.flatnonzero(removed).tolist() == [0, 1, 2, 3, 4, 5, 7] and kept == 6
+
+
+def test_a_flat_candidate_floats_when_one_of_its_front_k_beams_reaches_past_it():
+    """The fan: beam 3 (5 m; beam 2 0.12 m away, within beta alpha r = 0.3 m) fails the
+    volume test (the fan is flat); beam 5, its third nearest in direction, reaches 8 m >
+    5 m / 0.7, its two nearest do not."""
+    points, ranges = _fan([1.0, 1.0, 5.1, 5.0, 2.0, 8.0])
+    options = dict(threshold=2.0, sparse_threshold=4.0, alpha_rad=0.02, floor_m=0.0,
+                   k_nn=5, k_context=2, thickness=1.0, queries=np.array([3]), front_ratio=0.7)
+    dark = np.ones(6)
+    assert len(aerosol_seeds(points, ranges, dark, **{**options, "front_ratio": 0.0}).rows) == 0
+    assert aerosol_seeds(points, ranges, dark, front_k=3, **options).rows.tolist() == [3]
+    assert len(aerosol_seeds(points, ranges, dark, front_k=2, **options).rows) == 0
+
+
+def test_a_candidate_joins_when_join_share_of_k_nn_kept_seeds_list_it():
+    """k_nn 4, join_share 0.5: two listings needed. Candidate 0 is listed by seeds 1 and 2,
+    candidate 5 by seed 1 alone, candidate 4 by none."""
+    rows = np.array([1, 2, 3])
+    neighbours = np.array([[2, 3, 0, 5], [1, 3, 0, -1], [1, 2, -1, -1]])
+    candidates = np.array([0, 4, 5])
+
+    def removed(join_share):
+        found, _ = resolve_seeds(candidates, rows, neighbours, 6, min_component=3,
+                                 join_share=join_share, k_nn=4)
+        return np.flatnonzero(found).tolist()
+
+    assert removed(0.5) == [0, 1, 2, 3]
+    assert removed(0.25) == [0, 1, 2, 3, 5]
+    assert removed(0.75) == [1, 2, 3]
+
+
+# --- the stage's options reach the filters (each one changing the answer) ---------------------
+
+
+@pytest.mark.parametrize("option", [{"min_spacing_m": 0.1}, {"noise_multiple": 15.0},
+                                    {"min_component": 300}])
+def test_a_geometry_option_of_the_stage_reaches_the_filters(option):
+    """The fixed-gate tunnel of the stage test, one option changed: the stage removes what
+    the filters find with it, which is not what they find with the option's default."""
+    view, index = _tunnel_view(0.1)
+    geometry = dict(k_nn=12, k_context=5, context_ratio=1.2, beta=2.0, thickness=0.6,
+                    noise_multiple=2.0, dense_range_m=3.5, max_distance_m=0.3,
+                    min_spacing_m=0.02)
+    components = dict(min_component=20, join_share=0.5)
+    geometry.update((k, v) for k, v in option.items() if k in geometry)
+    components.update((k, v) for k, v in option.items() if k in components)
+    cfg = AerosolConfig(threshold=0.25, sparse_threshold=0.4, beam_spacing_rad=0.015,
+                        surface_floor_m=0.004, **geometry, **components)
+    seeds = aerosol_seeds(view.positions, view.ranges_m, view.intensity, threshold=0.25,
+                          sparse_threshold=0.4, alpha_rad=0.015, floor_m=0.004, **geometry)
+    removed, _ = resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, len(index),
+                               k_nn=12, **components)
+    out = apply(view, index, cfg, {})
+    np.testing.assert_array_equal(out.keep, ~removed)
+    (name, _), = option.items()
+    default = apply(view, index, replace(cfg, **{name: getattr(AerosolConfig(), name)}), {})
+    assert (default.keep != out.keep).any()
+
+
+def test_a_maps_tile_has_no_direction_test_whatever_front_ratio_says():
+    """A tile of a map has no sensor origin: its seeds are those of the strict volume test
+    alone, while the scan's front_ratio rescues more (see the front test above)."""
+    points, intensity, _ = _smoke_before_wall()
+    view, index = _view(points, intensity)
+    cfg = AerosolConfig(threshold=2.2, sparse_threshold=4.4, beam_spacing_rad=0.007,
+                        surface_floor_m=0.003, thickness=4.0, front_ratio=0.6, direction_k=6)
+    tile = STAGE.groups.seeds(view, index, index, cfg)
+    strict = aerosol_seeds(points, view.ranges_m, intensity, threshold=2.2,
+                           sparse_threshold=4.4, alpha_rad=0.007, floor_m=0.003, thickness=4.0)
+    np.testing.assert_array_equal(tile.rows, strict.rows)
+    scan = apply(view, index, replace(cfg, min_component=1), {})
+    assert (~scan.keep).sum() > len(strict.rows) + 50
+
+
+def test_a_maps_floor_uses_every_sampled_point_within_the_volume_tests_range():
+    """More than 500 sampled points within 8 m: the floor's neighbourhoods are all of them."""
+    view, sample, _, part = _gathered(np.inf, sample=np.arange(1500), n=1500)
+    near = np.flatnonzero(view.ranges_m <= 8.0)
+    assert len(near) > 600
+    np.testing.assert_array_equal(part[6], view.ranges_m[near])
+    assert len(part[4]) == len(near)
+
+
+def test_a_maps_fit_decides_auto_range_compensation_on_the_pooled_sample():
+    """auto: a photon signal (I ~ reflectivity / r^2) over the pooled tiles is compensated and
+    gated on I r^2, a reflectivity is not."""
+    from smokeclean.stages.aerosol import _combine
+
+    rng = np.random.default_rng(12)
+    parts = []
+    for _ in range(2):
+        ranges = np.exp(rng.uniform(0, np.log(50), 2000))
+        values = 5e4 * rng.uniform(0.1, 0.3, 2000) / ranges**2
+        parts.append((values, ranges, np.full(10, 0.01), np.full(2000, 0.05), np.full(10, 0.01),
+                      np.full(10, 1e6), np.full(10, 2.0)))
+    cfg = AerosolConfig(no_mode="reference", range_compensation="auto")
+    fitted = _combine(parts, cfg)
+    values, ranges = (np.concatenate([p[i] for p in parts]) for i in range(2))
+    reference = reference_intensity(range_compensated(values, ranges), ranges)
+    assert fitted["range_compensation"] == "on"
+    assert fitted["threshold"] == pytest.approx(0.5 * reference)
+    flat = [(np.full(2000, 40.0) + rng.normal(0, 1, 2000),) + p[1:] for p in parts]
+    assert _combine(flat, cfg)["range_compensation"] == "off"
+
+
+def test_k_context_above_k_nn_is_rejected_naming_both():
+    from smokeclean.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"k_context must be at most aerosol.k_nn; got 20 > 16"):
+        AerosolConfig(k_context=20).check()
