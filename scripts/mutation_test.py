@@ -43,7 +43,8 @@ SLICES = {
     "stages": (["stages/classic.py", "stages/doscor.py", "stages/base.py", "stages/__init__.py",
                 "stages/range_split.py"], ["test_stages.py", "test_pipeline.py"]),
     "pipeline": (["pipeline.py"], ["test_pipeline.py", "test_stages.py", "test_empty.py"]),
-    "config": (["config.py", "options.py"], ["test_cli.py", "test_pipeline.py", "test_stages.py"]),
+    "config": (["config.py", "options.py"], ["test_config.py", "test_cli.py", "test_pipeline.py",
+                                            "test_stages.py"]),
 }
 STATUS = re.compile(r"^\s*(\S+): (.+)$")
 

@@ -17,6 +17,7 @@ from smokeclean.config import (
     resolve,
 )
 from smokeclean.errors import ConfigError
+from smokeclean.options import Section, option
 
 
 def test_resolve_names_the_base_preset_of_a_config_object():
@@ -146,3 +147,51 @@ def test_printed_config_is_block_style_one_value_per_line():
     assert "  max_range_bounds_m:\n  - 10.0\n  - 100.0\n" in text
     assert all(line.startswith(("  ", "- ")) or line.endswith(":") or line == "preset: paper"
                for line in text.splitlines())
+
+
+@dataclasses.dataclass(frozen=True)
+class _Checked(Section):
+    SECTION = "checked"
+    radius_m: float = option(0.5, "open below, closed above", lo=0, hi=10, lo_open=True)
+    share: float = option(0.5, "closed below, open above", lo=0, hi=1, hi_open=True)
+    count: int = option(3, "whole, at least 1", lo=1)
+    bound_m: float | None = option(None, "nullable, positive", lo=0, lo_open=True,
+                                   nullable=True)
+    band: str = option("all", "a choice", choices=("close", "long", "all"))
+    name: str = option("ring", "a non-empty string")
+    enabled: bool = option(True, "a bool")
+    pair: list = option([1.0, 2.0], "two numbers", lo=0)
+
+
+@pytest.mark.parametrize("values, message", [
+    ({"radius_m": 0}, "checked.radius_m must be in (0, 10]; got 0.0"),
+    ({"radius_m": 10.5}, "checked.radius_m must be in (0, 10]; got 10.5"),
+    ({"share": 1}, "checked.share must be in [0, 1); got 1.0"),
+    ({"share": -0.1}, "checked.share must be in [0, 1); got -0.1"),
+    ({"count": 0}, "checked.count must be in [1, inf]; got 0"),
+    ({"count": 2.5}, "checked.count must be a whole number; got 2.5"),
+    ({"count": True}, "checked.count must be a number; got True"),
+    ({"radius_m": "1"}, "checked.radius_m must be a number; got '1'"),
+    ({"radius_m": float("inf")}, "checked.radius_m must be finite; got inf"),
+    ({"radius_m": None}, "checked.radius_m must not be null"),
+    ({"bound_m": 0.0}, "checked.bound_m must be in (0, inf]; got 0.0"),
+    ({"band": "near"}, "checked.band must be one of close, long, all; got 'near'"),
+    ({"name": ""}, "checked.name must be a non-empty string; got ''"),
+    ({"name": 3}, "checked.name must be a non-empty string; got 3"),
+    ({"enabled": 1}, "checked.enabled must be true or false; got 1"),
+    ({"pair": [1.0]}, "checked.pair must be a list of 2 values; got [1.0]"),
+    ({"pair": [1.0, -2.0]}, "checked.pair[1] must be in [0, inf]; got -2.0"),
+])
+def test_every_option_is_checked_against_its_declaration(values, message):
+    with pytest.raises(ConfigError) as error:
+        _Checked(**values)
+    assert str(error.value) == message
+
+
+def test_values_at_closed_bounds_pass_and_numbers_take_the_options_type():
+    checked = _Checked(radius_m=10, share=0, count=4.0, bound_m=2, band="close", name="beam",
+                       enabled=False, pair=(0, 3))
+    assert checked.radius_m == 10.0 and isinstance(checked.radius_m, float)
+    assert checked.count == 4 and isinstance(checked.count, int)
+    assert checked.bound_m == 2.0 and isinstance(checked.bound_m, float)
+    assert checked.pair == [0.0, 3.0] and _Checked().bound_m is None
