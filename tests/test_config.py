@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import pytest
 import yaml
@@ -161,6 +162,7 @@ class _Checked(Section):
     name: str = option("ring", "a non-empty string")
     enabled: bool = option(True, "a bool")
     pair: list = option([1.0, 2.0], "two numbers", lo=0)
+    offset: float = option(0.0, "at most 1", hi=1)
 
 
 @pytest.mark.parametrize("values, message", [
@@ -180,6 +182,7 @@ class _Checked(Section):
     ({"name": 3}, "checked.name must be a non-empty string; got 3"),
     ({"enabled": 1}, "checked.enabled must be true or false; got 1"),
     ({"pair": [1.0]}, "checked.pair must be a list of 2 values; got [1.0]"),
+    ({"offset": 2}, "checked.offset must be in [-inf, 1]; got 2.0"),
     ({"pair": [1.0, -2.0]}, "checked.pair[1] must be in [0, inf]; got -2.0"),
 ])
 def test_every_option_is_checked_against_its_declaration(values, message):
@@ -195,3 +198,17 @@ def test_values_at_closed_bounds_pass_and_numbers_take_the_options_type():
     assert checked.count == 4 and isinstance(checked.count, int)
     assert checked.bound_m == 2.0 and isinstance(checked.bound_m, float)
     assert checked.pair == [0.0, 3.0] and _Checked().bound_m is None
+
+
+@pytest.mark.parametrize("section", ["sor", "dsor", "doscor"])
+def test_search_bounds_and_fixed_moments_must_be_positive_and_set_together(section):
+    for values, message in (({"max_distance_m": 0.0}, "max_distance_m must be in (0, inf]"),
+                            ({"mean_m": -0.1, "std_m": 0.1}, "mean_m must be in [0, inf]"),
+                            ({"mean_m": 0.1, "std_m": -0.1}, "std_m must be in [0, inf]"),
+                            ({"std_m": 0.02}, f"{section}.mean_m and {section}.std_m are set "
+                                              "together (both or neither); got mean_m=None, "
+                                              "std_m=0.02")):
+        if section == "doscor" and "max_distance_m" in values:
+            continue  # DoSCOR's ball radius bounds its search
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            resolve("paper" if section == "doscor" else section, {section: values})

@@ -178,9 +178,11 @@ CLASSIC_OPTIONS = {
     "dsor": ({"k": 8, "std_mul": 1.0, "range_mul": 0.1, "max_distance_m": 0.3},
              lambda p, r, rxy, i: dsor_keep(p, r, k=8, std_mul=1.0, range_mul=0.1,
                                             max_distance_m=0.3)),
-    "dror": ({"radius_multiplier": 2.0, "min_search_radius_m": 0.1, "min_neighbors": 5},
+    "dror": ({"radius_multiplier": 2.0, "min_search_radius_m": 0.1, "min_neighbors": 5,
+              "azimuth_resolution_deg": 0.5},
              lambda p, r, rxy, i: dror_keep(p, radius_multiplier=2.0, min_search_radius_m=0.1,
-                                            min_neighbors=5, ranges_xy_m=rxy)),
+                                            min_neighbors=5, azimuth_resolution_deg=0.5,
+                                            ranges_xy_m=rxy)),
     "lior": ({"intensity_quantile": 0.3, "radius_m": 0.3, "min_neighbors": 5},
              lambda p, r, rxy, i: ror_keep(p, radius_m=0.3, min_neighbors=5,
                                            candidates=_dark(i, 0.3))),
@@ -209,6 +211,14 @@ def test_intensity_gated_stages_report_their_gate(tunnel, name):
     details = _shifted_run(tunnel, name, {f"{name}_intensity_quantile": 0.3}).report(name).details
     assert details == classic.GateDetails(float(np.quantile(intensity, 0.3)),
                                           int(_dark(intensity, 0.3).sum()))
+
+
+@pytest.mark.parametrize("name", ["lior", "lidror"])
+def test_a_fixed_gate_threshold_replaces_the_quantile(tunnel, name):
+    intensity = _filter_inputs(tunnel)[3]
+    fixed = float(np.quantile(intensity, 0.5))
+    details = _shifted_run(tunnel, name, {f"{name}_intensity_threshold": fixed}).report(name)
+    assert details.details == classic.GateDetails(fixed, int((intensity <= fixed).sum()))
 
 
 def test_lidror_tests_only_the_dark_points(tunnel):
