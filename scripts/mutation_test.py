@@ -34,7 +34,7 @@ SLICES = {
               ["test_filters.py", "test_pipeline.py", "test_stages.py"]),
     "statistical": (["filters/statistical.py"], ["test_filters.py", "test_stages.py"]),
     "intensity": (["filters/intensity.py", "stages/intensity.py"],
-                  ["test_weibull.py", "test_filters.py", "test_pipeline.py"]),
+                  ["test_weibull.py", "test_filters.py", "test_pipeline.py", "test_stages.py"]),
     "gate": (["filters/intensity_gate.py"], ["test_intensity_gate.py", "test_aerosol.py"]),
     "aerosol": (["filters/aerosol.py", "stages/aerosol.py"],
                 ["test_aerosol.py", "test_filters.py"]),
