@@ -92,6 +92,12 @@ def test_negative_values_are_fitted_on_a_shifted_scale():
     fit, reference = fit_weibull(sample), fit_weibull(shifted)
     assert fit.shape == pytest.approx(reference.shape, rel=1e-12)
     assert fit.scale == pytest.approx(reference.scale, rel=1e-12)
+    # a truncation limit moves with the values
+    below = sample[sample < 2.0]
+    fit = fit_weibull(below, truncated_above=2.0)
+    reference = fit_weibull(below - below.min(), truncated_above=2.0 - below.min())
+    assert (fit.shape, fit.scale, fit.n) == pytest.approx((reference.shape, reference.scale,
+                                                           reference.n), rel=1e-9)
 
 
 def test_zeros_count_as_half_the_smallest_positive_value():

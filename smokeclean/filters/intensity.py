@@ -170,8 +170,10 @@ def fit_weibull(values: np.ndarray, *, three_parameter: bool = False,
     x = x[np.isfinite(x)]
     if len(x) < 3 or x.min() == x.max():
         return None
-    if x.min() < 0:
-        x = x - x.min()  # a shifted scale; intensities below zero do not occur in practice
+    if x.min() < 0:  # a shifted scale (the limit with it); intensities below zero are rare
+        if truncated_above is not None:
+            truncated_above -= x.min()
+        x = x - x.min()
     positive = x[x > 0]
     x = np.where(x > 0, x, positive.min() / 2)
     support, weights = _fit_values(x)
