@@ -6,6 +6,19 @@ import numpy as np
 import pytest
 
 from smokeclean.cloud import Cloud
+from smokeclean.filters.range import spherical
+from smokeclean.stages.base import ScanView
+
+
+def scan_view(positions: np.ndarray, **fields: np.ndarray) -> tuple[ScanView, np.ndarray]:
+    """A stage's view of ``positions`` (with ``fields``) seen from the origin, and the index of
+    every point (all candidates)."""
+    positions = np.asarray(positions, dtype=np.float64)
+    r, inclination, azimuth = spherical(positions)
+    intensity = np.asarray(fields["intensity"], np.float64) if "intensity" in fields else None
+    view = ScanView(Cloud.from_arrays(positions, **fields), positions, r, inclination, azimuth,
+                    intensity)
+    return view, np.arange(len(positions))
 
 
 def box_tunnel_scan(beams: int = 32, columns: int = 512, half_width_m: float = 2.0,

@@ -30,11 +30,10 @@ from smokeclean.filters.intensity_gate import (
     reference_intensity,
 )
 from smokeclean.filters.radius import azimuth_resolution_rad
-from smokeclean.filters.range import spherical
 from smokeclean.stages.aerosol import STAGE, AerosolConfig, apply
 from smokeclean.stages.base import ScanView
 
-from conftest import box_tunnel_scan
+from conftest import box_tunnel_scan, scan_view
 
 # --- the surfaces' reference and the photon signal's fall-off -------------------------------
 
@@ -242,17 +241,9 @@ def test_a_maps_spacing_floor_is_the_nearer_halfs_nearest_neighbour_distance():
 # --- the stage's options reach the gate and the geometry -------------------------------------
 
 
-def _view(positions: np.ndarray, intensity: np.ndarray) -> tuple[ScanView, np.ndarray]:
-    """A scan view with the sensor at the origin, and every point a candidate."""
-    positions = np.asarray(positions, dtype=np.float64)
-    r, inclination, azimuth = spherical(positions)
-    view = ScanView(None, positions, r, inclination, azimuth, np.asarray(intensity, np.float64))
-    return view, np.arange(len(positions))
-
-
 def _tunnel_view(intensity_scale: float = 1.0, **scene) -> tuple[ScanView, np.ndarray]:
     cloud = box_tunnel_scan(**scene)
-    return _view(cloud.positions, cloud.fields["intensity"] * intensity_scale)
+    return scan_view(cloud.positions, intensity=cloud.fields["intensity"] * intensity_scale)
 
 
 def test_stage_removes_what_the_geometry_finds_with_the_stages_options():
@@ -293,7 +284,7 @@ def _brighter_with_range() -> tuple[ScanView, np.ndarray]:
     surfaces' reference, the median of the farther half, is well above the median of all."""
     cloud = box_tunnel_scan(smoke_points=0)
     r = np.linalg.norm(cloud.positions, axis=1)
-    return _view(cloud.positions, cloud.fields["intensity"] * (1 + r / 5))
+    return scan_view(cloud.positions, intensity=cloud.fields["intensity"] * (1 + r / 5))
 
 
 def test_no_mode_reference_gates_at_max_ratio_times_the_surfaces_intensity():
@@ -347,7 +338,7 @@ def test_range_compensation_on_gates_i_r_squared():
 def test_constant_intensity_removes_nothing_unless_geometry_tests_every_point():
     cloud = box_tunnel_scan()
     smoke = cloud.fields["label"] == 1
-    flat, index = _view(cloud.positions, np.full(len(smoke), 7.0))
+    flat, index = scan_view(cloud.positions, intensity=np.full(len(smoke), 7.0))
     off = apply(flat, index, AerosolConfig(), {})
     assert off.keep.all() and "aerosol.constant_intensity" in off.skipped
     assert off.details.branch == "constant"
@@ -355,7 +346,7 @@ def test_constant_intensity_removes_nothing_unless_geometry_tests_every_point():
     assert geometry.details.threshold == np.inf
     assert (~geometry.keep)[smoke].mean() > 0.5 and (~geometry.keep)[~smoke].mean() < 0.01
     # with contrast the option changes nothing
-    contrast, _ = _view(cloud.positions, cloud.fields["intensity"])
+    contrast, _ = scan_view(cloud.positions, intensity=cloud.fields["intensity"])
     np.testing.assert_array_equal(
         apply(contrast, index, AerosolConfig(constant_intensity="geometry"), {}).keep,
         apply(contrast, index, AerosolConfig(), {}).keep)
@@ -460,7 +451,7 @@ def test_front_and_seen_through_options_reach_the_scan_tests():
     direction_k and ratios, as the filter functions called directly find. The nine returns at
     5 m are isolated seeds and are removed, though nothing lies behind them."""
     points, intensity, far = _smoke_before_wall()
-    view, index = _view(points, intensity)
+    view, index = scan_view(points, intensity=intensity)
     fixed = dict(threshold=2.2, sparse_threshold=4.4, beam_spacing_rad=0.007,
                  surface_floor_m=0.003)
     cfg = AerosolConfig(thickness=4.0, front_ratio=0.6, direction_k=6, through_front=0.6,
@@ -521,7 +512,7 @@ def _gathered(bound_m: float, sample: np.ndarray | None = None, n: int = 600):
 
     rng = np.random.default_rng(7)
     points = np.c_[rng.uniform(1, 15, n), rng.uniform(-2, 2, n), rng.normal(-1, 0.02, n)]
-    view, index = _view(points, rng.normal(40, 8, n))
+    view, index = scan_view(points, intensity=rng.normal(40, 8, n))
     sample = np.arange(0, n, 3) if sample is None else sample
     cfg = AerosolConfig(dense_range_m=8.0, k_nn=8)
     return view, sample, cfg, _gather(view, index, sample, cfg, bound_m)
@@ -555,7 +546,8 @@ def test_a_maps_sample_is_gathered_within_the_tiles_halo():
 def test_a_tile_with_two_points_or_no_sample_adds_what_it_has():
     from smokeclean.stages.aerosol import _combine, _gather
 
-    pair, index = _view(np.array([[2.0, 0.0, 0.0], [2.0, 0.3, 0.0]]), np.array([1.0, 5.0]))
+    pair, index = scan_view(np.array([[2.0, 0.0, 0.0], [2.0, 0.3, 0.0]]),
+                            intensity=np.array([1.0, 5.0]))
     nearest = _gather(pair, index, index, AerosolConfig(), np.inf)[3]
     np.testing.assert_allclose(nearest, [0.3, 0.3])
     _, _, cfg, part = _gathered(np.inf)
@@ -859,7 +851,7 @@ def test_a_maps_tile_has_no_direction_test_whatever_front_ratio_says():
     """A tile of a map has no sensor origin: its seeds are those of the strict volume test
     alone, while the scan's front_ratio rescues more (see the front test above)."""
     points, intensity, _ = _smoke_before_wall()
-    view, index = _view(points, intensity)
+    view, index = scan_view(points, intensity=intensity)
     cfg = AerosolConfig(threshold=2.2, sparse_threshold=4.4, beam_spacing_rad=0.007,
                         surface_floor_m=0.003, thickness=4.0, front_ratio=0.6, direction_k=6)
     tile = STAGE.groups.seeds(view, index, index, cfg)

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from scipy.signal import savgol_filter
 
-import smokeclean
 from smokeclean.errors import ConfigError
 from smokeclean.filters.radius import ror_keep
 from smokeclean.filters.range import spherical
@@ -24,15 +23,9 @@ from smokeclean.filters.smoothing import (
 from smokeclean.stages import ScanView, ror2d, savgol
 from smokeclean.stages.intensity import IntensityDetails
 
+from conftest import scan_view
+
 BANDS = {"band_edges_m": [4.0, 20.0], "polyorder": [2, 2, 2]}
-
-
-def _view(positions: np.ndarray, **fields: np.ndarray) -> tuple[ScanView, np.ndarray]:
-    """A ScanView of ``positions`` around the origin, every point a candidate."""
-    cloud = smokeclean.Cloud.from_arrays(positions, **fields)
-    r, inclination, azimuth = spherical(positions)
-    intensity = np.asarray(fields["intensity"], np.float64) if "intensity" in fields else None
-    return ScanView(cloud, positions, r, inclination, azimuth, intensity), np.arange(len(r))
 
 
 def _rings_scan(ranges: np.ndarray, beams: int, intensity: np.ndarray | None = None,
@@ -47,7 +40,7 @@ def _rings_scan(ranges: np.ndarray, beams: int, intensity: np.ndarray | None = N
     fields = {"intensity": np.full(len(ranges), 40.0) if intensity is None else intensity}
     if ring_field:
         fields[ring_field] = np.repeat(np.arange(beams), columns).astype(np.uint16)
-    return _view(positions, **fields)
+    return scan_view(positions, **fields)
 
 
 def _wavy_rings(beams=2, columns=720, seed=0) -> np.ndarray:
@@ -399,7 +392,7 @@ def test_ror2d_stage_counts_neighbours_in_the_xy_plane_with_its_radius():
     z = np.arange(0, 2.0, 0.1)
     pole = np.c_[np.full(len(z), 12.0), np.zeros(len(z)), z]
     ground = np.c_[np.random.default_rng(0).uniform(5, 25, (400, 2)), np.zeros(400)]
-    scan, index = _view(np.vstack([pole, ground]))
+    scan, index = scan_view(np.vstack([pole, ground]))
     out = ror2d.apply(scan, index, ror2d.Ror2dConfig(), {})
     assert out.keep[:len(z)].all()
     np.testing.assert_array_equal(out.keep, ror_keep(scan.positions[:, :2], radius_m=0.15,

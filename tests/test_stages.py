@@ -13,7 +13,6 @@ import smokeclean.stages as stages_module
 from smokeclean.config import PRESETS, SECTIONS, Config, preset_config, resolve
 from smokeclean.errors import ConfigError
 from smokeclean.filters.radius import azimuth_ratios, dror_keep, ror_keep
-from smokeclean.filters.range import spherical
 from smokeclean.filters.statistical import (
     Moments,
     doscor_distances,
@@ -40,7 +39,7 @@ from smokeclean.stages import (
 from smokeclean.stages.base import Reach
 from smokeclean.stages.intensity import IntensityDetails
 
-from conftest import LOWEST_MODE, box_tunnel_scan
+from conftest import LOWEST_MODE, box_tunnel_scan, scan_view
 
 # Codes are written into .marked clouds: a code once given never changes.
 PUBLISHED_CODES = {"kept": 0, "beyond_r_max": 1, "intensity": 2, "lior": 3, "lidror": 4,
@@ -115,10 +114,7 @@ def _ring_scan(spikes: dict[int, float]) -> tuple[ScanView, np.ndarray]:
         intensity[index] = value
     positions = np.column_stack([ranges * np.cos(azimuth), ranges * np.sin(azimuth),
                                  np.zeros(720)])
-    cloud = smokeclean.Cloud.from_arrays(positions, intensity=intensity,
-                                         ring=np.zeros(720, np.uint16))
-    r, inclination, az = spherical(positions)
-    return ScanView(cloud, positions, r, inclination, az, intensity), np.arange(720)
+    return scan_view(positions, intensity=intensity, ring=np.zeros(720, np.uint16))
 
 
 def test_sg_dark_only_keeps_bright_spikes_and_needs_a_threshold():

@@ -18,10 +18,11 @@ from smokeclean.filters.intensity import (
 )
 from smokeclean.filters.intensity_gate import lowest_mode_split
 from smokeclean.filters.radius import azimuth_ratios
-from smokeclean.filters.range import spherical
 from smokeclean.stages import ScanView
 from smokeclean.stages.base import Reach
 from smokeclean.stages.intensity import STAGE, IntensityConfig, apply
+
+from conftest import scan_view
 
 
 def _aerosol_and_rock(seed: int = 7, shape: float = 1.0, scale: float = 2.0) -> np.ndarray:
@@ -36,9 +37,7 @@ def _ring(intensity: np.ndarray, range_m: float = 10.0) -> tuple[ScanView, np.nd
     azimuth = np.linspace(-np.pi, np.pi, len(intensity), endpoint=False)
     positions = np.column_stack([range_m * np.cos(azimuth), range_m * np.sin(azimuth),
                                  np.zeros(len(intensity))])
-    r, inclination, az = spherical(positions)
-    view = ScanView(None, positions, r, inclination, az, np.asarray(intensity, np.float64))
-    return view, np.arange(len(intensity))
+    return scan_view(positions, intensity=intensity)
 
 
 # --- the fit ---------------------------------------------------------------------------------
