@@ -21,6 +21,13 @@ from smokeclean.errors import ConfigError
 from smokeclean.options import Section, option
 
 
+def _error(call, *args, **kwargs) -> str:
+    """The message of the ConfigError that ``call(*args, **kwargs)`` raises."""
+    with pytest.raises(ConfigError) as error:
+        call(*args, **kwargs)
+    return str(error.value)
+
+
 def test_resolve_names_the_base_preset_of_a_config_object():
     ror = preset_config("ror")
     assert resolve(None, ror) == ("ror", ror)
@@ -42,31 +49,26 @@ def test_overrides_split_at_the_first_separator_only():
 
 @pytest.mark.parametrize("key", ["nosuch_radius_m", "nosuch.radius_m", "doscor", "radius"])
 def test_an_override_naming_no_section_is_rejected(key):
-    with pytest.raises(ConfigError) as error:
-        flat_overrides({key: 1})
-    message = str(error.value)
+    message = _error(flat_overrides, {key: 1})
     assert f"'{key}'" in message and "<section>_<option>" in message
     assert ", ".join(SECTIONS) in message
 
 
 def test_unknown_sections_and_options_list_the_known_ones():
-    with pytest.raises(ConfigError) as error:
-        resolve("paper", {"nosuch": {"enabled": True}})
-    assert "unknown section 'nosuch'" in str(error.value)
-    assert ", ".join(SECTIONS) in str(error.value)
-    with pytest.raises(ConfigError) as error:
-        resolve("paper", overrides={"doscor_nosuch": 1})
-    assert "unknown option 'doscor.nosuch'" in str(error.value)
-    assert "radius_m" in str(error.value) and "max_neighbors" in str(error.value)
+    text = _error(resolve, "paper", {"nosuch": {"enabled": True}})
+    assert "unknown section 'nosuch'" in text
+    assert ", ".join(SECTIONS) in text
+    text = _error(resolve, "paper", overrides={"doscor_nosuch": 1})
+    assert "unknown option 'doscor.nosuch'" in text
+    assert "radius_m" in text and "max_neighbors" in text
     with pytest.raises(ConfigError, match="section 'doscor' must be a mapping of options"):
         resolve("paper", {"doscor": 0.1})
 
 
 @pytest.mark.parametrize("config", [["doscor"], [], 0.1])
 def test_a_config_that_is_no_mapping_is_an_error_not_ignored(config):
-    with pytest.raises(ConfigError) as error:
-        resolve("paper", config)
-    assert f"expected a mapping of sections, got {type(config).__name__}" in str(error.value)
+    text = _error(resolve, "paper", config)
+    assert f"expected a mapping of sections, got {type(config).__name__}" in text
 
 
 def _write(tmp_path, text, name="c.yaml"):
@@ -90,45 +92,38 @@ def test_any_path_like_names_a_yaml_file(tmp_path):
 
 def test_errors_in_a_yaml_file_name_the_file(tmp_path):
     path = _write(tmp_path, "doscor:\n  nosuch: 1\n")
-    with pytest.raises(ConfigError) as error:
-        resolve(None, path)
-    assert str(error.value).startswith(f"{path}: unknown option 'doscor.nosuch'")
+    text = _error(resolve, None, path)
+    assert text.startswith(f"{path}: unknown option 'doscor.nosuch'")
 
 
 def test_a_yaml_syntax_error_names_its_line(tmp_path):
     path = _write(tmp_path, "range:\n  split: true\ndoscor: radius_m: 0.1\n")
-    with pytest.raises(ConfigError) as error:
-        load_yaml(path)
-    assert str(error.value) == f"config file {path} is not valid YAML (line 3)"
+    text = _error(load_yaml, path)
+    assert text == f"config file {path} is not valid YAML (line 3)"
 
 
 def test_a_yaml_error_without_a_position_is_still_a_config_error(tmp_path):
     """A control character fails in PyYAML's reader, whose error carries no line."""
     path = _write(tmp_path, "doscor:\n  radius_m: 0.1\x07\n")
-    with pytest.raises(ConfigError) as error:
-        load_yaml(path)
-    assert f"config file {path} is not valid YAML" in str(error.value)
-    assert "(line" not in str(error.value)
+    text = _error(load_yaml, path)
+    assert f"config file {path} is not valid YAML" in text
+    assert "(line" not in text
 
 
 def test_an_unreadable_config_file_is_a_config_error(tmp_path):
-    with pytest.raises(ConfigError) as error:
-        resolve(None, tmp_path)
-    assert str(error.value).startswith(f"cannot read config file {tmp_path}: ")
+    text = _error(resolve, None, tmp_path)
+    assert text.startswith(f"cannot read config file {tmp_path}: ")
 
 
 def test_a_yaml_file_must_hold_a_mapping_of_sections(tmp_path):
     path = _write(tmp_path, "- doscor\n- sg\n")
-    with pytest.raises(ConfigError) as error:
-        load_yaml(path)
-    assert str(error.value) == f"config file {path} must hold a mapping of sections"
+    text = _error(load_yaml, path)
+    assert text == f"config file {path} must hold a mapping of sections"
 
 
 def test_a_yaml_file_naming_an_unknown_preset_lists_the_presets(tmp_path):
     path = _write(tmp_path, "preset: nosuch\ndoscor:\n  radius_m: 0.1\n")
-    with pytest.raises(ConfigError) as error:
-        load_yaml(path)
-    message = str(error.value)
+    message = _error(load_yaml, path)
     assert message.startswith(f"{path}: unknown preset 'nosuch'")
     assert "default, paper, ror" in message
 
@@ -186,9 +181,8 @@ class _Checked(Section):
     ({"pair": [1.0, -2.0]}, "checked.pair[1] must be in [0, inf]; got -2.0"),
 ])
 def test_every_option_is_checked_against_its_declaration(values, message):
-    with pytest.raises(ConfigError) as error:
-        _Checked(**values)
-    assert str(error.value) == message
+    text = _error(_Checked, **values)
+    assert text == message
 
 
 def test_values_at_closed_bounds_pass_and_numbers_take_the_options_type():
