@@ -47,6 +47,7 @@ SLICES = {
                                             "test_stages.py"]),
 }
 STATUS = re.compile(r"^\s*(\S+): (.+)$")
+KILLED = ("killed", "timeout", "segfault")  # the statuses of a mutant some test noticed
 
 
 def _toml_list(values: list[str]) -> str:
@@ -91,8 +92,7 @@ def run_slice(name: str, out: Path) -> tuple[collections.Counter, collections.Co
         listing = subprocess.run(mutmut + ["results", "--all", "true"], cwd=target, check=True,
                                  capture_output=True, text=True).stdout
         statuses = dict(m.groups() for m in map(STATUS.match, listing.splitlines()) if m)
-        alive = [mutant for mutant, status in statuses.items()
-                 if status not in ("killed", "timeout", "segfault")]
+        alive = [mutant for mutant, status in statuses.items() if status not in KILLED]
         with open(out / f"{name}.txt", "w") as report:
             for mutant in alive:
                 diff = subprocess.run(mutmut + ["show", mutant], cwd=target,
@@ -124,7 +124,7 @@ def main() -> int:
         start = time.monotonic()
         counts, functions = run_slice(name, args.out)
         survivors.update(functions)
-        print(f"| {name} | {sum(counts.values())} | {counts['killed'] + counts['timeout']} | "
+        print(f"| {name} | {sum(counts.values())} | {sum(counts[s] for s in KILLED)} | "
               f"{counts['survived']} | {counts['no tests']} | "
               f"{(time.monotonic() - start) / 60:.1f} |", flush=True)
     print("\nsurvivors per function:")
