@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
@@ -16,37 +16,48 @@ from smokeclean.cli.common import (
     warning_line,
 )
 from smokeclean.errors import SmokecleanError
+from smokeclean.workers import default_jobs
 
 
+@contextmanager
 def _executor(jobs: int, dask: str | None):
-    """(executor or None, a function closing it): a local process pool for jobs > 1, or a Dask
-    cluster's executor (``local`` starts a LocalCluster). Worker processes run their neighbour
-    queries on one thread each (SMOKECLEAN_QUERY_THREADS=1), so they do not oversubscribe."""
-    if dask is not None or jobs > 1:
-        os.environ.setdefault("SMOKECLEAN_QUERY_THREADS", "1")
+    """The executor the scans run on: a local worker pool for jobs > 1 (its workers die with
+    this process), a Dask cluster's executor (``local`` starts a LocalCluster), or None (this
+    process). Workers run their neighbour queries on one thread each, so they do not
+    oversubscribe the cores."""
     if dask is not None:
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
             raise SmokecleanError("--dask needs dask.distributed: pip install "
                                   "'smokeclean[dask]'") from None
+        from smokeclean.filters.neighbors import set_query_threads
+
+        cluster = None
         if dask == "local":
             cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                                    dashboard_address=None)
             client = Client(cluster)
         else:
             try:
-                client, cluster = Client(dask, timeout="10s"), None
+                client = Client(dask, timeout="10s")
             except OSError as error:
                 raise SmokecleanError(f"--dask {dask}: cannot reach the scheduler ({error})") \
                     from None
-        return client.get_executor(), lambda: (client.close(), cluster and cluster.close())
-    if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        try:
+            client.run(set_query_threads, 1)
+            yield client.get_executor()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    elif jobs > 1:
+        from smokeclean.workers import worker_pool
 
-        pool = ProcessPoolExecutor(jobs)
-        return pool, lambda: pool.shutdown(cancel_futures=True)
-    return None, lambda: None
+        with worker_pool(jobs) as pool:
+            yield pool
+    else:
+        yield None
 
 
 @click.command("batch")
@@ -101,9 +112,8 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, se
         raise SmokecleanError(f"two sessions share a name ({', '.join(names)}); they would "
                               "write the same OUTDIR/<session>; clean them into separate folders")
     velocity = velocity_mps if velocity_mps is not None else config.range.velocity_mps
-    executor, close = _executor(jobs or os.cpu_count() or 1, dask)
     failures = 0
-    try:
+    with _executor(jobs or default_jobs(), dask) as executor:
         for session in progress(found, unit=" sessions", total=len(found)):
             for note in session.notes:
                 warning_line(f"{session.name}: {note}")
@@ -118,8 +128,6 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, se
             info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
                       f"up to date {len(run.up_to_date)}, failed {len(run.failed)} -> "
                       f"{run.out_dir}")
-    finally:
-        close()
     if failures:
         raise SmokecleanError(f"{failures} scans failed; see the lines above and summary.csv")
 

@@ -15,6 +15,7 @@ from smokeclean.cli.common import (
     warning_line,
 )
 from smokeclean.errors import SmokecleanError
+from smokeclean.workers import default_jobs
 
 MAP_FORMATS = ("pcd", "ply", "las", "laz")
 
@@ -86,7 +87,7 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
         raise SmokecleanError("give the MAP to clean (or --session OUTDIR/<session>)")
     from smokeclean.io import load
     from smokeclean.io.atomic import remove_stale_temporaries
-    from smokeclean.maps.clean import clean_map, default_jobs
+    from smokeclean.maps.clean import clean_map
     from smokeclean.maps.origins import check_trajectory_covers
     from smokeclean.maps.trajectory import read_trajectory
     from smokeclean.outputs.files import check_outputs, write_map_outputs

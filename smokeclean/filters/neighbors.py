@@ -18,10 +18,23 @@ if TYPE_CHECKING:
     from scipy.spatial import cKDTree
 
 
+# Threads per k-d tree query in this process: None reads SMOKECLEAN_QUERY_THREADS (default -1,
+# all cores); a worker process of smokeclean.workers sets 1.
+_query_threads: int | None = None
+
+
+def set_query_threads(threads: int | None) -> None:
+    """Threads per k-d tree query in this process (-1: all cores; None: the environment's)."""
+    global _query_threads
+    _query_threads = threads
+
+
 def query_workers() -> int:
-    """Threads per k-d tree query: all cores (-1), unless ``SMOKECLEAN_QUERY_THREADS`` says
-    otherwise (a pool of worker processes sets it to 1, so processes and threads do not both
-    fill the cores)."""
+    """Threads per k-d tree query: :func:`set_query_threads`, else ``SMOKECLEAN_QUERY_THREADS``,
+    else all cores (-1). Worker processes use 1, so processes and threads do not both fill the
+    cores."""
+    if _query_threads is not None:
+        return _query_threads
     return int(os.environ.get("SMOKECLEAN_QUERY_THREADS", "-1"))
 
 

@@ -21,7 +21,6 @@ result equals the untiled one. In a map the adaptive r_min has no scan to budget
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -199,12 +198,9 @@ def _pool_map(function: Callable, count: int, jobs: int, advance: Callable[[int]
             yield function(i)
             advance(1)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from smokeclean.workers import worker_pool
 
-    os.environ.setdefault("SMOKECLEAN_QUERY_THREADS", "1")  # processes fill the cores
-
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+    with worker_pool(jobs, "fork") as pool:
         for value in pool.map(function, range(count), chunksize=1):
             yield value
             advance(1)
@@ -337,7 +333,3 @@ def _guard_all(codes: np.ndarray, per_stage: dict[str, dict]) -> list[str]:
                        "passed through (try a larger radius or fewer neighbours)")
             entry["removed"] = 0
     return out
-
-
-def default_jobs() -> int:
-    return os.cpu_count() or 1
