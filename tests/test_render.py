@@ -12,6 +12,8 @@ from smokeclean.render import (
     ENVIRONMENT,
     SMOKE,
     Camera,
+    close_renderer,
+    frame_views,
     intensity_colors,
     label_colors,
     load_view,
@@ -23,6 +25,15 @@ from smokeclean.render import (
     save_view,
     stage_colors,
     stage_legend,
+)
+from smokeclean.render.camera import ZOOM_MIN_HALF_M, zoom_extent
+from smokeclean.render.layout import GAP_PX, INSET_MARGIN_PX, TITLE_PX, inset_size
+from smokeclean.render.overlays import (
+    footprint,
+    nice_length,
+    outline_mask,
+    projected_mask,
+    scale_bar,
 )
 
 STAGES = ["kept", "intensity", "doscor"]
@@ -132,6 +143,110 @@ def test_degenerate_clouds_still_get_a_camera():
         assert np.all(np.isfinite(camera.eye))
 
 
+def test_unproject_inverts_project():
+    camera = preset_camera("orbit", _cloud(), (640, 480))
+    points = _cloud(1)[:50]
+    pixels, depth = camera.project(points, 640, 480)
+    for k in range(0, 50, 7):
+        back = camera.unproject(pixels[k:k + 1], depth[k], 640, 480)
+        assert np.allclose(back[0], points[k], atol=1e-9)
+
+
+def _yard(seed=0):
+    """A 100 m x 100 m ground plane and a dust blob of about 1 m at (10, 5, 1): the blob is a
+    dot when the whole yard is framed."""
+    rng = np.random.default_rng(seed)
+    ground = np.column_stack([rng.uniform(-50, 50, (30000, 2)), rng.normal(0, 0.05, 30000)])
+    blob = rng.normal([10.0, 5.0, 1.0], 0.4, size=(3000, 3))
+    positions = np.vstack([ground, blob])
+    stage = np.zeros(len(positions), dtype=np.uint8)
+    stage[30000:] = 1
+    return positions, stage
+
+
+@pytest.mark.parametrize("preset", ["bev", "orbit"])
+def test_zoom_frames_the_focus_and_its_surroundings(preset):
+    positions, stage = _yard()
+    size = (400, 300)
+    views = frame_views(preset, positions, size, stage > 0)
+    assert views.whole == preset_camera(preset, positions, size)
+    blob = positions[stage > 0]
+    pixels, depth = views.main.project(blob, *size)
+    low, high = np.percentile(blob, [1, 99], axis=0)
+    inside = np.all((blob >= low) & (blob <= high), axis=1)
+    assert np.all(depth > 0)
+    assert np.all((pixels[inside] >= 0).all(axis=1) & (pixels[inside] < size).all(axis=1))
+    span = np.ptp(pixels[inside], axis=0)
+    assert max(span[0] / size[0], span[1] / size[1]) > 0.25  # framed, not a dot
+    whole_span = np.ptp(views.whole.project(blob, *size)[0][inside], axis=0)
+    assert span.max() > 8 * whole_span.max()
+    box_low, box_high = zoom_extent(blob)
+    assert np.all(box_high - box_low >= 2 * ZOOM_MIN_HALF_M - 1e-9)
+    assert np.all(box_low < low) and np.all(box_high > high)
+
+
+def test_no_zoom_when_it_would_not_help():
+    positions, stage = _yard()
+    size = (400, 300)
+    everywhere = np.ones(len(positions), dtype=bool)
+    for camera, focus in [("bev", None), ("bev", np.zeros(len(positions), bool)),
+                          ("bev", everywhere), ("sensor", stage > 0)]:
+        views = frame_views(camera, positions, size, focus)
+        assert views.whole is None
+        assert views.main == preset_camera(camera, positions, size)
+    given = preset_camera("orbit", positions, size)
+    assert frame_views(given, positions, size, stage > 0) == type(views)(given)
+    with pytest.raises(InputError, match="focus"):
+        frame_views("bev", positions, size, stage[:-1] > 0)
+
+
+def test_scale_bar_matches_the_projection():
+    positions, stage = _yard()
+    size = (400, 300)
+    views = frame_views("bev", positions, size, stage > 0)
+    bar = scale_bar(views.main, positions, size)
+    assert bar.label == f"{bar.length_m:g} m" and bar.length_m in (1.0, 2.0, 5.0)
+    # two points bar.length_m apart on the ground, where the view looks
+    centre = np.array(views.main.center)
+    ends = np.array([[centre[0], centre[1], 1.0], [centre[0] + bar.length_m, centre[1], 1.0]])
+    pixels, _ = views.main.project(ends, *size)
+    assert abs(np.linalg.norm(pixels[1] - pixels[0]) - bar.length_px) < 0.02 * bar.length_px
+    assert 0.05 * size[0] < bar.length_px <= 0.2 * size[0]
+    orbit = preset_camera("orbit", positions, size)
+    assert "from the camera" in scale_bar(orbit, positions, size).label  # perspective: says where
+    assert scale_bar(views.main, np.full((3, 3), np.nan), size) is None
+
+
+@pytest.mark.parametrize("value, expected", [(1.0, 1.0), (1.99, 1.0), (2.0, 2.0), (4.9, 2.0),
+                                             (7.0, 5.0), (0.3, 0.2), (1234.0, 1000.0)])
+def test_nice_length(value, expected):
+    assert nice_length(value) == pytest.approx(expected)
+
+
+def test_outline_surrounds_the_points_it_marks():
+    positions, stage = _yard()
+    size = (400, 300)
+    views = frame_views("bev", positions, size, stage > 0)
+    blob = positions[stage > 0]
+    points = projected_mask(views.main, blob, size)
+    outline = outline_mask(views.main, blob, size)
+    assert points.any() and np.all(outline[points])
+    assert outline.mean() < 0.6 and outline.sum() > 2 * points.sum()
+
+
+def test_footprint_frames_the_zoomed_area_in_the_whole_view():
+    positions, stage = _yard()
+    size = (400, 300)
+    small = inset_size(size)
+    views = frame_views("bev", positions, size, stage > 0)
+    corners = footprint(views.main, views.whole, size, small)
+    centre, _ = views.whole.project(np.array([views.main.center]), *small)
+    assert corners.shape == (4, 2)
+    assert np.all(corners.min(axis=0) < centre[0]) and np.all(corners.max(axis=0) > centre[0])
+    # the zoomed area is a tenth of the inset or less across
+    assert np.ptp(corners[:, 0]) < 0.1 * small[0]
+
+
 def test_view_file_round_trip(tmp_path):
     camera = preset_camera("orbit", _cloud(), (1280, 720))
     path = save_view(camera, tmp_path / "views" / "session.json")
@@ -163,7 +278,8 @@ def renderer():
     ok, message = rendering_status()
     if not ok:
         pytest.skip(message)
-    return message
+    yield message
+    close_renderer()
 
 
 def _scene(seed=0):
@@ -199,6 +315,18 @@ def _light(image):
     return image.astype(int).min(axis=-1) > 240
 
 
+def _blue(image):
+    r, g, b = (image[..., k].astype(int) for k in range(3))
+    return (r < 90) & (g > 80) & (g < 160) & (b > 170)
+
+
+def _panels(image, panel):
+    """The three panel images of a comparison, without the titles and the legend band."""
+    width, height = panel
+    return [image[TITLE_PX:TITLE_PX + height, k * (width + GAP_PX):k * (width + GAP_PX) + width]
+            for k in range(3)]
+
+
 def test_render_cloud_sensor_view_puts_smoke_where_it_projects(renderer, tmp_path):
     positions, stage = _scene()
     colors = stage_colors(np.minimum(stage, 1), STAGES)
@@ -220,16 +348,54 @@ def test_render_comparison_three_panels(renderer, tmp_path):
     positions, stage = _scene()
     path = tmp_path / "comparison.png"
     panel = (400, 300)
-    render_comparison(positions, stage, STAGES, path, camera="bev", size=panel)
+    camera = render_comparison(positions, stage, STAGES, path, camera="bev", size=panel,
+                               zoom=False)
+    assert camera == preset_camera("bev", positions, panel)
     image = _read_png(path)
-    gap = 8
-    assert image.shape[1] == 3 * panel[0] + 2 * gap
-    raw, cleaned, smoke = (image[:, k * (panel[0] + gap):k * (panel[0] + gap) + panel[0]]
-                           for k in range(3))
-    assert _dark(raw).mean() > 0.01 and not _red(raw).any()
-    assert _dark(cleaned).mean() > 0.01 and not _red(cleaned).any()
+    assert image.shape[1] == 3 * panel[0] + 2 * GAP_PX
+    raw, cleaned, smoke = _panels(image, panel)
+    assert _dark(raw).mean() > 0.01 and _dark(cleaned).mean() > 0.01
+    assert not _red(cleaned).any() and not _blue(raw).any()  # no inset without a zoom
     assert _red(smoke).mean() > 0.002
-    assert _dark(smoke[60:, :]).mean() < 0.001  # no environment in the smoke panel (titles aside)
+    assert _dark(smoke[:-30]).mean() < 0.001  # no environment in the smoke panel (bar aside)
+    # the raw panel marks the removed points: red only on their outline
+    marked = outline_mask(camera, positions[stage > 0], panel)
+    from scipy.ndimage import binary_dilation
+
+    near = binary_dilation(marked, iterations=3)
+    assert _red(raw).sum() > 50 and not (_red(raw) & ~near).any()
+
+
+def test_render_comparison_zooms_on_the_removed_points(renderer, tmp_path):
+    positions, stage = _yard()
+    panel = (400, 300)
+    path = tmp_path / "zoom.png"
+    camera = render_comparison(positions, stage, STAGES, path, size=panel)
+    views = frame_views("bev", positions, panel, stage > 0)
+    assert camera == views.main
+    raw, cleaned, smoke = _panels(_read_png(path), panel)
+    # the removed points fill the smoke panel where they project, red
+    blob = projected_mask(camera, positions[stage > 0], panel)
+    rows, cols = np.nonzero(blob)
+    assert np.ptp(cols) > 0.25 * panel[0]
+    assert _red(smoke)[blob].mean() > 0.5
+    # the raw panel: dark points under the blob, a red outline around it, the whole view inset
+    # in the upper-left corner with the zoomed area ringed in blue
+    assert _dark(raw)[blob].mean() > 0.3
+    width, height = inset_size(panel)
+    inset = (slice(INSET_MARGIN_PX, INSET_MARGIN_PX + height),
+             slice(INSET_MARGIN_PX, INSET_MARGIN_PX + width))
+    outside = np.ones(panel[::-1], dtype=bool)
+    outside[inset] = False
+    ring = outline_mask(camera, positions[stage > 0], panel) & ~blob
+    assert _red(raw)[ring & outside].any()
+    assert _blue(raw[inset]).any() and not _blue(raw[outside]).any()
+    assert not _red(cleaned).any()
+    # a scale bar in the lower-left corner of each panel: a dark run of its length
+    bar = scale_bar(camera, positions, panel)
+    for image in (raw, cleaned, smoke):
+        rows = _dark(image[-24:-12, :panel[0] // 2])
+        assert abs(rows.sum(axis=1).max() - bar.length_px) < 4
 
 
 def test_render_comparison_by_stage_has_a_legend(renderer, tmp_path):

@@ -27,7 +27,9 @@ from smokeclean.render.backend import (
 from smokeclean.render.camera import (
     PRESETS,
     Camera,
+    Views,
     frame_camera,
+    frame_views,
     load_view,
     main_axis,
     preset_camera,
@@ -50,17 +52,18 @@ from smokeclean.render.colors import (
     stage_palette,
     uniform_colors,
 )
+from smokeclean.render.layout import Legend, Panel, compose, inset_size
+from smokeclean.render.overlays import footprint, outline_mask, scale_bar
 
 __all__ = [
     "BACKGROUND", "ENVIRONMENT", "LABEL_COLORS", "PRESETS", "SMOKE", "STAGE_COLORS", "Camera",
-    "close_renderer", "environment_colors", "frame_camera", "intensity_colors", "label_colors",
+    "Views", "close_renderer", "environment_colors", "frame_camera", "frame_views",
+    "intensity_colors", "label_colors",
     "load_view", "main_axis", "normalise_intensity", "preset_camera", "render_cloud",
     "render_comparison", "render_images", "rendering_backend", "rendering_status",
     "resolve_camera", "save_view", "show_interactive", "smoke_colors", "stage_colors",
     "stage_legend", "stage_palette", "uniform_colors",
 ]
-
-Legend = list[tuple[str, tuple[float, float, float]]]
 
 
 def _check_size(size) -> tuple[int, int]:
@@ -128,7 +131,8 @@ def render_images(layers: list[tuple[np.ndarray, np.ndarray]], camera: Camera,
     return [image if image is not None else blank.copy() for image in images]
 
 
-def _write_png(figure_or_image, path) -> Path:
+def _write_png(figure, path) -> Path:
+    """Save a matplotlib Figure as the PNG ``path``, atomically."""
     from smokeclean.io.atomic import atomic_path
 
     path = Path(path)
@@ -136,86 +140,85 @@ def _write_png(figure_or_image, path) -> Path:
         raise OutputError(f"{path}: pictures are written as PNG; give a .png path")
     try:
         with atomic_path(path) as tmp:
-            if isinstance(figure_or_image, np.ndarray):
-                import matplotlib.image
-
-                matplotlib.image.imsave(tmp, figure_or_image, format="png")
-            else:
-                figure_or_image.savefig(tmp, format="png")
+            figure.savefig(tmp, format="png")
     except OSError as error:
         raise OutputError(f"cannot write {path}: {error.strerror or error}") from None
     return path
 
 
-def _compose(images: list[np.ndarray], titles: list[str] | None, legend: Legend | None,
-             note: str | None = None):
-    """A matplotlib Figure with the images side by side, pixel for pixel, titles and legend."""
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
+def _panel_overlays(views: Views, layers: list[tuple[np.ndarray, np.ndarray]],
+                    size: tuple[int, int], point_size: float | None,
+                    positions: np.ndarray, background=BACKGROUND) -> dict:
+    """What the panels of a picture of ``positions`` draw over their images: the scale bar
+    and, when the main view zooms, the whole view rendered small (the layers in order, the last
+    on top) with the zoomed area framed on it."""
+    overlays = {"scale": scale_bar(views.main, positions, size)}
+    if views.whole is not None:
+        small = inset_size(size)
+        overlays["inset"] = _flatten(render_images(layers, views.whole, small,
+                                                   point_size=min(point_size or 1.0, 1.0),
+                                                   background=background), background)
+        overlays["inset_frame"] = footprint(views.main, views.whole, size, small)
+    return overlays
 
-    dpi = 100.0
-    height, width = images[0].shape[:2]
-    gap = 8
-    top = 44 if titles else 0
-    bottom = 40 if (legend or note) else 0
-    total_w = len(images) * width + (len(images) - 1) * gap
-    total_h = height + top + bottom
-    figure = Figure(figsize=(total_w / dpi, total_h / dpi), dpi=dpi, facecolor="white")
-    for k, image in enumerate(images):
-        left = k * (width + gap)
-        axes = figure.add_axes([left / total_w, bottom / total_h, width / total_w,
-                                height / total_h])
-        axes.imshow(image, interpolation="none")
-        axes.set_axis_off()
-        if titles:
-            figure.text((left + width / 2) / total_w, 1 - (top / 2) / total_h, titles[k],
-                        ha="center", va="center", fontsize=15, color="black")
-    if legend:
-        handles = [Line2D([], [], linestyle="none", marker="o", markersize=9,
-                          markerfacecolor=color, markeredgecolor=color, label=name)
-                   for name, color in legend]
-        figure.legend(handles=handles, loc="lower center", ncol=min(len(handles), 8),
-                      frameon=False, fontsize=12, bbox_to_anchor=(0.5, 0.0))
-    if note:
-        figure.text(0.995, 4 / total_h, note, ha="right", va="bottom", fontsize=9, color="0.4")
-    return figure
+
+def _flatten(images: list[np.ndarray], background=BACKGROUND) -> np.ndarray:
+    """One image of layers rendered apart, each layer's pixels over the earlier ones' (a pixel
+    is a layer's where it is not the background), so the last layer is never hidden."""
+    out = images[0].copy()
+    blank = np.rint(np.asarray(background) * 255).astype(np.uint8)
+    for image in images[1:]:
+        drawn = np.any(image != blank, axis=-1)
+        out[drawn] = image[drawn]
+    return out
 
 
 def render_cloud(positions: np.ndarray, colors: np.ndarray, path: str | os.PathLike,
                  camera="bev", size: tuple[int, int] = (1280, 720), *, title: str | None = None,
                  legend: Legend | None = None, point_size: float | None = None,
-                 background=BACKGROUND) -> Camera:
+                 background=BACKGROUND, focus: np.ndarray | None = None,
+                 scale: bool = True) -> Camera:
     """Render one cloud to the PNG ``path`` and return the camera used.
 
     ``camera`` is a preset name (``bev``, ``sensor``, ``orbit``), a view-file path (``.json``) or
     a :class:`Camera`; presets are framed from ``positions``. ``colors`` is (N, 3) RGB in [0, 1].
-    With ``title`` or ``legend`` (a list of (name, colour)) the frame gets a caption band; without,
-    the PNG is the frame itself, ``size`` pixels. The file is written atomically.
+    ``focus`` (a bool mask, e.g. the smoke points) zooms a ``bev`` or ``orbit`` view on those
+    points, with the whole view as an inset (:func:`~smokeclean.render.camera.frame_views`).
+    ``scale`` draws a scale bar in metres. The PNG is the frame, ``size`` pixels, and with
+    ``title`` or ``legend`` (a list of (name, colour)) or an inset a caption band. The file is
+    written atomically.
     """
     size = _check_size(size)
     positions = np.asarray(positions, dtype=np.float64)
-    view = resolve_camera(camera, positions, size)
-    image = render_images([(positions, colors)], view, size, point_size=point_size,
+    views = frame_views(camera, positions, size, focus)
+    image = render_images([(positions, colors)], views.main, size, point_size=point_size,
                           background=background)[0]
-    if title or legend:
-        _write_png(_compose([image], [title or ""] if title else None, legend), path)
-    else:
-        _write_png(image, path)
-    return view
+    overlays = _panel_overlays(views, [(positions, colors)], size, point_size, positions,
+                               background)
+    if not scale:
+        overlays["scale"] = None
+    note = "inset: the whole view, the zoomed area framed in blue" if views.whole else None
+    _write_png(compose([Panel(image, title, **overlays)], legend, note), path)
+    return views.main
 
 
 def render_comparison(positions: np.ndarray, stage: np.ndarray, stage_names,
                       path: str | os.PathLike, *, camera="bev",
                       size: tuple[int, int] = (960, 720), intensity: np.ndarray | None = None,
                       color: str = "smoke", titles: tuple[str, str, str] | None = None,
-                      point_size: float | None = None, note: str | None = None) -> Camera:
+                      point_size: float | None = None, note: str | None = None,
+                      zoom: bool = True) -> Camera:
     """One PNG with three panels: raw (all points), cleaned (kept), smoke (removed).
 
     ``stage`` is the pipeline's per-point code (0 kept, k >= 1 removed by ``stage_names[k]``).
     Raw and cleaned points are dark (grey by ``intensity`` when given, percentile-normalised);
     removed points are red (``color="smoke"``) or coloured by stage with a legend
-    (``color="stage"``). All three panels share one camera, framed from all the points (or given:
-    preset name, view file, :class:`Camera`), returned. ``size`` is one panel's size in pixels.
+    (``color="stage"``). On the raw panel a red outline marks where the removed points are.
+    All three panels share one camera (a preset name, view file or :class:`Camera`), returned:
+    with ``zoom`` a ``bev`` or ``orbit`` preset is framed on the removed points and their
+    surroundings, the whole view an inset of the raw panel with the zoomed area framed in blue;
+    it frames every point when the removed points are most of the view, or with ``zoom=False``.
+    Every panel has a scale bar in metres. ``size`` is one panel's size in pixels.
     """
     size = _check_size(size)
     positions = np.asarray(positions, dtype=np.float64)
@@ -237,16 +240,26 @@ def render_comparison(positions: np.ndarray, stage: np.ndarray, stage_names,
     else:
         removed_colors = smoke_colors(np.count_nonzero(~kept))
         legend = None
-    view = resolve_camera(camera, positions, size)
+    views = frame_views(camera, positions, size, ~kept if zoom and not kept.all() else None)
     images = render_images([(positions, env), (positions[kept], env[kept]),
-                            (positions[~kept], removed_colors)], view, size,
+                            (positions[~kept], removed_colors)], views.main, size,
                            point_size=point_size)
+    overlays = _panel_overlays(views, [(positions[kept], env[kept]),
+                                       (positions[~kept], removed_colors)],
+                               size, point_size, positions)
     removed = n - int(np.count_nonzero(kept))
     share = f" ({100.0 * removed / n:.1f} %)" if n else ""
     titles = list(titles) if titles else [f"raw: {n:,} points", f"cleaned: {n - removed:,} kept",
                                           f"smoke: {removed:,} removed{share}"]
-    _write_png(_compose(images, titles, legend, note), path)
-    return view
+    outline = outline_mask(views.main, positions[~kept], size)
+    panels = [Panel(images[0], titles[0], outline=outline, **overlays),
+              Panel(images[1], titles[1], scale=overlays["scale"]),
+              Panel(images[2], titles[2], scale=overlays["scale"])]
+    if views.whole is not None:
+        note = "; ".join(filter(None, [note, "zoomed on the removed points; inset: the whole "
+                                             "view, the zoomed area framed in blue"]))
+    _write_png(compose(panels, legend, note), path)
+    return views.main
 
 
 def show_interactive(layers: list[tuple[np.ndarray, np.ndarray]], title: str = "smokeclean",

@@ -97,6 +97,16 @@ class Camera:
             pixels = (cam @ self.intrinsic(width, height).T)[:, :2] / depth[:, None]
         return pixels, depth
 
+    def unproject(self, pixels: np.ndarray, depth: float, width: int,
+                  height: int) -> np.ndarray:
+        """World points (N, 3) seen at pixel coordinates (N, 2) (column, row) at ``depth`` metres
+        along the viewing direction: the inverse of :meth:`project`."""
+        pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+        rays = np.column_stack([pixels, np.ones(len(pixels))]) @ \
+            np.linalg.inv(self.intrinsic(width, height)).T
+        rotation, translation = self.extrinsic()[:3, :3], self.extrinsic()[:3, 3]
+        return (rays * float(depth) - translation) @ rotation
+
     def clip_range(self, positions: np.ndarray) -> tuple[float, float]:
         """Near and far clipping distances that keep every point in front of the camera."""
         positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
@@ -249,6 +259,75 @@ def preset_camera(name: str, positions: np.ndarray, size: tuple[int, int] = (128
         return Camera(eye=tuple(eye), center=tuple(eye + forward), up=(0.0, 0.0, 1.0), fov_deg=fov)
     raise ConfigError(f"unknown camera {name!r}; choose one of {', '.join(PRESETS)} "
                       "or give a view file (.json)")
+
+
+# --- zooming on a part of the cloud -------------------------------------------------------------
+
+#: The zoom on a part of a cloud (the removed points) frames the 1st to 99th percentiles of the
+#: part's coordinates (a few stray points far away do not undo it), widened on each side by
+#: ZOOM_CONTEXT of that size and to at least ZOOM_MIN_HALF_M either side of its centre, so the
+#: surroundings show.
+ZOOM_PERCENTILES = (1.0, 99.0)
+ZOOM_CONTEXT = 0.25
+ZOOM_MIN_HALF_M = 2.0
+#: A zoom that would cover more than this share of the whole view's picture is not worth it.
+ZOOM_MAX_SHARE = 0.4
+#: The presets that zoom (``sensor`` looks from the sensor and keeps its view).
+ZOOM_PRESETS = ("bev", "orbit")
+
+
+@dataclass(frozen=True)
+class Views:
+    """The camera of a picture and, when it zooms on a part of the cloud, the same preset framed
+    on the whole cloud (for an inset); ``whole`` is None when ``main`` frames everything."""
+
+    main: Camera
+    whole: Camera | None = None
+
+
+def zoom_extent(part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) corners of the box a zoom on the points ``part`` (N, 3) frames."""
+    part = np.asarray(part, dtype=np.float64).reshape(-1, 3)
+    part = part[np.isfinite(part).all(axis=1)]
+    low, high = np.percentile(part, ZOOM_PERCENTILES, axis=0)
+    centre = (low + high) / 2.0
+    half = np.maximum((high - low) * (0.5 + ZOOM_CONTEXT), ZOOM_MIN_HALF_M)
+    return centre - half, centre + half
+
+
+def _box_corners(low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    return np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1])
+                     for z in (low[2], high[2])])
+
+
+def frame_views(camera, positions: np.ndarray, size: tuple[int, int],
+                focus: np.ndarray | None = None) -> Views:
+    """The cameras of a picture of ``positions``: ``camera`` as :func:`resolve_camera` makes it,
+    or, with ``focus`` (a bool mask: the points to zoom on, e.g. the removed ones) and a preset
+    of :data:`ZOOM_PRESETS`, that preset framed on the focus's :func:`zoom_extent`, with the
+    preset framed on everything as ``whole``. No zoom (``whole`` None) for an empty focus, a
+    view file or :class:`Camera`, or when the zoom would cover more than
+    :data:`ZOOM_MAX_SHARE` of the whole picture."""
+    whole = resolve_camera(camera, positions, size)
+    if focus is None or not (isinstance(camera, str) and camera in ZOOM_PRESETS):
+        return Views(whole)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    focus = np.asarray(focus, dtype=bool).reshape(-1)
+    if focus.shape[0] != positions.shape[0]:
+        raise InputError(f"focus has {focus.shape[0]} flags for {positions.shape[0]} points")
+    part = positions[focus]
+    if not np.isfinite(part).all(axis=1).any():
+        return Views(whole)
+    corners = _box_corners(*zoom_extent(part))
+    width, height = size
+    pixels, depth = whole.project(corners, width, height)
+    if not np.all(depth > 0):
+        return Views(whole)
+    span = np.clip(pixels, 0, [width, height])
+    share = float(np.prod(span.max(axis=0) - span.min(axis=0))) / (width * height)
+    if share > ZOOM_MAX_SHARE:
+        return Views(whole)
+    return Views(preset_camera(camera, corners, size), whole)
 
 
 def resolve_camera(camera, positions: np.ndarray, size: tuple[int, int]) -> Camera:
