@@ -1,0 +1,161 @@
+"""Charts: intensity figures (bins on whole levels, log count axes, the low end, sample sizes,
+one row per intensity scale in a session) and the APF figure (both curves readable, units)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smokeclean.config import resolve
+from smokeclean.filters.intensity_gate import quantisation_step
+from smokeclean.outputs.weibull_figure import (
+    MAX_BINS,
+    SCALE_LABELS,
+    IntensityPlot,
+    intensity_figure,
+    level_edges,
+    mode_edge_of,
+    scan_plot,
+    write_weibull_figure,
+)
+from smokeclean.pipeline import run
+
+from conftest import box_tunnel_scan
+
+# --- bins -------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("q", [1.0, 256.0, 1.0 / 255.0])
+def test_bins_hold_whole_levels_on_any_quantised_scale(q):
+    rng = np.random.default_rng(0)
+    levels = np.r_[rng.integers(0, 6, 3000), rng.integers(10, 90, 20000)]
+    x = levels * q + rng.normal(0, 0.01 * q, len(levels))  # float noise on integer counts
+    grid = quantisation_step(x)
+    assert grid is not None and grid[0] == pytest.approx(q, rel=1e-3)
+    edges = level_edges(x.min(), np.percentile(x, 99.5), grid)
+    steps = (edges - grid[1]) / grid[0]
+    assert np.allclose(steps - np.floor(steps), 0.5, atol=1e-6)  # halfway between levels
+    counts, _ = np.histogram(x, edges)
+    per_level = np.bincount(levels, minlength=int(steps[-1] + 1))
+    first = int(steps[0] + 0.5)
+    width = int(round(steps[1] - steps[0]))
+    expected = [per_level[first + k * width:first + (k + 1) * width].sum()
+                for k in range(len(counts))]
+    assert counts.tolist() == expected  # no level split between two bins
+
+
+def test_a_wide_level_range_groups_whole_levels():
+    edges = level_edges(0.0, 65535.0, (1.0, 0.0))
+    assert len(edges) - 1 <= MAX_BINS
+    widths = np.diff(edges)
+    assert np.all(widths == widths[0]) and widths[0] == int(widths[0]) > 1
+    assert edges[0] == -0.5 and edges[-1] >= 65535.5
+
+
+def test_continuous_values_get_even_bins():
+    rng = np.random.default_rng(1)
+    x = rng.weibull(1.5, 5000) * 30
+    assert quantisation_step(x) is None
+    edges = level_edges(x.min(), 80.0, None)
+    assert len(edges) == MAX_BINS + 1 and np.allclose(np.diff(edges), np.diff(edges)[0])
+
+
+# --- one scan's figure ------------------------------------------------------------------------
+
+def _quantised_scan():
+    cloud = box_tunnel_scan(beams=16, columns=512)
+    return cloud.with_field("intensity", np.rint(cloud.column("intensity")).astype(np.float32))
+
+
+def _bars(ax):
+    return [(p.get_x(), p.get_x() + p.get_width()) for p in ax.patches if p.get_width() > 0]
+
+
+def _vertical_lines(ax):
+    return {round(float(line.get_xdata()[0]), 9): line.get_color() for line in ax.lines
+            if len(line.get_xdata()) == 2 and line.get_xdata()[0] == line.get_xdata()[1]}
+
+
+def _legend(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_scan_figure_on_quantised_intensities():
+    # a slow robot: r_max = 10 m, so the stage sees the points within 10 m only
+    result = run(_quantised_scan(), resolve("default", None, {"range.velocity_mps": 0.1})[1])
+    plot = scan_plot(result)
+    stage = result.threshold_stage()
+    assert plot.population == len(stage.candidates) < plot.points == len(result.cloud)
+    assert np.array_equal(plot.removed, result.stage[stage.candidates] == stage.code)
+    assert plot.threshold == stage.details.threshold and plot.xlabel == SCALE_LABELS[False]
+    figure = intensity_figure([plot])
+    seen, low_end, whole = figure.axes
+    for ax in (seen, low_end, whole):
+        assert ax.get_yscale() == "log"
+        for left, right in _bars(ax):  # every bar from level edge to level edge
+            assert left - np.floor(left) == pytest.approx(0.5)
+            assert right - np.floor(right) == pytest.approx(0.5)
+        assert _vertical_lines(ax)[round(plot.threshold, 9)] == "red"
+    assert low_end.get_xlim()[1] < 0.5 * seen.get_xlim()[1]  # the low end, zoomed
+    assert all(right - left == pytest.approx(1.0) for left, right in _bars(low_end))
+    assert f"seen: {plot.population:,} of {plot.points:,} points" in _legend(seen)
+    removed = int(plot.removed.sum())
+    assert f"removed by {stage.name}: {removed:,}" in _legend(seen)
+    assert f"removed by any stage: {int(result.smoke_mask.sum()):,}" in _legend(whole)
+
+
+def test_scan_figure_on_continuous_intensities():
+    result = run(box_tunnel_scan(beams=16, columns=512), resolve("paper")[1])
+    plot = scan_plot(result)
+    assert plot.fit is not None and plot.label == "intensity stage"
+    figure = intensity_figure([plot])
+    seen = figure.axes[0]
+    lefts = sorted({round(left, 9) for left, _ in _bars(seen)})
+    assert np.allclose(np.diff(lefts), np.diff(lefts)[0])  # even bins
+    assert seen.get_yscale() == "log"
+    pdf = [line for line in seen.lines if len(line.get_xdata()) > 2]
+    assert len(pdf) == 1 and np.nanmax(pdf[0].get_ydata()) > 1
+
+
+def test_the_lowest_mode_edge_is_drawn_from_the_stage_details(tmp_path):
+    class Details:
+        mode_edge = 2.5
+
+    class Older:
+        lowest_mode_upper = 3.5
+
+    assert mode_edge_of(Details()) == 2.5 and mode_edge_of(Older()) == 3.5
+    assert mode_edge_of({"mode_edge": 1.5}) == 1.5 and mode_edge_of({}) is None
+    assert mode_edge_of(None) is None
+    rng = np.random.default_rng(2)
+    values = np.r_[rng.integers(0, 3, 500), rng.integers(8, 60, 5000)].astype(np.float64)
+    plot = IntensityPlot(values, values <= 1.5, len(values), len(values), threshold=1.5,
+                         mode_edge=2.5)
+    figure = intensity_figure([plot])
+    assert len(figure.axes) == 2  # no whole-cloud panel without the whole cloud
+    for ax in figure.axes:
+        lines = _vertical_lines(ax)
+        assert lines[1.5] == "red" and lines[2.5] == "tab:blue"
+
+
+def test_a_range_compensated_run_is_drawn_on_its_scale(tmp_path):
+    cloud = box_tunnel_scan(beams=16, columns=512)
+    ranges = np.linalg.norm(cloud.positions, axis=1)
+    photons = (cloud.column("intensity") * 400.0 / np.maximum(ranges, 0.5) ** 2)
+    result = run(cloud.with_field("intensity", photons.astype(np.float32)),
+                 resolve("default")[1])
+    assert result.threshold_stage().details.range_compensated
+    plot = scan_plot(result)
+    assert plot.xlabel == SCALE_LABELS[True]
+    seen = result.threshold_stage().candidates
+    assert np.allclose(plot.values, photons[seen] * ranges[seen] ** 2, rtol=1e-5)
+    path = write_weibull_figure(result, tmp_path / "scan.weibull.png", title="scan")
+    assert path.stat().st_size > 10000
+
+
+def test_no_intensity_field_gives_a_figure_that_says_so(tmp_path):
+    from smokeclean import Cloud
+
+    cloud = box_tunnel_scan(beams=8, columns=256)
+    result = run(Cloud.from_arrays(cloud.positions), resolve("ror")[1])
+    assert scan_plot(result) is None
+    assert write_weibull_figure(result, tmp_path / "x.png").stat().st_size > 1000
