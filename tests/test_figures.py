@@ -159,3 +159,84 @@ def test_no_intensity_field_gives_a_figure_that_says_so(tmp_path):
     result = run(Cloud.from_arrays(cloud.positions), resolve("ror")[1])
     assert scan_plot(result) is None
     assert write_weibull_figure(result, tmp_path / "x.png").stat().st_size > 1000
+
+
+# --- a session's figure: one row per intensity scale --------------------------------------------
+
+def _report(values, removed, *, threshold, compensated, of, points=None, old=False, edge=None):
+    sample = {"values": list(values), "removed": list(removed)}
+    if not old:
+        sample.update(of=of, range_compensated=compensated, stage="aerosol")
+    details = {"threshold": threshold, "range_compensated": compensated}
+    if edge is not None:
+        details["mode_edge"] = edge
+    return {"points": points or of, "I_th": threshold, "intensity_sample": sample,
+            "stages": [{"name": "range_split"}, {"name": "aerosol", "details": details}]}
+
+
+def test_session_figure_has_a_row_per_intensity_scale(tmp_path):
+    from smokeclean.outputs.session_summary import session_plots, write_session_histogram
+
+    rng = np.random.default_rng(3)
+    counts = [rng.integers(0, 60, 256).astype(float) for _ in range(3)]
+    photons = [rng.uniform(0, 9000, 256) for _ in range(2)]
+    reports = [_report(v, v <= t, threshold=t, compensated=False, of=5000, points=6000, edge=e)
+               for v, t, e in zip(counts, (3.5, 4.5, 5.5), (6.5, 7.5, None))]
+    reports += [_report(v, v <= t, threshold=t, compensated=True, of=4000)
+                for v, t in zip(photons, (2000.0, 3000.0))]
+    # written before samples named their scale: raw I; its I_th (on I r^2) does not count
+    reports.append(_report(counts[0], counts[0] < 3, threshold=2500.0, compensated=True,
+                           of=5000, old=True))
+    plots = session_plots(reports)
+    assert [p.xlabel for p in plots] == [SCALE_LABELS[False], SCALE_LABELS[True]]
+    on_i, on_ir2 = plots
+    assert on_i.threshold == 4.5 and on_ir2.threshold == 2500.0
+    assert on_i.mode_edge == 7.0 and on_ir2.mode_edge is None
+    assert len(on_i.values) == 4 * 256 and on_i.population == 3 * 5000 + 256
+    assert on_i.points == 3 * 6000 + 5000 and on_ir2.population == 8000
+    assert "median of 3 scans, 3.5 to 5.5" in on_i.threshold_note
+    figure = intensity_figure(plots)
+    axes = figure.axes
+    assert len(axes) == 4 and all(ax.get_yscale() == "log" for ax in axes)
+    for row, plot in ((axes[:2], on_i), (axes[2:], on_ir2)):
+        for ax in row:
+            assert _vertical_lines(ax)[round(plot.threshold, 9)] == "red"
+            assert ax.get_xlabel() == plot.xlabel
+    assert "seen: a sample of 1,024 of 15,256 values (of 23,000 points)" in _legend(axes[0])
+    path = write_session_histogram(tmp_path / "weibull.png", reports, "session")
+    assert path.stat().st_size > 20000
+
+
+def test_batch_samples_each_scan_on_the_scale_its_threshold_used(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    import smokeclean
+    from smokeclean.cli import cli
+    from smokeclean.outputs.session_summary import SAMPLE_SIZE, session_plots
+
+    scans = tmp_path / "mixed" / "scans"
+    scans.mkdir(parents=True)
+    for i in range(4):
+        cloud = box_tunnel_scan(beams=16, columns=512, seed=i)
+        if i >= 2:  # a photon signal: falls as r^-2
+            ranges = np.linalg.norm(cloud.positions, axis=1)
+            photons = cloud.column("intensity") * 400.0 / np.maximum(ranges, 0.5) ** 2
+            cloud = cloud.with_field("intensity", photons.astype(np.float32))
+        smokeclean.save(cloud, scans / f"{i:06d}.pcd")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, ["batch", str(tmp_path / "mixed"), "-o", str(out), "-j",
+                                      "1", "--rate", "10"], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    reports = [json.loads((out / "mixed" / "scans" / f"{i:06d}.report.json").read_text())
+               for i in range(4)]
+    for i, report in enumerate(reports):
+        sample = report["intensity_sample"]
+        assert sample["range_compensated"] == (i >= 2) and len(sample["values"]) == SAMPLE_SIZE
+        assert sample["of"] == report["stages"][1]["points_in"]
+        assert max(sample["values"]) > (1000 if i >= 2 else 0) and sample["stage"] == "aerosol"
+    plots = session_plots(reports)
+    assert [len(p.values) for p in plots] == [2 * SAMPLE_SIZE, 2 * SAMPLE_SIZE]
+    assert plots[0].threshold < 20 < 100 < plots[1].threshold
+    assert (out / "mixed" / "weibull.png").stat().st_size > 10000

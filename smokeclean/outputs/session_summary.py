@@ -1,5 +1,6 @@
 """What a batch run writes per session: ``summary.json`` and ``summary.csv`` (a row per scan)
-and ``weibull.png`` (the intensity histogram pooled over the session's scans).
+and ``weibull.png`` (the intensity histogram pooled over the session's scans, one row per
+intensity scale: range-compensated scans, I r^2, are on another scale than the rest).
 
 The rows come from the scans' reports, so a resumed run writes the same summary as an
 uninterrupted one, and a rerun that changes nothing rewrites nothing (:func:`write_if_changed`).
@@ -81,21 +82,92 @@ def _one_scan_per_line(data: dict) -> str:
                         ',\n  "scans": []\n}')
 
 
-def write_session_histogram(path: Path, reports: list[dict], title: str) -> Path:
-    """The pooled intensity samples of the scans (each report's ``intensity_sample``), kept and
-    removed, with the median I_th over the scans."""
-    from smokeclean.outputs.weibull_figure import write_intensity_figure
+# Values of each scan's intensity sample kept in its report, for the session figure.
+SAMPLE_SIZE = 256
 
-    values, removed, thresholds = [], [], []
+
+def intensity_sample(result) -> dict | None:
+    """What the session figure pools from one scan: up to SAMPLE_SIZE evenly spaced values of
+    those its threshold stage saw, on that stage's scale (I, or I r^2 when it range-compensated:
+    ``range_compensated``), whether the stage removed each, how many it saw (``of``) and its
+    name; None when no threshold stage saw a point."""
+    from smokeclean.outputs.weibull_figure import stage_values
+
+    stage = result.threshold_stage()
+    scaled = stage_values(result)
+    if stage is None or not len(stage.candidates) or scaled is None:
+        return None
+    values, compensated = scaled
+    candidates = stage.candidates
+    picks = candidates[np.linspace(0, len(candidates) - 1,
+                                   min(SAMPLE_SIZE, len(candidates))).astype(int)]
+    return {"values": [float(v) for v in values[picks]],
+            "removed": [bool(v) for v in result.stage[picks] == stage.code],
+            "of": len(candidates), "range_compensated": compensated, "stage": stage.name}
+
+
+def _threshold_details(report: dict) -> dict:
+    """The details of the report's threshold stage (``aerosol`` or ``intensity``), or {}."""
+    from smokeclean.pipeline import THRESHOLD_STAGES
+
+    for entry in report.get("stages", []):
+        if entry.get("name") in THRESHOLD_STAGES:
+            return entry.get("details") or {}
+    return {}
+
+
+def session_plots(reports: list[dict]) -> list:
+    """One :class:`~smokeclean.outputs.weibull_figure.IntensityPlot` per intensity scale of the
+    scans (I, then I r^2): their pooled samples, the median of their I_th and of their lowest
+    modes' edges. A sample written before samples named their scale holds I; its scan's I_th
+    counts only when that scan's threshold was on I too."""
+    from smokeclean.outputs.weibull_figure import SCALE_LABELS, IntensityPlot, mode_edge_of
+
+    groups: dict[bool, dict] = {}
     for report in reports:
         sample = report.get("intensity_sample")
-        if sample:
-            values += sample["values"]
-            removed += sample["removed"]
-        if report.get("I_th") is not None:
-            thresholds.append(report["I_th"])
-    values_a = np.asarray(values, dtype=np.float64)
-    threshold = float(np.median(thresholds)) if thresholds else None
-    return write_intensity_figure(path, values_a if len(values_a) else None, values_a,
-                                  np.asarray(removed, dtype=bool), threshold=threshold,
-                                  title=f"{title}: {len(reports)} scans, median I_th")
+        if not sample:
+            continue
+        details = _threshold_details(report)
+        compensated = bool(sample.get("range_compensated", False))
+        group = groups.setdefault(compensated, {"values": [], "removed": [], "of": 0,
+                                                "points": 0, "scans": 0, "thresholds": [],
+                                                "edges": [], "stages": set()})
+        group["values"] += sample["values"]
+        group["removed"] += sample["removed"]
+        group["of"] += int(sample.get("of", len(sample["values"])))
+        group["points"] += int(report.get("points", 0))
+        group["scans"] += 1
+        group["stages"].add(sample.get("stage", "threshold"))
+        if bool(details.get("range_compensated", False)) == compensated:
+            if report.get("I_th") is not None:
+                group["thresholds"].append(float(report["I_th"]))
+            if mode_edge_of(details) is not None:
+                group["edges"].append(mode_edge_of(details))
+    plots = []
+    for compensated in sorted(groups):
+        group = groups[compensated]
+        thresholds = group["thresholds"]
+        spread = f", {min(thresholds):.4g} to {max(thresholds):.4g}" \
+            if len(thresholds) > 1 and min(thresholds) < max(thresholds) else ""
+        scale = "I r²" if compensated else "I"
+        plots.append(IntensityPlot(
+            np.asarray(group["values"], dtype=np.float64),
+            np.asarray(group["removed"], dtype=bool), group["of"], group["points"],
+            threshold=float(np.median(thresholds)) if thresholds else None,
+            mode_edge=float(np.median(group["edges"])) if group["edges"] else None,
+            xlabel=SCALE_LABELS[compensated], label=f"{group['scans']} scans on {scale}",
+            removed_label=f"removed by {'/'.join(sorted(group['stages']))}",
+            threshold_note=f" (median of {len(thresholds)} scans{spread})"))
+    return plots
+
+
+def write_session_histogram(path: Path, reports: list[dict], title: str) -> Path:
+    """The session figure (``weibull.png``): a row per intensity scale (:func:`session_plots`),
+    each with its own I_th, saying how many values it draws of how many."""
+    from smokeclean.outputs.weibull_figure import write_figure
+
+    plots = session_plots(reports)
+    note = (f"each scan's report keeps up to {SAMPLE_SIZE} evenly spaced values of those its "
+            "threshold stage saw" if plots else "")
+    return write_figure(path, plots, f"{title}: {len(reports)} scans", note)

@@ -26,8 +26,6 @@ from smokeclean.sessions.discovery import ScanRef, Session
 from smokeclean.sessions.runner import Outcome
 from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
-# Values of each scan's intensity sample kept in its report, for the session histogram.
-SAMPLE_SIZE = 256
 # Scans per task: enough to amortise dispatch, few enough to keep every worker busy.
 CHUNK_SCANS = 8
 
@@ -216,22 +214,10 @@ def _clouds(task: ScanTask):
         yield plan, scan.cloud
 
 
-def intensity_sample(result) -> dict | None:
-    """Up to SAMPLE_SIZE evenly spaced intensities the intensity stage saw, and whether each
-    was removed: what the session histogram pools."""
-    stage = result.threshold_stage()
-    if stage is None or not len(stage.candidates):
-        return None
-    picks = stage.candidates[np.linspace(0, len(stage.candidates) - 1,
-                                         min(SAMPLE_SIZE, len(stage.candidates))).astype(int)]
-    values = result.cloud.column("intensity").astype(np.float64)[picks]
-    return {"values": [float(v) for v in values],
-            "removed": [bool(v) for v in result.smoke_mask[picks]]}
-
-
 def run_task(task: ScanTask) -> list[Outcome]:
     """Clean and write every scan of the task; one outcome per scan (a bad scan fails alone)."""
     from smokeclean.outputs.files import write_outputs
+    from smokeclean.outputs.session_summary import intensity_sample
     from smokeclean.pipeline import run
 
     outcomes = []
