@@ -240,3 +240,58 @@ def test_batch_samples_each_scan_on_the_scale_its_threshold_used(tmp_path):
     assert [len(p.values) for p in plots] == [2 * SAMPLE_SIZE, 2 * SAMPLE_SIZE]
     assert plots[0].threshold < 20 < 100 < plots[1].threshold
     assert (out / "mixed" / "weibull.png").stat().st_size > 10000
+
+
+# --- the APF figure -----------------------------------------------------------------------------
+
+def _forces(raw_factor: float):
+    from smokeclean.analysis.apf import ForceSeries
+
+    t = np.arange(10) * 0.1
+    reference = np.column_stack([-0.5 - t, -7.0 + 3 * t * t, 0.55 - 0.3 * t])
+    clean = reference + 0.01
+    raw = reference.copy()
+    raw[:, 0] -= raw_factor * np.sin(7 * t) ** 2  # aerosol at a few decimetres: x only
+    return ForceSeries("s", [f"{i}" for i in range(10)], t, "time (s)", raw, clean, reference,
+                       [100] * 10, [90] * 10, [90] * 10)
+
+
+def test_apf_axis_is_linear_unless_the_raw_force_would_flatten_the_cleaned_one():
+    from smokeclean.analysis.apf_plot import axis_scale, linear_range
+
+    calm, dusty = _forces(0.3), _forces(800.0)
+    assert [axis_scale(calm, i) for i in range(3)] == [None, None, None]
+    assert axis_scale(dusty, 1) is None and axis_scale(dusty, 2) is None
+    assert axis_scale(dusty, 0) == linear_range(dusty, 0) == pytest.approx(
+        2 * np.median(np.abs(np.r_[dusty.clean[:, 0], dusty.reference[:, 0]])))
+
+
+@pytest.mark.parametrize("form, unit", [("inverse", "k·m⁻²"), ("khatib", "k·m⁻³"),
+                                        ("linear", "k")])
+def test_apf_figure_reads_both_curves_and_names_the_unit(form, unit):
+    from smokeclean.analysis.apf_plot import force_figure
+
+    series = _forces(800.0)
+    figure = force_figure([series], "default", {"form": form, "radius_m": 2.5, "gain": 1.0})
+    x_axis, y_axis, z_axis = figure.axes
+    assert x_axis.get_yscale() == "symlog" and y_axis.get_yscale() == "linear"
+    assert all(ax.get_ylabel().endswith(f"({unit})") for ax in figure.axes)
+    assert f"force in {unit}" in figure.get_suptitle()
+    # the cleaned curve takes a readable share of the height, the raw one still fits
+    low, high = x_axis.get_ylim()
+    to_axes = x_axis.transAxes.inverted()
+    heights = {}
+    for name, values in (("clean", series.clean[:, 0]), ("raw", series.raw[:, 0])):
+        points = np.column_stack([series.times, values])
+        fraction = to_axes.transform(x_axis.transData.transform(points))[:, 1]
+        heights[name] = np.ptp(fraction)
+        assert low <= values.min() and values.max() <= high
+    linear_share = np.ptp(series.clean[:, 0]) / np.ptp(series.raw[:, 0])
+    assert linear_share < 0.002 and heights["clean"] > 0.1
+
+
+def test_symlog_ticks_skip_the_crowded_middle():
+    from smokeclean.analysis.apf_plot import symlog_ticks
+
+    assert symlog_ticks(62.8, -5e4, 5e4) == [-1e4, -1e3, -63.0, 0.0, 63.0, 1e3, 1e4]
+    assert symlog_ticks(0.5, -0.2, 30.0) == [0.0, 0.5, 1.0, 10.0]
