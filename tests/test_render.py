@@ -471,6 +471,28 @@ def test_view_screenshot_clean_and_smoke(renderer, tmp_path):
     assert _red(_read_png(again)).any()
 
 
+def test_view_zooms_on_the_smoke_unless_whole_view(renderer, tmp_path):
+    import smokeclean
+    from smokeclean import Cloud
+
+    positions, stage = _yard()
+    smokeclean.save(Cloud.from_arrays(positions[stage == 0]), tmp_path / "yard.clean.pcd")
+    smokeclean.save(Cloud.from_arrays(positions[stage > 0]), tmp_path / "yard.smoke.pcd")
+    views = {}
+    for args in ([], ["--whole-view"]):
+        out = tmp_path / f"view{len(args)}.png"
+        result = _invoke(tmp_path / "yard.clean.pcd", tmp_path / "yard.smoke.pcd", "--size",
+                         "400x300", "--screenshot", out, "--save-view",
+                         tmp_path / f"v{len(args)}.json", *args)
+        assert result.exit_code == 0, result.output
+        views[bool(args)] = load_view(tmp_path / f"v{len(args)}.json")
+        image = _read_png(out)
+        assert _blue(image).any() != bool(args)  # the inset's frame only when zoomed
+    whole = preset_camera("bev", positions.astype(np.float32), (400, 300))
+    assert np.allclose(views[True].eye, whole.eye, atol=1e-3)
+    assert views[False].eye[2] < 0.2 * views[True].eye[2]
+
+
 @pytest.mark.parametrize("args, message", [
     (["missing.pcd", "--screenshot", "o.png"], "no such file"),
     (["scan.clean.pcd", "--color", "label", "--screenshot", "o.png"], "no 'label' field"),

@@ -16,6 +16,7 @@ from smokeclean.cli.common import (
     resolve_config,
 )
 from smokeclean.cli.eval_cmd import write_or_echo
+from smokeclean.cli.picture_options import figure_option
 
 
 @click.command("apf")
@@ -35,26 +36,27 @@ from smokeclean.cli.eval_cmd import write_or_echo
               help="Ground truth: if present, also the force of the non-aerosol points.")
 @click.option("--aerosol-label", "aerosol_labels", type=int, multiple=True, default=(1,),
               show_default=True)
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the force components over the session as PNG.")
+@figure_option
 @click.option("--format", "fmt", type=click.Choice(("md", "json")), default="md",
               show_default=True)
 @click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the table / JSON here instead of stdout.")
 @guarded
 def apf_command(inputs, preset, config_path, velocity_mps, sets, radius_m, gain, form,
-                min_range_m, frame, label_field, aerosol_labels, plot_path, fmt, out):
+                min_range_m, frame, label_field, aerosol_labels, figure_path, fmt, out):
     """Repulsive potential-field force per scan from the raw and the cleaned cloud (the paper's
     APF evaluation, Figs. 6-7): per-scan components, their mean and variance, and, for labelled
     clouds, the error against the force of the aerosol-free points.
 
     INPUTS: scan files (one sequence), folders of scans, or sessions (a folder with scans/ and
-    an optional poses.txt, TUM or KITTI; TUM times become the plot's time axis). A scan that
-    cannot be read is reported and left out of its sequence (with its pose).
+    an optional poses.txt, TUM or KITTI; TUM times become the figure's time axis). A scan that
+    cannot be read is reported and left out of its sequence (with its pose). --figure draws the
+    force components over the scans in the form's unit, on a symmetric log axis where the raw
+    force would flatten the cleaned one.
 
     \b
     Examples:
-      smokeclean apf data/session_vlp16_tunnel_smoke --plot apf.png
+      smokeclean apf data/session_vlp16_tunnel_smoke --figure apf.png
       smokeclean apf data/os1-64_tunnel_smoke.pcd --radius 1.5 --form khatib
       smokeclean apf session/ --preset paper --format json -o apf.json
     """
@@ -95,11 +97,11 @@ def apf_command(inputs, preset, config_path, velocity_mps, sets, radius_m, gain,
     if series:
         text = (apf_markdown if fmt == "md" else apf_json)(series, preset, params.as_dict())
         write_or_echo(text, out)
-        if plot_path is not None:
+        if figure_path is not None:
             from smokeclean.analysis.apf_plot import write_force_plot
 
-            write_force_plot(series, plot_path, preset, params.as_dict())
-            click.echo(f"wrote {plot_path}", err=True)
+            write_force_plot(series, figure_path, preset, params.as_dict())
+            click.echo(f"wrote {figure_path}", err=True)
     report_failures(outcomes, len(outcomes), "scans")
 
 

@@ -15,6 +15,12 @@ from smokeclean.cli.common import (
     resolve_config,
     warning_line,
 )
+from smokeclean.cli.picture_options import (
+    figures_option,
+    require_rendering,
+    screenshots_option,
+    whole_view_option,
+)
 from smokeclean.errors import SmokecleanError
 from smokeclean.workers import default_jobs
 
@@ -76,33 +82,40 @@ def _executor(jobs: int, dask: str | None):
 @click.option("--force", is_flag=True, help="Redo every scan, even those up to date.")
 @click.option("--dask", metavar="ADDRESS|local",
               help="Run the scans on a Dask cluster (scheduler address, or 'local').")
-@click.option("--histograms", is_flag=True, help="Also write each scan's Weibull figure.")
+@figures_option(default=False)
+@screenshots_option
+@whole_view_option
 @guarded
 def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, sets, topic,
-                  poses_path, rate_hz, force, dask, histograms):
+                  poses_path, rate_hz, force, dask, figures, screenshots, whole_view):
     """Clean whole mapping sessions: folders of scans (with poses.txt / times.txt), the KITTI
     odometry layout, or ROS bags (.bag, ROS2 folder, .mcap).
 
     Each scan's velocity comes from the session's poses (or --velocity) and sets its r_max
     (RSS distance, paper Eq. 2); an adaptive r_min is re-chosen once per second of sensor time.
     Writes OUTDIR/<session>/scans/<stem>.clean.pcd, .smoke.pcd, .report.json, and per session
-    summary.json, summary.csv and weibull.png; for a bag, the cleaned bag (removed points on
-    <topic>/smoke). A rerun skips scans that are up to date; a killed run resumes. A failed
-    scan is reported and skipped; the command then exits 1.
+    summary.json, summary.csv and weibull.png (the scans' intensities, one row per intensity
+    scale); with --figures also each scan's .weibull.png, with --screenshots its .png; for a bag,
+    the cleaned bag (removed points on <topic>/smoke). A rerun skips scans that are up to date;
+    a killed run resumes. A failed scan is reported and skipped; the command then exits 1.
 
     \b
     Examples:
       smokeclean batch data/session_vlp16_tunnel_smoke -o cleaned/
-      smokeclean batch run1/ run2/ -o cleaned/ -j 2 --preset paper
+      smokeclean batch run1/ run2/ -o cleaned/ -j 2 --preset paper --screenshots
       smokeclean batch mission.bag -o cleaned/ --topic /os_cloud_node/points
       smokeclean batch kitti/sequences/00 --poses kitti/poses/00.txt -o cleaned/
       smokeclean batch run1/ -o /shared/cleaned --dask tcp://scheduler:8786
     """
     from smokeclean.cli.common import progress
+    from smokeclean.outputs.files import Pictures
     from smokeclean.sessions.batch import clean_session
     from smokeclean.sessions.discovery import discover_session
 
     _, config = resolve_config(preset, config_path, None, sets)
+    if screenshots:
+        require_rendering("--screenshots")
+    pictures = Pictures(figures, screenshots, whole_view)
     if poses_path is not None and len(sessions) > 1:
         raise SmokecleanError("--poses names the poses of one session; give one session")
     found = [discover_session(s, poses=poses_path, topic=topic, rate_hz=rate_hz)
@@ -120,7 +133,7 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, se
             with progress(range(len(session.scans)), unit=" scans", total=len(session.scans),
                           position=1) as bar:
                 run = clean_session(session, config, out_dir, velocity_mps=velocity,
-                                    histograms=histograms, force=force, executor=executor,
+                                    pictures=pictures, force=force, executor=executor,
                                     advance=bar.update)
             for name, error in sorted(run.failed.items()):
                 error_line(f"{session.name}/{name}: {error}")

@@ -37,7 +37,7 @@ def demo_command(out_dir: Path, preset: str):
     """
     from smokeclean.config import resolve
     from smokeclean.io.atomic import remove_stale_temporaries
-    from smokeclean.outputs.files import check_outputs
+    from smokeclean.outputs.files import Pictures, check_outputs
     from smokeclean.render import rendering_status
     from smokeclean.sessions.runner import run_each
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
@@ -47,8 +47,8 @@ def demo_command(out_dir: Path, preset: str):
     check_outputs([sample], out_dir)
     remove_stale_temporaries(out_dir)
     can_render, why_not = rendering_status()
-    outcomes = list(run_each([ScanJob(sample, out_dir, config, screenshot=can_render)],
-                             clean_scan_file))
+    job = ScanJob(sample, out_dir, config, pictures=Pictures(screenshot=can_render))
+    outcomes = list(run_each([job], clean_scan_file))
     report_failures(outcomes, 1)
     summary = outcomes[0].value
     scores = summary.scores

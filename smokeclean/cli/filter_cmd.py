@@ -17,7 +17,12 @@ from smokeclean.cli.common import (
     resolve_config,
     warning_line,
 )
-from smokeclean.errors import SmokecleanError
+from smokeclean.cli.picture_options import (
+    figures_option,
+    require_rendering,
+    screenshots_option,
+    whole_view_option,
+)
 
 FORMAT_CHOICES = ("pcd", "ply", "bin")
 
@@ -53,17 +58,19 @@ def print_outcome(outcome) -> None:
               help="Read inputs as this format whatever their extension.")
 @click.option("--marked", is_flag=True,
               help="Also write <stem>.marked.pcd: every point plus a 'stage' field (0 kept).")
-@click.option("--screenshots", is_flag=True,
-              help="Also write <stem>.png: raw | cleaned | smoke, rendered headless.")
+@figures_option(default=True)
+@screenshots_option
+@whole_view_option
 @guarded
 def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, input_format,
-                   marked, screenshots):
+                   marked, figures, screenshots, whole_view):
     """Clean LiDAR scans: remove smoke and dust, keep everything else.
 
     For each INPUT (PCD, PLY or KITTI .bin) writes into the output folder
     <stem>.clean.pcd (kept points), <stem>.smoke.pcd (removed points; together they
     partition the input, every field kept), <stem>.weibull.png (intensity histogram with
-    the fitted Weibull and I_th) and <stem>.report.json (config, per-stage counts and times).
+    the fitted Weibull and I_th) and <stem>.report.json (config, per-stage counts and times);
+    with --screenshots also <stem>.png (raw | cleaned | smoke, zoomed on the removed points).
 
     \b
     Examples:
@@ -72,7 +79,7 @@ def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, inp
       smokeclean filter scan.bin -o out/ --set doscor.radius_m=0.1 --screenshots
     """
     from smokeclean.io.atomic import remove_stale_temporaries
-    from smokeclean.outputs.files import check_outputs
+    from smokeclean.outputs.files import Pictures, check_outputs
     from smokeclean.sessions.runner import run_each
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
@@ -80,13 +87,9 @@ def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, inp
     check_outputs(list(inputs), out_dir)
     remove_stale_temporaries(out_dir)
     if screenshots:
-        from smokeclean.render import rendering_status
-
-        ok, message = rendering_status()
-        if not ok:
-            raise SmokecleanError(f"--screenshots: {message}")
+        require_rendering("--screenshots")
     job = partial(ScanJob, out_dir=out_dir, config=config, input_format=input_format,
-                  marked=marked, screenshot=screenshots)
+                  marked=marked, pictures=Pictures(figures, screenshots, whole_view))
     outcomes = []
     for outcome in progress(run_each([job(path) for path in inputs], clean_scan_file),
                             unit=" scans", total=len(inputs)):

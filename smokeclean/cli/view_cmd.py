@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from smokeclean.cli.common import guarded
+from smokeclean.cli.picture_options import whole_view_option
 from smokeclean.errors import ConfigError, InputError
 
 COLOR_MODES = ("stage", "label", "intensity")
@@ -50,12 +51,13 @@ def _stage_names(names: str | None, stage) -> dict[int, str]:
 
 
 def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
-    """(positions, colours) layers and the legend for the picture."""
+    """(positions, colours) layers, the legend, and what a zoom frames: per point, whether it
+    is smoke (a smoke cloud's, removed by a stage, or labelled aerosol)."""
     import numpy as np
 
     from smokeclean.render import colors as palette
 
-    layers, legend = [], {}
+    layers, legend, focus = [], {}, []
     for path, cloud in clouds:
         mode = color
         if mode is None and not smoke_clouds:
@@ -66,22 +68,28 @@ def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
             names = _stage_names(stage_names, stage)
             colours = palette.stage_colors(stage, names)
             entries = palette.stage_legend(stage, names)
+            smoke = np.asarray(stage).reshape(-1) != 0
         elif mode == "label":
             label = cloud.field("label", f"{path} cannot be coloured by label")
             colours, entries = palette.label_colors(label)
+            smoke = np.asarray(label).reshape(-1) == 1
         elif mode == "intensity":
             intensity = cloud.field("intensity", f"{path} cannot be coloured by intensity")
             colours = palette.intensity_colors(intensity)
             entries = [("environment (dark = strong return)", palette.ENVIRONMENT)]
+            smoke = np.zeros(len(cloud), dtype=bool)
         else:
             colours = palette.uniform_colors(len(cloud), palette.ENVIRONMENT)
             entries = [("environment", palette.ENVIRONMENT)] if smoke_clouds else []
+            smoke = np.zeros(len(cloud), dtype=bool)
         layers.append((cloud.positions, colours))
         legend.update(dict(entries))
+        focus.append(smoke)
     for _, cloud in smoke_clouds:
         layers.append((cloud.positions, palette.smoke_colors(len(cloud))))
         legend["smoke"] = palette.SMOKE
-    return layers, list(legend.items())
+        focus.append(np.ones(len(cloud), dtype=bool))
+    return layers, list(legend.items()), np.concatenate(focus)
 
 
 @click.command("view")
@@ -104,13 +112,17 @@ def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
                    "[default: the codes `smokeclean filter --marked` writes].")
 @click.option("--point-size", type=click.FloatRange(0.5, 20.0), default=None,
               help="Point size in pixels [default: 2, or 1 above 300k points].")
+@whole_view_option
 @guarded
-def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names, point_size):
+def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names, point_size,
+         whole_view):
     """Show clouds: environment dark, smoke red, as in the paper's figures.
 
     A cloud named *.smoke.* (or given with --smoke) is drawn red over the others. A single cloud
     with a 'stage' field (written by `smokeclean filter`) or a 'label' field is coloured from it,
-    with a legend. Without a display, pass --screenshot.
+    with a legend. Without a display, pass --screenshot: the picture has a scale bar, and a bev
+    or orbit camera zooms on the smoke (points removed by a stage, or labelled aerosol) with the
+    whole view as an inset, unless --whole-view.
 
     \b
     Examples:
@@ -149,10 +161,11 @@ def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names,
         click.echo(f"{name} is empty (0 points); drawing the others", err=True)
     environment = [(p, c) for p, c in environment if len(c)]
     smoke_clouds = [(p, c) for p, c in smoke_clouds if len(c)]
-    layers, legend = _layers(environment, smoke_clouds, color, stage_names)
+    layers, legend, focus = _layers(environment, smoke_clouds, color, stage_names)
     positions = np.vstack([p for p, _ in layers])
     colours = np.vstack([c for _, c in layers])
-    chosen = render.resolve_camera(camera, positions, picture_size)
+    focus = None if whole_view or not focus.any() else focus
+    chosen = render.frame_views(camera, positions, picture_size, focus).main
     if save_view is not None:
         render.save_view(chosen, save_view)
     if screenshot is None:
@@ -162,8 +175,8 @@ def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names,
         render.show_interactive(layers, title=" + ".join(p.name for p in paths + smoke_paths),
                                 camera=chosen, size=picture_size)
         return
-    render.render_cloud(positions, colours, screenshot, camera=chosen, size=picture_size,
-                        legend=legend or None, point_size=point_size)
+    render.render_cloud(positions, colours, screenshot, camera=camera, size=picture_size,
+                        legend=legend or None, point_size=point_size, focus=focus)
     click.echo(f"wrote {screenshot}", err=True)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from smokeclean.errors import OutputError
@@ -18,6 +19,21 @@ from smokeclean.stages import STAGE_NAMES
 
 SUFFIXES = {"clean": ".clean.{ext}", "smoke": ".smoke.{ext}", "weibull": ".weibull.png",
             "report": ".report.json", "marked": ".marked.{ext}", "screenshot": ".png"}
+
+
+@dataclass(frozen=True)
+class Pictures:
+    """The pictures of a scan's set: ``figure`` the intensity figure (``<stem>.weibull.png``),
+    ``screenshot`` the rendered raw | cleaned | smoke picture (``<stem>.png``), zoomed on the
+    removed points unless ``whole_view``."""
+
+    figure: bool = True
+    screenshot: bool = False
+    whole_view: bool = False
+
+    def record(self) -> dict:
+        """As a report's ``made_from`` keeps it."""
+        return asdict(self)
 
 
 def output_paths(input_path: Path, out_dir: Path, marked: bool = False,
@@ -104,31 +120,31 @@ def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
 
 
 def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bool = False,
-                  screenshot: bool = False, figure: bool = True, made_from: dict | None = None,
+                  pictures: Pictures = Pictures(), made_from: dict | None = None,
                   extra: dict | None = None) -> dict[str, Path]:
-    """Write every output of one scan (:func:`write_set`); returns kind -> path. The report also
-    holds ``made_from`` (what the set was made from, for resuming) and the ``extra`` entries;
-    ``figure=False`` leaves out the Weibull figure."""
+    """Write every output of one scan (:func:`write_set`) with the ``pictures`` asked for;
+    returns kind -> path. The report also holds ``made_from`` (what the set was made from, for
+    resuming) and the ``extra`` entries."""
     from smokeclean.outputs.report import report_dict
     from smokeclean.outputs.weibull_figure import write_weibull_figure
 
-    paths = output_paths(input_path, out_dir, marked, screenshot)
-    if not figure:
+    paths = output_paths(input_path, out_dir, marked, pictures.screenshot)
+    if not pictures.figure:
         del paths["weibull"]
     clouds = {"clean": result.clean, "smoke": result.smoke}
     if marked:
         clouds["marked"] = result.cloud.with_field("stage", result.stage)
-    pictures = {}
-    if figure:
-        pictures["weibull"] = lambda path: write_weibull_figure(result, path,
-                                                                title=input_path.name)
-    if screenshot:
+    drawn = {}
+    if pictures.figure:
+        drawn["weibull"] = lambda path: write_weibull_figure(result, path, title=input_path.name)
+    if pictures.screenshot:
         from smokeclean.render import render_comparison
 
-        pictures["screenshot"] = lambda path: render_comparison(
-            result.cloud.positions, result.stage, STAGE_NAMES, path)
+        drawn["screenshot"] = lambda path: render_comparison(
+            result.cloud.positions, result.stage, STAGE_NAMES, path,
+            zoom=not pictures.whole_view)
     report = report_dict(result, input_path, None, made_from, extra)
-    return write_set(paths, clouds, report, pictures=pictures)
+    return write_set(paths, clouds, report, pictures=drawn)
 
 
 def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",

@@ -2,11 +2,12 @@
 rest in chunks on a process pool or a Dask cluster, and collect what each scan's report says.
 
 Each scan's outputs are ``<out>/<session>/scans/<stem>.clean.pcd``, ``.smoke.pcd`` and
-``.report.json`` (plus ``.weibull.png`` with histograms), written as a complete set, the report
-last. The report records what the set was made from (:func:`made_from`): the input's identity,
-the scan's config and the scan that chose its r_min. A scan is up to date when its set is
-complete and was made from the same things, so a rerun redoes exactly the scans whose input or
-config changed, and a run killed at any moment resumes where it stopped.
+``.report.json`` (plus ``.weibull.png`` and ``.png`` when asked), written as a complete set,
+the report last. The report records what the set was made from (:func:`made_from`): the
+input's identity, the scan's config, its pictures and the scan that chose its r_min. A scan is
+up to date when its set is complete and was made from the same things, so a rerun redoes
+exactly the scans whose input, config or pictures changed, and a run killed at any moment
+resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -22,10 +23,13 @@ import numpy as np
 from smokeclean import __version__
 from smokeclean.config import Config
 from smokeclean.errors import SmokecleanError
+from smokeclean.outputs.files import Pictures
 from smokeclean.sessions.discovery import ScanRef, Session
 from smokeclean.sessions.runner import Outcome
 from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
+# A session's scans get no picture unless asked (the session has its own figure).
+NO_FIGURE = Pictures(figure=False)
 # Scans per task: enough to amortise dispatch, few enough to keep every worker busy.
 CHUNK_SCANS = 8
 
@@ -52,7 +56,7 @@ class ScanTask:
     topic: str | None
     plans: tuple[ScanPlan, ...]
     out_dir: Path
-    histograms: bool
+    pictures: Pictures
 
     def __str__(self) -> str:
         first = self.plans[0].ref
@@ -94,18 +98,18 @@ def input_identity(session: Session, ref: ScanRef) -> dict:
 
 
 def made_from(session: Session, ref: ScanRef, options: dict, window_first: ScanRef | None,
-              histograms: bool) -> dict:
+              pictures: Pictures) -> dict:
     """The record a scan's report keeps of its inputs (see the module docstring); ``options``
     is the scan's ``config.to_dict()``."""
     record = {"smokeclean_version": __version__, "input": input_identity(session, ref),
-              "config_sha256": config_digest(options), "histograms": histograms}
+              "config_sha256": config_digest(options), "pictures": pictures.record()}
     if window_first is not None:
         record["r_min_chosen_by"] = input_identity(session, window_first)
     return record
 
 
 def plan_session(session: Session, config: Config, velocity_mps: float,
-                 histograms: bool = False) -> list[ScanPlan]:
+                 pictures: Pictures = NO_FIGURE) -> list[ScanPlan]:
     """Per scan: velocity from the trajectory (or ``velocity_mps``), the scan that chooses its
     r_min (once per second of sensor time, when r_min is adaptive) and its made-from record.
 
@@ -132,7 +136,7 @@ def plan_session(session: Session, config: Config, velocity_mps: float,
         window_first = refs[first] if first is not None else None
         plans.append(ScanPlan(ref, velocity, source, None if first is None else int(first),
                               scan_config,
-                              made_from(session, ref, options, window_first, histograms)))
+                              made_from(session, ref, options, window_first, pictures)))
     return plans
 
 
@@ -181,7 +185,7 @@ def read_scan(session: Session, ref: ScanRef):
 
 
 def tasks_for(session: Session, plans: list[ScanPlan], wanted: list[int], out_dir: Path,
-              histograms: bool, chunk: int = CHUNK_SCANS) -> list[ScanTask]:
+              pictures: Pictures, chunk: int = CHUNK_SCANS) -> list[ScanTask]:
     """Chunks of at most ``chunk`` wanted scans; for a bag, consecutive messages only."""
     tasks, current = [], []
     for i in wanted:
@@ -192,7 +196,7 @@ def tasks_for(session: Session, plans: list[ScanPlan], wanted: list[int], out_di
         current.append(plans[i])
     if current:
         tasks.append(current)
-    return [ScanTask(session.kind, session.source, session.topic, tuple(t), out_dir, histograms)
+    return [ScanTask(session.kind, session.source, session.topic, tuple(t), out_dir, pictures)
             for t in tasks]
 
 
@@ -228,7 +232,7 @@ def run_task(task: ScanTask) -> list[Outcome]:
             continue
         try:
             result = run(cloud, plan.config, empty_ok=True)
-            write_outputs(result, Path(f"{name}.pcd"), task.out_dir, figure=task.histograms,
+            write_outputs(result, Path(f"{name}.pcd"), task.out_dir, pictures=task.pictures,
                           made_from=plan.made_from,
                           extra={"velocity_from": plan.velocity_from,
                                  "intensity_sample": intensity_sample(result)})
@@ -247,7 +251,7 @@ def _read_report(path: Path) -> dict | None:
 
 
 def clean_session(session: Session, config: Config, out_root: Path, *, velocity_mps: float,
-                  histograms: bool = False, force: bool = False, executor=None,
+                  pictures: Pictures = NO_FIGURE, force: bool = False, executor=None,
                   advance=lambda count: None) -> SessionRun:
     """Clean every scan of ``session`` that is not up to date into ``out_root/<name>/``, then
     write its summary, histogram and (for a bag) the cleaned bag. ``advance(n)`` is called as
@@ -259,7 +263,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     scans_dir = out / "scans"
     for folder in (out, scans_dir):
         remove_stale_temporaries(folder)
-    plans = plan_session(session, config, velocity_mps, histograms)
+    plans = plan_session(session, config, velocity_mps, pictures)
     run = SessionRun(session, out, plans)
     finished = {} if force else {p.ref.name: r for p in plans
                                  if (r := up_to_date_report(p, scans_dir)) is not None}
@@ -269,7 +273,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     plans = choose_r_min(session, plans, wanted)
     if wanted and executor is not None:
         _preload()
-    for outcome in run_each(tasks_for(session, plans, wanted, scans_dir, histograms), run_task,
+    for outcome in run_each(tasks_for(session, plans, wanted, scans_dir, pictures), run_task,
                             executor=executor):
         task = outcome.item
         scans = outcome.value if outcome.ok else [Outcome(p.ref.name, error=outcome.error)

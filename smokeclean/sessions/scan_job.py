@@ -8,6 +8,7 @@ from pathlib import Path
 
 from smokeclean.analysis.metrics import Counts, count
 from smokeclean.config import Config
+from smokeclean.outputs.files import Pictures
 from smokeclean.pipeline import Result
 
 
@@ -21,7 +22,7 @@ class ScanJob:
     config: Config
     input_format: str | None = None
     marked: bool = False
-    screenshot: bool = False
+    pictures: Pictures = Pictures()
     label_field: str | None = "label"
 
     def __str__(self) -> str:
@@ -71,5 +72,5 @@ def clean_scan_file(job: ScanJob) -> ScanSummary:
 
     result = run(load(job.path, format=job.input_format), job.config)
     paths = write_outputs(result, job.path, job.out_dir, marked=job.marked,
-                          screenshot=job.screenshot)
+                          pictures=job.pictures)
     return summarise(result, job.path.name, paths, job.label_field)
