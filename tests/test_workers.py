@@ -87,11 +87,12 @@ def test_workers_die_when_their_parent_is_killed(tmp_path, start_method):
 
 
 def test_leaving_the_pool_by_an_error_stops_a_worker_mid_task():
+    others = children(os.getpid())  # e.g. the rendering child of an earlier test
     with pytest.raises(RuntimeError):
         with worker_pool(1) as pool:
             pool.submit(time.sleep, 120)
-            assert wait_until(lambda: len(children(os.getpid())) >= 1)
-            workers = children(os.getpid())
+            assert wait_until(lambda: len(children(os.getpid()) - others) >= 1)
+            workers = children(os.getpid()) - others
             raise RuntimeError("stop")
     assert wait_until(lambda: not any(alive(w) for w in workers), 10)
 
