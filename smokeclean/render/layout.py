@@ -22,6 +22,8 @@ INSET_MARGIN_PX = 8
 #: The zoomed area's frame on the inset; one smaller than MIN_FOOTPRINT_PX across is ringed.
 FOOTPRINT = (0.10, 0.45, 0.85)
 MIN_FOOTPRINT_PX = 10.0
+#: Inside the outline of the removed points the picture is shaded this far toward red.
+OUTLINE_TINT = 0.12
 
 
 @dataclass(frozen=True)
@@ -46,12 +48,18 @@ def inset_size(size: tuple[int, int]) -> tuple[int, int]:
     return inset_width, max(16, int(round(inset_width * height / width)))
 
 
+def _tinted(image: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """``image`` with the pixels of ``mask`` shaded OUTLINE_TINT of the way to the smoke red."""
+    if mask is None or not mask.any():
+        return image
+    out = image.astype(np.float64)
+    out[mask] += OUTLINE_TINT * (255.0 * np.asarray(SMOKE) - out[mask])
+    return np.rint(out).astype(np.uint8)
+
+
 def _draw_outline(axes, mask: np.ndarray) -> None:
-    if not mask.any():
-        return
-    values = mask.astype(np.float64)
-    axes.contourf(values, levels=[0.5, 1.5], colors=[SMOKE], alpha=0.12)
-    axes.contour(values, levels=[0.5], colors=[SMOKE], linewidths=1.4)
+    if mask.any():
+        axes.contour(mask.astype(np.float64), levels=[0.5], colors=[SMOKE], linewidths=1.4)
 
 
 def _draw_scale(axes, bar: ScaleBar, height: int) -> None:
@@ -108,7 +116,7 @@ def compose(panels: list[Panel], legend: Legend | None = None, note: str | None 
         left = k * (width + GAP_PX)
         axes = figure.add_axes([left / total_w, bottom / total_h, width / total_w,
                                 height / total_h])
-        axes.imshow(panel.image, interpolation="none")
+        axes.imshow(_tinted(panel.image, panel.outline), interpolation="none")
         axes.set_axis_off()
         if panel.outline is not None:
             _draw_outline(axes, panel.outline)

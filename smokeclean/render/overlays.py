@@ -41,14 +41,16 @@ def projected_mask(camera: Camera, positions: np.ndarray, size: tuple[int, int])
 
 
 def outline_mask(camera: Camera, positions: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """The :func:`projected_mask` grown by a disk of :data:`OUTLINE_SHARE` of the width: its
-    contour is drawn around the points without covering them."""
-    from scipy.ndimage import binary_dilation
+    """The :func:`projected_mask` grown by a disk of :data:`OUTLINE_SHARE` of the width (the
+    pixels within that distance of a point's pixel): its contour is drawn around the points
+    without covering them."""
+    from scipy.ndimage import distance_transform_edt
 
     mask = projected_mask(camera, positions, size)
+    if not mask.any():
+        return mask
     radius = max(4, int(round(OUTLINE_SHARE * size[0])))
-    y, x = np.mgrid[-radius:radius + 1, -radius:radius + 1]
-    return binary_dilation(mask, structure=x * x + y * y <= radius * radius)
+    return distance_transform_edt(~mask) <= radius
 
 
 def nice_length(value: float) -> float:
