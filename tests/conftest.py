@@ -68,6 +68,19 @@ def tunnel() -> Cloud:
     return box_tunnel_scan()
 
 
+@pytest.fixture(scope="module")
+def renderer():
+    """Headless rendering (skip when it cannot work here); the rendering child is stopped after
+    the module, so no later test sees it among the process's children."""
+    from smokeclean.render import close_renderer, rendering_status
+
+    ok, message = rendering_status()
+    if not ok:
+        pytest.skip(message)
+    yield message
+    close_renderer()
+
+
 # The intensity stage's lowest-mode model with the density confirmation, as a config on top of
 # the paper's preset (what the default preset was before the aerosol stage).
 LOWEST_MODE = {

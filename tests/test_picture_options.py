@@ -74,17 +74,6 @@ def test_filter_no_figures_leaves_the_figure_out(tmp_path):
     assert _outputs(tmp_path / "out" / "scan.report.json") == {"clean", "smoke"}
 
 
-@pytest.fixture(scope="module")
-def renderer():
-    from smokeclean.render import close_renderer, rendering_status
-
-    ok, message = rendering_status()
-    if not ok:
-        pytest.skip(message)
-    yield message
-    close_renderer()
-
-
 def test_filter_screenshots_zoomed_or_whole(renderer, tmp_path):
     path = tmp_path / "scan.pcd"
     smokeclean.save(box_tunnel_scan(beams=16, columns=512), path)

@@ -12,7 +12,6 @@ from smokeclean.render import (
     ENVIRONMENT,
     SMOKE,
     Camera,
-    close_renderer,
     frame_views,
     intensity_colors,
     label_colors,
@@ -21,7 +20,6 @@ from smokeclean.render import (
     preset_camera,
     render_cloud,
     render_comparison,
-    rendering_status,
     save_view,
     stage_colors,
     stage_legend,
@@ -272,15 +270,6 @@ def test_bad_view_files(tmp_path):
 
 
 # --- real renders ---------------------------------------------------------------------------------
-
-@pytest.fixture(scope="module")
-def renderer():
-    ok, message = rendering_status()
-    if not ok:
-        pytest.skip(message)
-    yield message
-    close_renderer()
-
 
 def _scene(seed=0):
     """A wall at x = 10 m, a smoke blob at x = 5 m in front of it; stage codes for both."""
