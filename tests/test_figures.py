@@ -295,3 +295,15 @@ def test_symlog_ticks_skip_the_crowded_middle():
 
     assert symlog_ticks(62.8, -5e4, 5e4) == [-1e4, -1e3, -63.0, 0.0, 63.0, 1e3, 1e4]
     assert symlog_ticks(0.5, -0.2, 30.0) == [0.0, 0.5, 1.0, 10.0]
+
+
+def test_a_sampled_figure_says_of_how_many(tmp_path):
+    from smokeclean.outputs.weibull_figure import write_intensity_figure
+
+    rng = np.random.default_rng(4)
+    values = rng.integers(0, 40, 2000).astype(np.float64)
+    plot_path = write_intensity_figure(tmp_path / "map.weibull.png", values, values, values < 3,
+                                       threshold=2.5, population=150000)
+    assert plot_path.stat().st_size > 10000
+    figure = intensity_figure([IntensityPlot(values, values < 3, 150000, 150000)])
+    assert "seen: a sample of 2,000 of 150,000 values" in _legend(figure.axes[0])
