@@ -302,7 +302,7 @@ def test_a_sampled_figure_says_of_how_many(tmp_path):
 
     rng = np.random.default_rng(4)
     values = rng.integers(0, 40, 2000).astype(np.float64)
-    plot_path = write_intensity_figure(tmp_path / "map.weibull.png", values, values, values < 3,
+    plot_path = write_intensity_figure(tmp_path / "map.weibull.png", values, values < 3,
                                        threshold=2.5, population=150000)
     assert plot_path.stat().st_size > 10000
     figure = intensity_figure([IntensityPlot(values, values < 3, 150000, 150000)])

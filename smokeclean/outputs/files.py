@@ -169,7 +169,7 @@ def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pc
         if result.cloud.has("intensity") else None
     threshold = _map_threshold(result.fitted)
     pictures = {"weibull": lambda path: write_intensity_figure(
-        path, intensity, intensity, result.smoke_mask[sample], threshold=threshold,
+        path, intensity, result.smoke_mask[sample], threshold=threshold,
         title=f"{input_path.name} ({len(sample)} sampled points)",
         population=len(result.cloud))}
     report = map_report_dict(result, input_path, trajectory)

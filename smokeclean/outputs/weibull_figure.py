@@ -116,22 +116,18 @@ def write_weibull_figure(result: Result, path: str | Path, title: str = "") -> P
     return write_figure(path, [plot] if plot is not None else [], title)
 
 
-def write_intensity_figure(path: str | Path, sample: np.ndarray | None,
-                           intensity: np.ndarray | None, removed: np.ndarray, *,
-                           fit: WeibullFit | None = None, threshold: float | None = None,
-                           mode_edge: float | None = None, title: str = "",
-                           xlabel: str = SCALE_LABELS[False], population: int | None = None
-                           ) -> Path:
-    """The figure of sampled intensities: ``intensity`` with ``removed`` per value (``sample``,
-    the same values, is what the fit saw); ``population``: how many values they were drawn from
-    (a map's points). Writes the PNG ``path``."""
-    if sample is None or intensity is None or len(intensity) == 0:
+def write_intensity_figure(path: str | Path, values: np.ndarray | None, removed: np.ndarray,
+                           *, threshold: float | None = None, title: str = "",
+                           population: int | None = None) -> Path:
+    """The figure of sampled intensities (a map's): ``values`` with ``removed`` per value, drawn
+    from ``population`` values (default: just these), and I_th; the PNG ``path``. ``values``
+    None: a figure that says there is no intensity field."""
+    if values is None or len(values) == 0:
         return write_figure(path, [], title)
-    values = np.asarray(intensity, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
     total = len(values) if population is None else int(population)
     return write_figure(path, [IntensityPlot(values, np.asarray(removed, dtype=bool), total,
-                                             total, threshold, mode_edge, fit,
-                                             xlabel=xlabel)], title)
+                                             total, threshold)], title)
 
 
 def level_edges(low: float, high: float, grid: tuple[float, float] | None,
