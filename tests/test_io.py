@@ -263,21 +263,49 @@ def test_ply_round_trip_every_dtype(tmp_path, data):
     assert_same(load(path), cloud)
 
 
+def _ply_properties(path: Path) -> dict[str, str]:
+    """Property name -> PLY type, from a written file's header."""
+    header = path.read_bytes().split(b"end_header")[0].decode().splitlines()
+    return {w[2]: w[1] for w in (line.split() for line in header) if w[0] == "property"}
+
+
 def test_ply_writer_conversions_and_limits(tmp_path):
     base = make_cloud(n=4, wide=False)
     small = base.with_field("stamp", np.array([-5, 0, 7, 2**31 - 1], np.int64))
     small = small.with_field("big", np.array([0, 1, 2**32 - 1, 3], np.uint64))
+    small = small.with_field("huge", np.array([0, 1, 2**53, -2**53], np.int64))
     small = small.with_field("flag", np.array([True, False, True, True]))
-    read = load(save(small, tmp_path / "ok.ply"))
-    assert read.fields["stamp"].dtype == np.int32 and read.fields["big"].dtype == np.uint32
-    assert read.fields["flag"].dtype == np.uint8
-    np.testing.assert_array_equal(read.fields["stamp"], [-5, 0, 7, 2**31 - 1])
-    np.testing.assert_array_equal(read.fields["big"], [0, 1, 2**32 - 1, 3])
+    path = save(small, tmp_path / "ok.ply")
+    stored = _ply_properties(path)
+    assert (stored["stamp"], stored["big"], stored["huge"], stored["flag"]) == \
+        ("int32", "float64", "float64", "uint8")
+    read = load(path)
+    assert_same(read, small)  # the header comments give every dtype back
     with pytest.raises(OutputError, match="'stamp'.*save as .pcd"):
-        save(base.with_field("stamp", np.array([0, 1, 2, 2**40])), tmp_path / "bad.ply")
+        save(base.with_field("stamp", np.array([0, 1, 2, 2**53 + 1])), tmp_path / "bad.ply")
     with pytest.raises(OutputError, match="'normal'.*save as .pcd"):
         save(base.with_field("normal", np.ones((4, 3), np.float32)), tmp_path / "bad.ply")
+    with pytest.raises(OutputError, match="'half'.*float16"):
+        save(base.with_field("half", np.ones(4, np.float16)), tmp_path / "bad.ply")
     assert not (tmp_path / "bad.ply").exists()
+
+
+def test_ply_dtype_comment_restores_only_what_converts_exactly(tmp_path):
+    """A file another tool edited keeps its stored values when they no longer fit the dtype
+    the comment names; an unknown dtype in the comment is ignored."""
+    header = ("ply\nformat ascii 1.0\ncomment smokeclean dtype t uint32\n"
+              "comment smokeclean dtype d int16\ncomment smokeclean dtype x object\n"
+              "element vertex 2\nproperty float32 x\nproperty float32 y\nproperty float32 z\n"
+              "property float64 t\nproperty int32 d\nend_header\n")
+    path = tmp_path / "edited.ply"
+    path.write_text(header + "0 0 0 4294967295 -7\n1 1 1 12 300\n")
+    read = load(path)
+    assert read.fields["t"].dtype == np.uint32 and read.fields["d"].dtype == np.int16
+    assert read.fields["x"].dtype == np.float32
+    path.write_text(header + "0 0 0 -1 70000\n1 1 1 0.5 0\n")
+    read = load(path)
+    assert read.fields["t"].dtype == np.float64 and read.fields["d"].dtype == np.int32
+    np.testing.assert_array_equal(read.fields["t"], [-1, 0.5])
 
 
 @pytest.mark.parametrize("order", ["<", ">"])
@@ -374,6 +402,47 @@ def test_open3d_reads_what_we_write(tmp_path, o3d, data):
     np.testing.assert_array_equal(t.point.positions.numpy(), cloud.positions.astype(np.float32))
     for field in ("intensity", "ring", "label", "range", "flat"):
         np.testing.assert_array_equal(t.point[field].numpy()[:, 0], cloud.fields[field])
+
+
+PLY_DTYPES = ["bool", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64",
+              "float32", "float64"]
+
+
+@pytest.mark.parametrize("data", ["binary", "ascii"])
+def test_open3d_reads_every_field_of_our_ply(tmp_path, o3d, data):
+    """Open3D's tensor reader skips char, short, ushort and uint properties: every field of
+    every dtype we write must reach it, with its values, and come back from its writer."""
+    rng = np.random.default_rng(3)
+    n = 200
+    fields = {"x": rng.normal(size=n).astype(np.float32), "y": rng.normal(size=n).astype(
+        np.float32), "z": rng.normal(size=n).astype(np.float32)}
+    for name in PLY_DTYPES:
+        dtype = np.dtype(name)
+        if dtype.kind == "b":
+            values = rng.random(n) < 0.5
+        elif dtype.kind == "f":
+            values = rng.normal(0, 1e3, n).astype(dtype)
+        else:
+            info = np.iinfo(dtype)
+            values = rng.integers(max(info.min, -2**40), min(info.max, 2**40), n, dtype=dtype,
+                                  endpoint=True)
+            values[:2] = max(info.min, -2**40), min(info.max, 2**40)
+        fields[f"f_{name}"] = values
+    cloud = Cloud(fields)
+    path = save(cloud, tmp_path / "ours.ply", data=data)
+    theirs = o3d.t.io.read_point_cloud(str(path)).point
+    assert set(theirs) == {"positions", *(f for f in fields if f not in "xyz")}
+    np.testing.assert_array_equal(theirs.positions.numpy(), cloud.positions.astype(np.float32))
+    for name in PLY_DTYPES:
+        np.testing.assert_array_equal(theirs[f"f_{name}"].numpy()[:, 0],
+                                      fields[f"f_{name}"], err_msg=name)
+    again = tmp_path / "theirs.ply"
+    assert o3d.t.io.write_point_cloud(str(again), o3d.t.io.read_point_cloud(str(path)))
+    read = load(again)
+    for name in PLY_DTYPES:  # Open3D drops our comments: the values in the stored type
+        np.testing.assert_array_equal(read.fields[f"f_{name}"], fields[f"f_{name}"],
+                                      err_msg=name)
+    assert_same(load(path), cloud)
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,11 +11,16 @@ Limits, decided here:
   (faces, edges) are ignored. The vertex data itself must be complete: a header that declares more
   vertices than the file holds is an error, never a cloud of uninitialised points.
 * The writer writes ``binary_little_endian`` (or ``ascii``, with the shortest decimal form of
-  every float that reads back to the same value) with every field. bool becomes ``uchar``; int64 and
-  uint64 are stored as ``int``/``uint`` when every value fits, otherwise OutputError (use PCD,
-  which holds 64-bit integers). Multi-column (N, k) fields are refused with OutputError pointing
-  to PCD: PLY has no per-property count, and splitting them into ``name_0..`` would not read back
-  as the same cloud.
+  every float that reads back to the same value) with every field, in types Open3D's tensor
+  reader reads: ``uint8``, ``uint16``, ``int32``, ``float32`` and ``float64`` (Open3D 0.20 skips
+  ``char``/``int8``, ``short``/``int16``, ``ushort`` and ``uint``/``uint32`` properties with a
+  warning). Other dtypes are stored in the first of these that holds every value exactly: bool as
+  ``uint8``; int8 and int16 as ``int32``; uint32, int64 and uint64 as ``int32`` when every value
+  fits, else ``float64`` (exact up to 2**53), else OutputError (use PCD). A header comment
+  ``comment smokeclean dtype <name> <dtype>`` records the original dtype, and the reader gives it
+  back when the stored values convert to it exactly. Multi-column (N, k) fields are refused with
+  OutputError pointing to PCD: PLY has no per-property count, and splitting them into
+  ``name_0..`` would not read back as the same cloud.
 * PLY holds no organised grid (width/height) and no viewpoint; those are not written.
 """
 
@@ -37,8 +42,15 @@ _TYPES = {
     "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
     "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
 }
-_WRITE_NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int",
-                "u4": "uint", "f4": "float", "f8": "double"}
+# What the writer stores, by the names Open3D's tensor reader reads (it skips char/int8,
+# short/int16, ushort and uint/uint32 properties).
+_WRITE_NAMES = {"u1": "uint8", "u2": "uint16", "i4": "int32", "f4": "float32", "f8": "float64"}
+# The header comment that records a field's dtype when it was stored in another type.
+_DTYPE_COMMENT = "smokeclean dtype"
+# Dtypes the reader gives back from that comment.
+_RESTORABLE = {"bool", "int8", "int16", "uint32", "int64", "uint64"}
+# Integers float64 holds exactly.
+_EXACT_FLOAT_INT = 2**53
 _FORMATS = {"ascii": "", "binary_little_endian": "<", "binary_big_endian": ">"}
 DATA_MODES = ("binary", "ascii")
 _MAX_HEADER_LINES = 4096
@@ -52,8 +64,9 @@ class _Element:
         self.properties: list[tuple[str, str]] = []  # (name, numpy code) or (name, "list")
 
 
-def _read_header(f, name: str) -> tuple[str, list[_Element], int, int]:
-    """Return (format, elements, data offset, number of header lines)."""
+def _read_header(f, name: str) -> tuple[str, list[_Element], int, int, dict[str, str]]:
+    """Return (format, elements, data offset, number of header lines, the dtypes recorded in
+    ``comment smokeclean dtype <name> <dtype>`` lines)."""
     first = f.readline(8)
     if first.rstrip(b"\r\n") != b"ply":
         raise InputError(f"{name}: not a PLY file (it does not start with 'ply'); "
@@ -61,6 +74,7 @@ def _read_header(f, name: str) -> tuple[str, list[_Element], int, int]:
     offset = len(first)
     fmt = None
     elements: list[_Element] = []
+    dtypes: dict[str, str] = {}
     for number in range(2, _MAX_HEADER_LINES + 1):
         raw = f.readline(_MAX_LINE)
         if not raw:
@@ -68,6 +82,8 @@ def _read_header(f, name: str) -> tuple[str, list[_Element], int, int]:
         offset += len(raw)
         text = raw.decode("latin-1").strip()
         words = text.split()
+        if words[:3] == ["comment", *_DTYPE_COMMENT.split()] and len(words) == 5:
+            dtypes[words[3]] = words[4]
         if not words or words[0] in ("comment", "obj_info"):
             continue
         key = words[0]
@@ -75,7 +91,7 @@ def _read_header(f, name: str) -> tuple[str, list[_Element], int, int]:
             if fmt is None:
                 raise InputError(f"{name}: PLY header has no 'format' line; add "
                                  f"'format binary_little_endian 1.0'")
-            return fmt, elements, offset, number
+            return fmt, elements, offset, number, dtypes
         if key == "format":
             if len(words) < 2 or words[1] not in _FORMATS:
                 raise InputError(f"{name}: PLY format {text[7:40]!r} is unknown; expected ascii, "
@@ -117,7 +133,7 @@ def read(path: str | os.PathLike) -> Cloud:
     path = Path(path)
     name = str(path)
     with open(path, "rb") as f:
-        fmt, elements, data_offset, header_lines = _read_header(f, name)
+        fmt, elements, data_offset, header_lines, dtypes = _read_header(f, name)
         index = next((i for i, e in enumerate(elements) if e.name == "vertex"), None)
         if index is None:
             raise InputError(f"{name}: PLY file has no 'vertex' element; it holds no points")
@@ -154,7 +170,17 @@ def read(path: str | os.PathLike) -> Cloud:
             records = np.frombuffer(buf, dtype=record, count=n)
             fields = {p: records[p].astype(records.dtype[p].newbyteorder("="))
                       for p in names}
-    return Cloud(fields)
+    return Cloud({p: _restore(values, dtypes.get(p)) for p, values in fields.items()})
+
+
+def _restore(values: np.ndarray, dtype: str | None) -> np.ndarray:
+    """``values`` as the dtype the writer recorded for them, when they convert to it exactly
+    (a file edited by another tool may hold values that no longer do: then as stored)."""
+    if dtype not in _RESTORABLE:
+        return values
+    with np.errstate(invalid="ignore"):
+        restored = values.astype(dtype)
+    return restored if np.array_equal(restored.astype(values.dtype), values) else values
 
 
 def _record(element: _Element, order: str) -> np.dtype:
@@ -178,8 +204,8 @@ def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Pat
     """Write ``cloud`` as PLY (atomically) and return the path.
 
     ``data`` is ``"binary"`` (binary little-endian, the default) or ``"ascii"``.
-    Raises OutputError for a field PLY cannot hold: (N, k) fields, 64-bit integers with values
-    outside 32 bits, other dtypes (float16, complex, strings), names that are empty or have spaces.
+    Raises OutputError for a field PLY cannot hold: (N, k) fields, integers beyond 2**53 that do
+    not fit 32 bits, other dtypes (float16, complex, strings), names that are empty or have spaces.
     """
     path = Path(path)
     if data not in DATA_MODES:
@@ -197,7 +223,10 @@ def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Pat
         props[field] = _narrow(values, field, path)
     n = len(cloud)
     fmt = "binary_little_endian" if data == "binary" else "ascii"
-    header = ["ply", f"format {fmt} 1.0", f"element vertex {n}"]
+    header = ["ply", f"format {fmt} 1.0"]
+    header += [f"comment {_DTYPE_COMMENT} {p} {cloud.fields[p].dtype.name}"
+               for p, v in props.items() if v.dtype.name != cloud.fields[p].dtype.name]
+    header.append(f"element vertex {n}")
     header += [f"property {_WRITE_NAMES[v.dtype.str[1:]]} {p}" for p, v in props.items()]
     header.append("end_header")
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
@@ -213,19 +242,22 @@ def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Pat
 
 
 def _narrow(values: np.ndarray, field: str, path: Path) -> np.ndarray:
-    """Convert ``values`` to a dtype PLY holds, or raise OutputError."""
+    """``values`` in a type Open3D reads that holds every value exactly, or OutputError."""
+    code = values.dtype.str[1:]
+    if code in _WRITE_NAMES:
+        return values
     if values.dtype == np.bool_:
         return values.astype(np.uint8)
-    if values.dtype.kind in "iu" and values.dtype.itemsize == 8:
-        lo = int(values.min()) if len(values) else 0
-        hi = int(values.max()) if len(values) else 0
-        if -(2**31) <= lo and hi < 2**31:
-            return values.astype(np.int32)
-        if 0 <= lo and hi < 2**32:
-            return values.astype(np.uint32)
-        raise OutputError(f"{path}: field {field!r} holds {values.dtype} values in "
-                          f"[{lo}, {hi}] that do not fit PLY's 32-bit integers; save as .pcd")
-    if values.dtype.str[1:] not in _WRITE_NAMES:
+    if code in ("i1", "i2"):
+        return values.astype(np.int32)
+    if values.dtype.kind not in "iu":
         raise OutputError(f"{path}: field {field!r} has dtype {values.dtype}, which PLY cannot "
                           f"hold; convert it or save as .pcd")
-    return values
+    lo = int(values.min()) if len(values) else 0
+    hi = int(values.max()) if len(values) else 0
+    if -(2**31) <= lo and hi < 2**31:
+        return values.astype(np.int32)
+    if -_EXACT_FLOAT_INT <= lo and hi <= _EXACT_FLOAT_INT:
+        return values.astype(np.float64)
+    raise OutputError(f"{path}: field {field!r} holds {values.dtype} values in [{lo}, {hi}] "
+                      f"that PLY's types cannot hold exactly; save as .pcd")
