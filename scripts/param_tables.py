@@ -11,7 +11,9 @@ from dataclasses import fields
 from smokeclean.config import PRESETS, SECTIONS, Config
 from smokeclean.stages import BY_NAME
 
-RANGE_TITLE = "Stage 1, range split (paper Sec. III-A)"
+# Titles of the sections that are not stages.
+TITLES = {"input": "What is read from the cloud",
+          "range": "Stage 1, range split (paper Sec. III-A)"}
 
 
 def _value(value) -> str:
@@ -24,7 +26,7 @@ def tables() -> str:
     paper = Config()
     lines = []
     for section, cls in SECTIONS.items():
-        title = BY_NAME[section].title if section in BY_NAME else RANGE_TITLE
+        title = BY_NAME[section].title if section in BY_NAME else TITLES[section]
         code = f", stage code {BY_NAME[section].code}" if section in BY_NAME else ""
         lines += [f"#### {title}: `{section}`{code}", "",
                   "| option | default (paper) | unit | eq. | meaning |", "|---|---|---|---|---|"]

@@ -1,9 +1,10 @@
 """Configuration: one section per stage, presets, YAML, and resolving what a run uses.
 
-The sections come from the stage registry (:data:`smokeclean.stages.REGISTRY`) plus ``range``
-for the split; each option is declared once in its stage's module with
-:func:`~smokeclean.options.option`. Presets are named sets of overrides of the same machinery
-(``PRESETS``); a YAML file holds the same nested mapping ``smokeclean config`` prints.
+The sections come from the stage registry (:data:`smokeclean.stages.REGISTRY`) plus ``input``
+(what is read from the cloud) and ``range`` for the split; each option is declared once, in its
+stage's module, with :func:`~smokeclean.options.option`. Presets are named sets of overrides of
+the same machinery (``PRESETS``); a YAML file holds the same nested mapping ``smokeclean config``
+prints.
 """
 
 from __future__ import annotations
@@ -11,14 +12,33 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-from dataclasses import field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from smokeclean.errors import ConfigError
+from smokeclean.options import Section, option
 from smokeclean.stages import REGISTRY, RangeConfig
 
-SECTIONS: dict[str, type] = {"range": RangeConfig,
+# ``input.intensity_field: auto`` reads the first of these fields a cloud has.
+INTENSITY_FIELDS = ("intensity", "reflectivity", "i", "Intensity", "signal")
+AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class InputConfig(Section):
+    SECTION = "input"
+    intensity_field: str = option(AUTO, "the field the intensity stages read; auto: the first "
+                                  f"of {', '.join(INTENSITY_FIELDS)} the cloud has")
+
+    def check(self) -> None:
+        name = self.intensity_field
+        if any(c.isspace() for c in name) or name in ("x", "y", "z"):
+            raise ConfigError(f"input.intensity_field must name a per-point field other than x, "
+                              f"y, z, without spaces (or be auto); got {name!r}")
+
+
+SECTIONS: dict[str, type] = {"input": InputConfig, "range": RangeConfig,
                              **{stage.name: stage.settings for stage in REGISTRY}}
 
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from smokeclean.cloud import Cloud
-from smokeclean.config import Config, resolve
-from smokeclean.errors import EmptyCloudError, InputError
+from smokeclean.config import AUTO, INTENSITY_FIELDS, Config, resolve
+from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError
 from smokeclean.filters.range import spherical
 from smokeclean.stages import BEYOND_R_MAX, KEPT, REGISTRY, Partition, ScanView, Stage
 from smokeclean.stages.range_split import NAME as SPLIT_NAME
@@ -69,6 +69,7 @@ class Result(Partition):
     warnings: list[str]
     milliseconds: float
     no_return_points: int
+    intensity_field: str | None = None  # the field read as intensity (None: the cloud has none)
 
     @property
     def preset(self) -> str:
@@ -117,7 +118,8 @@ def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor",
         split = RangeSplit({"close": nothing, "long": nothing, "all": nothing}, nothing, None,
                            None, float("nan"))
         return Result(cloud, np.zeros(0, np.uint8), split, [], config, [],
-                      ["the cloud holds 0 points; nothing was tested"], 0.0, 0)
+                      ["the cloud holds 0 points; nothing was tested"], 0.0, 0,
+                      intensity_field(cloud, config))
     return run_prepared(prepare(cloud, config, origins), guard_all=guard_all,
                         started=started)
 
@@ -144,13 +146,14 @@ def run_prepared(prepared: Prepared, *, stages: list[Stage] | None = None,
     notes = [f"{r.name}: {note}" for r in reports for note in r.notes]
     warnings = [f"{r.name}: {r.skipped}" for r in reports if r.skipped]
     return Result(cloud, stage, split, reports, config, notes, warnings,
-                  (time.perf_counter() - started) * 1000, int((~valid).sum()))
+                  (time.perf_counter() - started) * 1000, int((~valid).sum()),
+                  prepared.intensity_field)
 
 
 @dataclass(frozen=True)
 class Prepared:
     """What every stage of a run reads: the scan view, the valid points, the range split, the
-    enabled stages and the needs this input meets."""
+    enabled stages, the needs this input meets and the field read as intensity."""
 
     scan: ScanView
     valid: np.ndarray
@@ -158,6 +161,7 @@ class Prepared:
     stages: list[Stage]
     have: set[str]
     config: Config
+    intensity_field: str | None
 
     def band(self, stage: Stage) -> str:
         """The band ``stage`` runs on (``all`` without a split)."""
@@ -176,11 +180,25 @@ def prepare(cloud: Cloud, config: Config, origins: Origins = "sensor") -> Prepar
         raise EmptyCloudError(f"all {len(cloud)} points are NaN or (0, 0, 0) no-returns")
     stages = [s for s in REGISTRY if getattr(config, s.name).enabled]
     have = _available(origins)
+    field = intensity_field(cloud, config)
     needs_intensity = any("intensity" in s.needs for s in stages)
     scan = _scan_view(cloud, positions, origins,
-                      _intensity_values(cloud, valid) if needs_intensity else None)
+                      _intensity_values(cloud, field, valid) if needs_intensity else None)
     split = _split(scan.ranges_m, valid, config, have)
-    return Prepared(scan, valid, split, stages, have, config)
+    return Prepared(scan, valid, split, stages, have, config, field)
+
+
+def intensity_field(cloud: Cloud, config: Config) -> str | None:
+    """The field a run reads as intensity: ``input.intensity_field`` (a MissingFieldError when
+    the cloud lacks it), or for ``auto`` the first of :data:`INTENSITY_FIELDS` the cloud has
+    (None when it has none)."""
+    name = config.input.intensity_field
+    if name == AUTO:
+        return next((n for n in INTENSITY_FIELDS if cloud.has(n)), None)
+    if not cloud.has(name):
+        raise MissingFieldError(name, cloud.field_names, "name the cloud's intensity field with "
+                                "--intensity-field NAME (input.intensity_field)")
+    return name
 
 
 def adaptive_r_min(cloud: Cloud, config: Config) -> float | None:
@@ -197,12 +215,17 @@ def _valid_points(positions: np.ndarray) -> np.ndarray:
     return finite & np.any(positions != 0, axis=1)
 
 
-def _intensity_values(cloud: Cloud, valid: np.ndarray) -> np.ndarray:
-    values = cloud.column("intensity", "use a preset without intensity stages (ror, sor, dror, "
-                          "dsor) or add the field").astype(np.float64)
+def _intensity_values(cloud: Cloud, field: str | None, valid: np.ndarray) -> np.ndarray:
+    if field is None:
+        raise MissingFieldError("intensity", cloud.field_names, "none of "
+                                f"{', '.join(INTENSITY_FIELDS)} is there: name the cloud's "
+                                "intensity field with --intensity-field NAME "
+                                "(input.intensity_field), or use a preset without intensity "
+                                "stages (ror, sor, dror, dsor)")
+    values = cloud.column(field).astype(np.float64)
     bad = valid & ~np.isfinite(values)
     if bad.any():
-        raise InputError(f"intensity is NaN or infinite at {int(bad.sum())} points with valid "
+        raise InputError(f"{field} is NaN or infinite at {int(bad.sum())} points with valid "
                          "coordinates; fix the input or drop those points")
     return values
 

@@ -42,8 +42,9 @@ from smokeclean.cli.picture_options import figure_option
 @click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the table / JSON here instead of stdout.")
 @guarded
-def apf_command(inputs, preset, config_path, velocity_mps, sets, radius_m, gain, form,
-                min_range_m, frame, label_field, aerosol_labels, figure_path, fmt, out):
+def apf_command(inputs, preset, config_path, velocity_mps, intensity_field, sets, radius_m,
+                gain, form, min_range_m, frame, label_field, aerosol_labels, figure_path, fmt,
+                out):
     """Repulsive potential-field force per scan from the raw and the cleaned cloud (the paper's
     APF evaluation, Figs. 6-7): per-scan components, their mean and variance, and, for labelled
     clouds, the error against the force of the aerosol-free points.
@@ -67,7 +68,7 @@ def apf_command(inputs, preset, config_path, velocity_mps, sets, radius_m, gain,
     from smokeclean.sessions.runner import run_each
 
     params = ApfParams(radius_m, gain, form, min_range_m)
-    preset, config = resolve_config(preset, config_path, velocity_mps, sets)
+    preset, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     task = partial(file_forces, config=config, params=params, label_field=label_field,
                    aerosol_labels=aerosol_labels)
     series, outcomes = [], []

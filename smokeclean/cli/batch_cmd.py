@@ -86,8 +86,9 @@ def _executor(jobs: int, dask: str | None):
 @screenshots_option
 @whole_view_option
 @guarded
-def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, sets, topic,
-                  poses_path, rate_hz, force, dask, figures, screenshots, whole_view):
+def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, intensity_field,
+                  sets, topic, poses_path, rate_hz, force, dask, figures, screenshots,
+                  whole_view):
     """Clean whole mapping sessions: folders of scans (with poses.txt / times.txt), the KITTI
     odometry layout, or ROS bags (.bag, ROS2 folder, .mcap).
 
@@ -112,7 +113,7 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, se
     from smokeclean.sessions.batch import clean_session
     from smokeclean.sessions.discovery import discover_session
 
-    _, config = resolve_config(preset, config_path, None, sets)
+    _, config = resolve_config(preset, config_path, None, sets, intensity_field)
     if screenshots:
         require_rendering("--screenshots")
     pictures = Pictures(figures, screenshots, whole_view)

@@ -111,8 +111,25 @@ def parse_sets(values: tuple[str, ...]) -> dict:
     return overrides
 
 
+def intensity_field_option(command):
+    """--intensity-field NAME: the field read as intensity (``input.intensity_field``)."""
+    from smokeclean.config import INTENSITY_FIELDS
+
+    return click.option("--intensity-field", "intensity_field", metavar="NAME",
+                        help="The field read as intensity, e.g. reflectivity "
+                             "(input.intensity_field). [default: the first of "
+                             f"{', '.join(INTENSITY_FIELDS)} the cloud has]")(command)
+
+
+def intensity_override(intensity_field: str | None) -> dict:
+    """The override --intensity-field makes (none when it was not given)."""
+    return {} if intensity_field is None else {"input.intensity_field": intensity_field}
+
+
 def config_options(command):
-    """--preset, --config, --velocity and --set, shared by every command that filters."""
+    """--preset, --config, --velocity, --intensity-field and --set, shared by every command
+    that filters."""
+    command = intensity_field_option(command)
     command = click.option("--set", "sets", multiple=True, metavar="SECTION.OPTION=VALUE",
                            help="Override one option, e.g. --set doscor.radius_m=0.1 "
                                 "(repeatable).")(command)
@@ -128,11 +145,11 @@ def config_options(command):
     return command
 
 
-def resolve_config(preset, config_path, velocity_mps, sets):
+def resolve_config(preset, config_path, velocity_mps, sets, intensity_field=None):
     """(base preset, Config) from the shared options."""
     from smokeclean.config import resolve
 
-    overrides = parse_sets(sets)
+    overrides = parse_sets(sets) | intensity_override(intensity_field)
     if velocity_mps is not None:
         overrides["range.velocity_mps"] = velocity_mps
     return resolve(preset, config_path, overrides)

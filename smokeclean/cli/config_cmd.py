@@ -22,7 +22,7 @@ def presets_command():
 @click.command("config")
 @config_options
 @guarded
-def config_command(preset, config_path: Path | None, velocity_mps, sets):
+def config_command(preset, config_path: Path | None, velocity_mps, intensity_field, sets):
     """Print the resolved configuration as YAML (the format --config reads).
 
     \b
@@ -32,7 +32,7 @@ def config_command(preset, config_path: Path | None, velocity_mps, sets):
     """
     from smokeclean.config import dump_yaml
 
-    name, config = resolve_config(preset, config_path, velocity_mps, sets)
+    name, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     click.echo(dump_yaml(config, name), nl=False)
 
 

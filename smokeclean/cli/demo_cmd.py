@@ -7,7 +7,13 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded, report_failures, warning_line
+from smokeclean.cli.common import (
+    guarded,
+    intensity_field_option,
+    intensity_override,
+    report_failures,
+    warning_line,
+)
 
 SAMPLE = "demo_hdl32_yard_dust.pcd"
 
@@ -23,8 +29,9 @@ def sample_path() -> Path:
               default=Path("smokeclean-demo"), show_default=True, help="Output folder.")
 @click.option("--preset", default="default", show_default=True, metavar="NAME",
               help="Preset to run (see `smokeclean presets`).")
+@intensity_field_option
 @guarded
-def demo_command(out_dir: Path, preset: str):
+def demo_command(out_dir: Path, preset: str, intensity_field: str | None):
     """Clean the bundled sample scan and print how well it did against the sample's labels.
 
     Writes every output of `smokeclean filter` into the output folder (and <stem>.png, the
@@ -43,7 +50,7 @@ def demo_command(out_dir: Path, preset: str):
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
     sample = sample_path()
-    name, config = resolve(preset)
+    name, config = resolve(preset, None, intensity_override(intensity_field))
     check_outputs([sample], out_dir)
     remove_stale_temporaries(out_dir)
     can_render, why_not = rendering_status()

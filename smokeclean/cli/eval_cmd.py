@@ -7,13 +7,21 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import error_line, guarded, progress, report_failures
+from smokeclean.cli.common import (
+    error_line,
+    guarded,
+    intensity_field_option,
+    intensity_override,
+    progress,
+    report_failures,
+)
 
 ALL_METHODS = "paper,default,ror,sor,dror,dsor,lior,lidror"
 
 
-def resolve_methods(text: str) -> list[tuple[str, object]]:
-    """"paper,default,my.yaml" -> [(name, Config)]; a YAML path is named after its stem."""
+def resolve_methods(text: str, overrides: dict | None = None) -> list[tuple[str, object]]:
+    """"paper,default,my.yaml" -> [(name, Config)]; a YAML path is named after its stem;
+    ``overrides`` apply to every method."""
     from smokeclean.config import PRESETS, resolve
 
     methods = []
@@ -21,9 +29,9 @@ def resolve_methods(text: str) -> list[tuple[str, object]]:
         if not item:
             continue
         if item in PRESETS:
-            methods.append(resolve(item))
+            methods.append(resolve(item, None, overrides))
         elif item.endswith((".yaml", ".yml")):
-            _, config = resolve(None, item)
+            _, config = resolve(None, item, overrides)
             methods.append((Path(item).stem, config))
         else:
             raise click.BadParameter(f"unknown method '{item}'; choose from {', '.join(PRESETS)} "
@@ -55,6 +63,7 @@ def write_or_echo(text: str, out: Path | None) -> None:
               show_default=True, help="Label value of small-object points (repeatable).")
 @click.option("--methods", default=ALL_METHODS, show_default=True,
               help="Comma-separated presets, or YAML config paths.")
+@intensity_field_option
 @click.option("--near", "near_m", type=float, default=5.0, show_default=True,
               help="Near-field radius (m) for 'env kept within'.")
 @click.option("--format", "fmt", type=click.Choice(("md", "csv", "json")), default="md",
@@ -62,7 +71,8 @@ def write_or_echo(text: str, out: Path | None) -> None:
 @click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the table here instead of stdout.")
 @guarded
-def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, near_m, fmt, out):
+def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, intensity_field,
+                 near_m, fmt, out):
     """Score filter methods on labelled clouds: aerosol precision, recall and F1, environment
     and small objects kept, time per scan; per file and pooled (counts summed over files).
 
@@ -82,7 +92,7 @@ def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, ne
 
     if not near_m > 0:
         raise click.BadParameter("must be > 0", param_hint="--near")
-    resolved = resolve_methods(methods)
+    resolved = resolve_methods(methods, intensity_override(intensity_field))
     files = expand_inputs(inputs)
     task = partial(score_file, methods=resolved, label_field=label_field,
                    aerosol_labels=aerosol_labels, object_labels=object_labels, near_m=near_m)

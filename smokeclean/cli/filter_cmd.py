@@ -62,8 +62,8 @@ def print_outcome(outcome) -> None:
 @screenshots_option
 @whole_view_option
 @guarded
-def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, input_format,
-                   marked, figures, screenshots, whole_view):
+def filter_command(inputs, out_dir, preset, config_path, velocity_mps, intensity_field, sets,
+                   input_format, marked, figures, screenshots, whole_view):
     """Clean LiDAR scans: remove smoke and dust, keep everything else.
 
     For each INPUT (PCD, PLY or KITTI .bin) writes into the output folder
@@ -83,7 +83,7 @@ def filter_command(inputs, out_dir, preset, config_path, velocity_mps, sets, inp
     from smokeclean.sessions.runner import run_each
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
-    _, config = resolve_config(preset, config_path, velocity_mps, sets)
+    _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     check_outputs(list(inputs), out_dir)
     remove_stale_temporaries(out_dir)
     if screenshots:

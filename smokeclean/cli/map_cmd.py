@@ -59,7 +59,7 @@ def _print_result(name: str, result, paths: dict) -> None:
                    "passed through (transient: drifting smoke, dust drawn anew each frame).")
 @guarded
 def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, config_path,
-                velocity_mps, sets, marked, fmt, session_dir, voxel_m, carve):
+                velocity_mps, intensity_field, sets, marked, fmt, session_dir, voxel_m, carve):
     """Clean an accumulated SLAM map (DLO's dlo_map.pcd, DLIO's dlio_map.pcd, LIO-SAM's
     GlobalMap.pcd, FAST-LIO's scans.pcd, any PCD/PLY/LAS/LAZ), or build the map of a cleaned
     session.
@@ -94,7 +94,7 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
 
     if voxel_m is not None:
         raise SmokecleanError("--voxel applies to --session maps only")
-    _, config = resolve_config(preset, config_path, velocity_mps, sets)
+    _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     ext = fmt or (map_path.suffix.lower().lstrip(".") if map_path.suffix.lower().lstrip(".")
                   in MAP_FORMATS else "pcd")
     check_outputs([map_path], out_dir)

@@ -164,9 +164,11 @@ def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pc
 
             cloud = mark_low_noise(cloud, result.smoke_mask)
         clouds["marked"] = cloud
+    from smokeclean.pipeline import intensity_field
+
     sample = result.sample
-    intensity = result.cloud.column("intensity")[sample].astype("float64") \
-        if result.cloud.has("intensity") else None
+    field = intensity_field(result.cloud, result.config)
+    intensity = result.cloud.column(field)[sample].astype("float64") if field else None
     threshold = _map_threshold(result.fitted)
     pictures = {"weibull": lambda path: write_intensity_figure(
         path, intensity, result.smoke_mask[sample], threshold=threshold,

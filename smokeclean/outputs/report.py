@@ -8,7 +8,7 @@ from pathlib import Path
 
 from smokeclean import __version__
 from smokeclean.outputs.tables import json_safe
-from smokeclean.pipeline import Result, StageReport
+from smokeclean.pipeline import Result, StageReport, intensity_field
 
 
 def _stage_entry(report: StageReport) -> dict:
@@ -43,6 +43,7 @@ def report_dict(result: Result, input_path: str | Path | None = None,
         "points": len(cloud),
         "fields": {name: str(values.dtype) + ("" if values.ndim == 1 else f"x{values.shape[1]}")
                    for name, values in cloud.fields.items()},
+        "intensity_field": result.intensity_field,
         "preset": result.preset,
         "preset_modified": result.config.modified(),
         "config": result.config.to_dict(),
@@ -80,6 +81,7 @@ def map_report_dict(result, input_path: str | Path | None, trajectory: dict | No
         "points": len(cloud),
         "fields": {name: str(values.dtype) + ("" if values.ndim == 1 else f"x{values.shape[1]}")
                    for name, values in cloud.fields.items()},
+        "intensity_field": intensity_field(cloud, result.config),
         "preset": result.config.base,
         "preset_modified": result.config.modified(),
         "config": result.config.to_dict(),

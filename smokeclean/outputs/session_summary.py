@@ -21,8 +21,8 @@ from smokeclean.stages import KEPT, STAGE_NAMES
 
 REMOVED_COLUMNS = [f"removed_{name}" for code, name in sorted(STAGE_NAMES.items()) if code != KEPT]
 COLUMNS = ["scan", "index", "time_s", "status", "points", "removed", "velocity_mps",
-           "velocity_from", "r_min_m", "r_max_m", "I_th", "intensity_branch", "milliseconds",
-           *REMOVED_COLUMNS, "warnings"]
+           "velocity_from", "r_min_m", "r_max_m", "intensity_field", "I_th", "intensity_branch",
+           "milliseconds", *REMOVED_COLUMNS, "warnings"]
 
 
 def summary_row(name: str, index: int, time_s: float | None, report: dict | None,
@@ -38,7 +38,8 @@ def summary_row(name: str, index: int, time_s: float | None, report: dict | None
     row.update(status="ok", points=totals["points"], removed=totals["removed"],
                velocity_mps=report["config"]["range"]["velocity_mps"],
                velocity_from=report.get("velocity_from"), r_min_m=report["r_min_m"],
-               r_max_m=report["r_max_m"], I_th=report["I_th"],
+               r_max_m=report["r_max_m"], intensity_field=report.get("intensity_field"),
+               I_th=report["I_th"],
                intensity_branch=report.get("intensity_branch"),
                milliseconds=totals["milliseconds"],
                warnings="; ".join(report.get("warnings", [])))

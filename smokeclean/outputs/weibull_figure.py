@@ -74,12 +74,13 @@ def mode_edge_of(details) -> float | None:
 
 
 def stage_values(result: Result) -> tuple[np.ndarray, bool] | None:
-    """(every point's intensity on the scale the threshold stage worked on, whether that is
-    I r^2), or None when the cloud has no intensity. r is the range from the sensor origin."""
+    """(every point's intensity (the field the run read) on the scale the threshold stage
+    worked on, whether that is I r^2), or None when the cloud has no intensity. r is the range
+    from the sensor origin."""
     cloud = result.cloud
-    if not cloud.has("intensity"):
+    if result.intensity_field is None:
         return None
-    intensity = cloud.column("intensity").astype(np.float64)
+    intensity = cloud.column(result.intensity_field).astype(np.float64)
     stage = result.threshold_stage()
     compensated = bool(getattr(stage.details if stage is not None else None,
                                "range_compensated", False))
