@@ -84,6 +84,19 @@ class Result(Partition):
     def r_max_m(self) -> float | None:
         return self.split.r_max_m
 
+    def clean_as(self, kind):
+        """The kept points as ``kind``: the object given to :func:`clean` (or one like it) gives
+        its own kind and layout back (see :func:`smokeclean.interop.like`)."""
+        from smokeclean.interop import like
+
+        return like(self.clean, kind)
+
+    def smoke_as(self, kind):
+        """The removed points as ``kind`` (see :meth:`clean_as`)."""
+        from smokeclean.interop import like
+
+        return like(self.smoke, kind)
+
     def report(self, name: str) -> StageReport | None:
         """The report of stage ``name`` if it ran in this run."""
         return next((s for s in self.stages if s.name == name), None)
@@ -95,12 +108,26 @@ class Result(Partition):
 
 
 
-def clean(cloud: Cloud, preset: str | None = None, config=None, **overrides) -> Result:
+def clean(cloud, preset: str | None = None, config=None, **overrides) -> Result:
     """Clean ``cloud`` with a preset (default: ``default``), optionally a config (object, mapping,
     YAML path) and overrides ``<section>_<option>=value``, e.g. ``clean(c, doscor_radius_m=0.1)``.
+
+    ``cloud`` is a Cloud or any object :func:`smokeclean.interop.as_cloud` takes (an (N, 3) or
+    (N, 4) array, a structured array, a dict of arrays, an Open3D PointCloud);
+    :meth:`Result.clean_as` gives the result back in its kind.
     """
+    from smokeclean.interop import as_cloud, is_legacy_open3d
+
     _, resolved = resolve(preset, config, overrides)
-    return run(cloud, resolved)
+    try:
+        return run(as_cloud(cloud), resolved)
+    except MissingFieldError as error:
+        if error.field != "intensity" or not is_legacy_open3d(cloud):
+            raise
+        raise MissingFieldError("intensity", error.available, "a legacy Open3D PointCloud holds "
+                                "none: read the file with open3d.t.io.read_point_cloud, which "
+                                "keeps every field, or use a preset without intensity stages "
+                                "(ror, sor, dror, dsor)") from None
 
 
 def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor",
