@@ -20,8 +20,11 @@ from smokeclean.errors import ConfigError
 from smokeclean.options import Section, option
 from smokeclean.stages import REGISTRY, RangeConfig
 
-# ``input.intensity_field: auto`` reads the first of these fields a cloud has.
-INTENSITY_FIELDS = ("intensity", "reflectivity", "i", "Intensity", "signal")
+# ``input.intensity_field: auto`` reads the first of these fields a cloud has. ``reflectivity``
+# comes first: an Ouster cloud has both, ``intensity`` being the photon signal (it falls with
+# range) and ``reflectivity`` the same returns calibrated for range, and ``default`` cleans
+# simulated Ouster scans better with the latter (docs/quality.md, "Which intensity field").
+INTENSITY_FIELDS = ("reflectivity", "intensity", "i", "Intensity", "signal")
 AUTO = "auto"
 
 

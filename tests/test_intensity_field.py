@@ -53,7 +53,7 @@ def tunnel_scan() -> Cloud:
     return box_tunnel_scan(beams=16)
 
 
-@pytest.mark.parametrize("name", INTENSITY_FIELDS[1:])
+@pytest.mark.parametrize("name", [n for n in INTENSITY_FIELDS if n != "intensity"])
 def test_every_automatic_name_is_read_as_the_intensity(tunnel_scan, name):
     """An Ouster ``reflectivity`` (or ``i``, ``Intensity``, ``signal``) used to give "no
     'intensity' field"; read automatically, it gives what ``intensity`` gives."""
@@ -71,7 +71,7 @@ def test_the_automatic_choice_follows_the_documented_order(tunnel_scan):
     for name in reversed(INTENSITY_FIELDS[:-1]):
         cloud = cloud.with_field(name, cloud.fields["signal"])
         assert smokeclean.clean(cloud, preset="lior").intensity_field == name
-    assert INTENSITY_FIELDS == ("intensity", "reflectivity", "i", "Intensity", "signal")
+    assert INTENSITY_FIELDS == ("reflectivity", "intensity", "i", "Intensity", "signal")
 
 
 def test_a_named_field_is_read_and_a_missing_one_is_one_clear_error(tunnel_scan):
@@ -80,15 +80,17 @@ def test_a_named_field_is_read_and_a_missing_one_is_one_clear_error(tunnel_scan)
     named = smokeclean.clean(ouster, input_intensity_field="reflectivity")
     assert named.intensity_field == "reflectivity"
     assert np.array_equal(named.stage, reference.stage)
-    # the constant photon count has no low mode: the automatic choice reads it and finds less
-    assert smokeclean.clean(ouster).intensity_field == "intensity"
+    assert np.array_equal(smokeclean.clean(ouster).stage, named.stage)  # auto: reflectivity
+    # the constant photon count has no low mode: read by name, it finds no aerosol
+    photons = smokeclean.clean(ouster, input_intensity_field="intensity")
+    assert photons.intensity_field == "intensity" and not photons.smoke_mask.any()
     with pytest.raises(MissingFieldError, match=r"no 'ambient' field \(the cloud has: x, y, "
                        r"z, reflectivity, ring, label, intensity\); .*--intensity-field NAME"):
         smokeclean.clean(ouster, input_intensity_field="ambient")
     with pytest.raises(MissingFieldError, match="ambient"):  # also when no stage reads it
         smokeclean.clean(ouster, preset="ror", input_intensity_field="ambient")
     bare = Cloud({k: v for k, v in tunnel_scan.fields.items() if k != "intensity"})
-    with pytest.raises(MissingFieldError, match="none of intensity, reflectivity, i, Intensity, "
+    with pytest.raises(MissingFieldError, match="none of reflectivity, intensity, i, Intensity, "
                        "signal is there: name the cloud's intensity field with --intensity-field"):
         smokeclean.clean(bare)
     assert smokeclean.clean(bare, preset="ror").intensity_field is None
@@ -120,16 +122,16 @@ def test_every_command_that_cleans_takes_the_option(command):
     assert "--intensity-field NAME" in invoke(command, "--help").stdout
 
 
-def test_filter_reads_the_named_field_reports_it_and_writes_every_field_back(tmp_path,
-                                                                            tunnel_scan):
+def test_filter_reads_reflectivity_reports_it_and_writes_every_field_back(tmp_path,
+                                                                         tunnel_scan):
     scan = tmp_path / "os.pcd"
     original = ouster_like(tunnel_scan)
     smokeclean.save(original, scan)
-    result = invoke("filter", scan, "-o", tmp_path / "out", "--intensity-field", "reflectivity")
+    result = invoke("filter", scan, "-o", tmp_path / "out")  # auto: reflectivity
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "out" / "os.report.json").read_text())
     assert report["intensity_field"] == "reflectivity"
-    assert report["config"]["input"] == {"intensity_field": "reflectivity"}
+    assert report["config"]["input"] == {"intensity_field": "auto"}
     clean = smokeclean.load(tmp_path / "out" / "os.clean.pcd")
     smoke = smokeclean.load(tmp_path / "out" / "os.smoke.pcd")
     assert_partition(original, clean, smoke)
@@ -162,16 +164,21 @@ def test_eval_and_map_read_the_named_field(tmp_path, tunnel_scan):
     smokeclean.save(ouster_like(tunnel_scan), scan)
     auto = json.loads(invoke("eval", scan, "--methods", "default", "--format", "json").stdout)
     named = invoke("eval", scan, "--methods", "default", "--format", "json",
-                   "--intensity-field", "reflectivity")
+                   "--intensity-field", "intensity")
     assert named.exit_code == 0, named.output
     named = json.loads(named.stdout)
     pooled_f1 = [next(v for k, v in _walk(d) if k == "f1") for d in (auto, named)]
-    assert pooled_f1[1] > 0.9 > pooled_f1[0]
-    result = invoke("map", scan, "-o", tmp_path / "map", "--preset", "lior",
-                    "--intensity-field", "reflectivity")
-    assert result.exit_code == 0, result.output
-    report = json.loads((tmp_path / "map" / "os.report.json").read_text())
-    assert report["intensity_field"] == "reflectivity" and report["totals"]["removed"] > 0
+    assert pooled_f1[0] > 0.9 and not pooled_f1[1]  # the constant photon count finds nothing
+    removed = {}
+    for field in ("intensity", "reflectivity"):
+        result = invoke("map", scan, "-o", tmp_path / field, "--preset", "lior",
+                        "--intensity-field", field)
+        assert result.exit_code == 0, result.output
+        report = json.loads((tmp_path / field / "os.report.json").read_text())
+        assert report["intensity_field"] == field
+        removed[field] = report["totals"]["removed"]
+    lior = smokeclean.clean(as_counts(tunnel_scan), preset="lior")
+    assert removed["reflectivity"] == lior.smoke_mask.sum() != removed["intensity"]
 
 
 def _walk(data):
