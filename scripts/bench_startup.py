@@ -8,7 +8,8 @@ command runs in both; with valgrind, the instructions executed (callgrind, the s
 else the median wall time of ``--runs`` runs.
 
     python3 -m venv /tmp/v && /tmp/v/bin/pip install .
-    python scripts/bench_startup.py --python /tmp/v/bin/python       # about a minute
+    python scripts/bench_startup.py --python /tmp/v/bin/python       # about 5 minutes
+    python scripts/bench_startup.py --python /tmp/v/bin/python --wall
 """
 
 from __future__ import annotations
@@ -50,11 +51,14 @@ def twin_without_hook(python: str, folder: Path) -> str:
     return twin
 
 
-def instructions(python: str, command: str) -> int:
-    done = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
-                           python, "-c", command], capture_output=True, text=True, check=True,
-                          env=ENV)
-    return int(re.search(r"refs:\s+([\d,]+)", done.stderr).group(1).replace(",", ""))
+def instructions(python: str, command: str, repeat: int) -> int:
+    counts = []
+    for _ in range(repeat):
+        done = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+                               python, "-c", command], capture_output=True, text=True,
+                              check=True, env=ENV)
+        counts.append(int(re.search(r"refs:\s+([\d,]+)", done.stderr).group(1).replace(",", "")))
+    return int(statistics.median(counts))
 
 
 def seconds(python: str, command: str, runs: int) -> float:
@@ -70,11 +74,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--python", required=True,
                         help="python of an environment smokeclean was pip-installed into")
-    parser.add_argument("--runs", type=int, default=21, help="runs per command without valgrind")
+    parser.add_argument("--repeat", type=int, default=5, help="callgrind runs per command")
+    parser.add_argument("--wall", action="store_true", help="wall times, even with valgrind")
+    parser.add_argument("--runs", type=int, default=21, help="runs per command for wall times")
     args = parser.parse_args()
     if not (site_packages(args.python) / HOOK).exists():
         sys.exit(f"{args.python}: no {HOOK} in its site-packages; install with `pip install .`")
-    counting = shutil.which("valgrind") is not None
+    counting = shutil.which("valgrind") is not None and not args.wall
     unit = "instructions" if counting else "seconds (median)"
     with tempfile.TemporaryDirectory() as folder:
         twin = twin_without_hook(args.python, Path(folder) / "twin")
@@ -82,8 +88,8 @@ def main() -> None:
         print("|---|---|---|---|")
         for command in COMMANDS:
             if counting:
-                with_hook, without = instructions(args.python, command), instructions(twin,
-                                                                                       command)
+                with_hook = instructions(args.python, command, args.repeat)
+                without = instructions(twin, command, args.repeat)
                 cells = f"{with_hook:,} | {without:,} | {with_hook - without:+,}"
             else:
                 with_hook = seconds(args.python, command, args.runs)
