@@ -98,9 +98,16 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd.")
 @click.option("--overwrite", is_flag=True, help="Write into a folder that is not empty.")
+@click.option("--walkers", type=click.IntRange(0, 10), default=0, show_default=True,
+              help="People walking through the scene (source walker, label 2).")
+@click.option("--vehicles", type=click.IntRange(0, 10), default=0, show_default=True,
+              help="Vehicles driving through the scene (source moving_vehicle, label 2).")
+@click.option("--dark-objects", is_flag=True,
+              help="Dark rubber near the start: two tyres, a mat and a hose (0.03-0.035).")
 @guarded
 def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
-            frames: int, speed: float, rate: float, output: Path, overwrite: bool) -> None:
+            frames: int, speed: float, rate: float, output: Path, overwrite: bool,
+            walkers: int, vehicles: int, dark_objects: bool) -> None:
     """Simulate a robot driving along the scene's route and write the session folder.
 
     \b
@@ -108,6 +115,8 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
       smokeclean sim session --sensor vlp16 --scene tunnel --aerosol dust --frames 20 -o run1/
       smokeclean sim session --aerosol smoke+haze --speed 0.8 --seed 2 -o run2/ --overwrite
       smokeclean sim session --sensor vlp32c --scene road --aerosol snow --speed 5 -o run3/
+      smokeclean sim session --scene junction --aerosol smoke+dust --walkers 3 --dark-objects \\
+          --frames 30 -o run4/
     """
     from smokeclean.sim import simulate_session, write_session
     from smokeclean.sim.session import check_session_folder
@@ -115,7 +124,8 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
     check_session_folder(output, overwrite)
     start = time.perf_counter()
     result = simulate_session(sensor, scene, aerosol, frames=frames, speed_mps=speed,
-                              rate_hz=rate, seed=seed, intensity_model=intensity_model)
+                              rate_hz=rate, seed=seed, intensity_model=intensity_model,
+                              walkers=walkers, vehicles=vehicles, dark_objects=dark_objects)
     write_session(result, output, overwrite=overwrite)
     seconds = time.perf_counter() - start
     points = sum(len(c) for c in result.scans)

@@ -27,6 +27,9 @@ REFLECTIVITY = {
     codes.SOURCE_HOSE: 0.035,
     codes.SOURCE_SIGN: 6.0,
     codes.SOURCE_VEHICLE: 0.40,
+    codes.SOURCE_WALKER: 0.40,
+    codes.SOURCE_MOVING_VEHICLE: 0.40,
+    codes.SOURCE_MAT: 0.03,
 }
 
 
@@ -117,7 +120,8 @@ def box(centre, size, yaw: float, source: int, reflectivity: float | None = None
     return Mesh.uniform(vertices, tris, source, reflectivity)
 
 
-def torus(centre, major: float, minor: float, axis, source: int, segments: int = 24) -> Mesh:
+def torus(centre, major: float, minor: float, axis, source: int, segments: int = 24,
+          reflectivity: float | None = None) -> Mesh:
     axis = np.asarray(axis, dtype=np.float64)
     axis /= np.linalg.norm(axis)
     ref = np.array([1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.array([0, 1.0, 0])
@@ -126,7 +130,7 @@ def torus(centre, major: float, minor: float, axis, source: int, segments: int =
     e2 = np.cross(axis, e1)
     a = 2 * np.pi * np.arange(segments) / segments
     path = np.asarray(centre) + major * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
-    return tube(path, minor, source, closed=True, segments=12)
+    return tube(path, minor, source, closed=True, segments=12, reflectivity=reflectivity)
 
 
 def height_field(xs: np.ndarray, ys: np.ndarray, height, source, reflectivity) -> Mesh:

@@ -20,6 +20,7 @@ import numpy as np
 from smokeclean.sim import codes
 from smokeclean.sim._noise import WaveNoise
 from smokeclean.sim.geometry import (
+    REFLECTIVITY,
     Mesh,
     Scene,
     box,
@@ -57,22 +58,25 @@ class Route:
 
 
 def vehicle(x: float, y: float, ground_z: float, yaw: float, length_m: float, width_m: float,
-            height_m: float, wheel_radius_m: float, paint: float, axles: int = 2) -> list[Mesh]:
+            height_m: float, wheel_radius_m: float, paint: float, axles: int = 2,
+            source: int = codes.SOURCE_VEHICLE, tyre_source: int = codes.SOURCE_TYRE
+            ) -> list[Mesh]:
     """A vehicle on the ground at (x, y): a body box, a cab with glass all round (reflectivity
-    0.02: glass sends the beam away), and dark tyres (source tyre) on ``axles`` axles."""
+    0.02: glass sends the beam away), and dark tyres (reflectivity 0.03) on ``axles`` axles;
+    body and glass carry ``source``, the tyres ``tyre_source``."""
     rot = rotation_z(yaw)
     at = np.array([x, y, ground_z])
     clearance = 0.6 * wheel_radius_m
     body_h = 0.55 * (height_m - clearance)
     cab_h = height_m - clearance - body_h
     meshes = [box(at + [0, 0, clearance + body_h / 2], (length_m, width_m, body_h), yaw,
-                  codes.SOURCE_VEHICLE, paint)]
+                  source, paint)]
     cab_l = 0.45 * length_m
     cab_at = at + rot @ np.array([0.1 * length_m, 0.0, clearance + body_h + cab_h / 2])
-    meshes.append(box(cab_at, (cab_l, 0.9 * width_m, cab_h), yaw, codes.SOURCE_VEHICLE, paint))
+    meshes.append(box(cab_at, (cab_l, 0.9 * width_m, cab_h), yaw, source, paint))
     glass_at = cab_at - [0, 0, 0.06 * cab_h]
     meshes.append(box(glass_at, (cab_l + 0.04, 0.9 * width_m + 0.04, 0.8 * cab_h), yaw,
-                      codes.SOURCE_VEHICLE, 0.02))
+                      source, 0.02))
     side = rot @ np.array([0.0, 1.0, 0.0])
     for k in range(axles):
         along = (0.35 - 0.7 * k / max(axles - 1, 1)) * length_m
@@ -81,7 +85,8 @@ def vehicle(x: float, y: float, ground_z: float, yaw: float, length_m: float, wi
                                        wheel_radius_m])
             half = side * 0.18 * wheel_radius_m
             meshes.append(tube(np.array([hub - half, hub + half]), wheel_radius_m,
-                               codes.SOURCE_TYRE, segments=20))
+                               tyre_source, segments=20, reflectivity=REFLECTIVITY[
+                                   codes.SOURCE_TYRE]))
     return meshes
 
 

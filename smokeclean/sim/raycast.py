@@ -161,11 +161,13 @@ def _march(origin, directions, s_a, s_b, fields, e_return, u_kind, threshold=Non
 
 
 def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
-                   rng: np.random.Generator, model, snow=None) -> dict[str, np.ndarray]:
+                   rng: np.random.Generator, model, snow=None,
+                   extra: Raycaster | None = None) -> dict[str, np.ndarray]:
     """One scan: the fields of a Cloud in the sensor frame (x y z intensity ring t label source).
 
     ``model`` is an intensity model (:mod:`smokeclean.sim.intensity`); ``snow`` a
-    :class:`~smokeclean.sim.aerosol.SnowFall` or None."""
+    :class:`~smokeclean.sim.aerosol.SnowFall` or None; ``extra`` the meshes of this scan's
+    moment (movers), cast with the scene: the nearer hit wins."""
     d_sensor, ring, column = sensor.beam_directions()
     n = len(d_sensor)
     rotation, origin = pose[:3, :3], pose[:3, 3]
@@ -180,6 +182,11 @@ def simulate_beams(raycaster: Raycaster, fields: list, sensor, pose: np.ndarray,
     threshold = model.return_threshold(e_return)
 
     r_surf, reflectivity, source, cos = raycaster.cast(origin, d_world)
+    if extra is not None:
+        hit = extra.cast(origin, d_world)
+        nearer = hit[0] < r_surf
+        r_surf, reflectivity, source, cos = (np.where(nearer, new, old) for new, old in
+                                             zip(hit, (r_surf, reflectivity, source, cos)))
     s_end = np.minimum(r_surf, sensor.max_range_m)
     s_a = np.full(n, sensor.min_range_m)
     if fields and all(f.bounds is not None for f in fields):

@@ -12,6 +12,7 @@ from smokeclean.cloud import Cloud
 from smokeclean.errors import ConfigError, OutputError
 from smokeclean.sim.aerosol import AerosolModel, parse_aerosol
 from smokeclean.sim.intensity import get_intensity_model
+from smokeclean.sim.movers import dark_objects, make_movers
 from smokeclean.sim.raycast import Raycaster, simulate_beams
 from smokeclean.sim.scene import build_scene
 from smokeclean.sim.sensors import Sensor, get_sensor
@@ -26,18 +27,24 @@ def _check_seed(seed) -> int:
 
 
 class _World:
-    """Scene, ray caster, aerosols and intensity model of one seeded run."""
+    """Scene, ray caster, aerosols, movers and intensity model of one seeded run."""
 
-    def __init__(self, sensor, scene: str, aerosol: str, seed: int, intensity_model: str | None):
+    def __init__(self, sensor, scene: str, aerosol: str, seed: int, intensity_model: str | None,
+                 walkers: int = 0, vehicles: int = 0, dark: bool = False):
         self.sensor = get_sensor(sensor)
         self.model = get_intensity_model(intensity_model, self.sensor)
         self.kinds = parse_aerosol(aerosol)
         seed = _check_seed(seed)
-        scene_seq, aerosol_seq, self.beam_seq, dust_seq = np.random.SeedSequence(seed).spawn(4)
+        # The movers' stream is the fifth child: the first four are those of a run without.
+        scene_seq, aerosol_seq, self.beam_seq, dust_seq, mover_seq = \
+            np.random.SeedSequence(seed).spawn(5)
         self.scene = build_scene(scene, np.random.default_rng(scene_seq))
         self.aerosol = AerosolModel(self.kinds, self.scene, np.random.default_rng(aerosol_seq),
                                     dust_seq)
         self.raycaster = Raycaster(self.scene.meshes)
+        self.movers = make_movers(self.scene, walkers, vehicles,
+                                  np.random.default_rng(mover_seq))
+        self.dark = dark_objects(self.scene, self.raycaster) if dark else []
 
     def start_pose(self) -> np.ndarray:
         return self.scene.pose(self.scene.start_u, self.scene.sensor_height_m)
@@ -45,8 +52,11 @@ class _World:
     def scan(self, pose: np.ndarray, time: float, rng: np.random.Generator,
              frame: int = 0) -> Cloud:
         fields = self.aerosol.fields(time, pose, frame)
+        meshes = self.dark + [m for mover in self.movers
+                              for m in mover.meshes(self.scene, self.raycaster, time)]
+        extra = Raycaster(meshes) if meshes else None
         return Cloud(simulate_beams(self.raycaster, fields, self.sensor, pose, rng, self.model,
-                                    self.aerosol.snow))
+                                    self.aerosol.snow, extra))
 
 
 def _check_pose(pose) -> np.ndarray:
@@ -58,7 +68,8 @@ def _check_pose(pose) -> np.ndarray:
 
 def simulate_scan(sensor: str | Sensor = "os1-64", scene: str = "tunnel", aerosol: str = "smoke",
                   seed: int = 0, pose: np.ndarray | None = None, time: float = 0.0,
-                  intensity_model: str | None = None) -> Cloud:
+                  intensity_model: str | None = None, walkers: int = 0, vehicles: int = 0,
+                  dark_objects: bool = False) -> Cloud:
     """Simulate one labelled scan, in the sensor frame.
 
     Parameters
@@ -75,13 +86,18 @@ def simulate_scan(sensor: str | Sensor = "os1-64", scene: str = "tunnel", aeroso
     intensity_model : "velodyne" (calibrated counts 0-255), "ouster" (photon signal 0-65535)
         or "legacy"; None: the sensor's own (velodyne for vlp16, hdl32, vlp32c; ouster for
         os1-64, os0-128). See :mod:`smokeclean.sim.intensity`.
+    walkers, vehicles : people walking and vehicles driving through the scene (0 to 10 each),
+        where they are at ``time`` (see :mod:`smokeclean.sim.movers`); sources walker and
+        moving_vehicle, label 2.
+    dark_objects : add dark rubber near the start: two tyres, a mat and a hose.
 
     Returns
     -------
     Cloud with x y z (float32, m), intensity (float32, the model's scale), ring (uint16, 0 =
     lowest beam), t (float32 s from the scan start), label (uint8) and source (uint8).
     """
-    world = _World(sensor, scene, aerosol, seed, intensity_model)
+    world = _World(sensor, scene, aerosol, seed, intensity_model, walkers, vehicles,
+                   dark_objects)
     pose = world.start_pose() if pose is None else _check_pose(pose)
     return world.scan(pose, float(time), np.random.default_rng(world.beam_seq))
 
@@ -98,16 +114,21 @@ class Session:
     poses: np.ndarray
     times: np.ndarray
     map: Cloud
+    walkers: int = 0
+    vehicles: int = 0
+    dark_objects: bool = False
 
 
 def simulate_session(sensor: str | Sensor = "vlp16", scene: str = "tunnel", aerosol: str = "smoke",
                      frames: int = 10, speed_mps: float = 1.2, rate_hz: float = 10.0,
                      seed: int = 0, map_voxel_m: float = MAP_VOXEL_M,
-                     intensity_model: str | None = None) -> Session:
+                     intensity_model: str | None = None, walkers: int = 0, vehicles: int = 0,
+                     dark_objects: bool = False) -> Session:
     """Simulate a robot driving along the scene's route at ``speed_mps``, scanning at
-    ``rate_hz``. The scene is static; smoke drifts and spreads between frames, dust and snow are
-    drawn anew every frame. The map keeps one point (the first seen) per ``map_voxel_m`` voxel,
-    with its fields. ``intensity_model`` as in :func:`simulate_scan`."""
+    ``rate_hz``. The scene is static but for its movers (``walkers``, ``vehicles``); smoke
+    drifts and spreads between frames, dust and snow are drawn anew every frame. The map keeps
+    one point (the first seen) per ``map_voxel_m`` voxel, with its fields. ``intensity_model``,
+    ``walkers``, ``vehicles`` and ``dark_objects`` as in :func:`simulate_scan`."""
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
         raise ConfigError(f"frames must be an integer >= 1, got {frames!r}")
     if not (np.isfinite(speed_mps) and 0 <= speed_mps <= 20):
@@ -116,7 +137,8 @@ def simulate_session(sensor: str | Sensor = "vlp16", scene: str = "tunnel", aero
         raise ConfigError(f"rate_hz must be within (0, 100] Hz, got {rate_hz}")
     if not (np.isfinite(map_voxel_m) and map_voxel_m > 0):
         raise ConfigError(f"map_voxel_m must be > 0, got {map_voxel_m}")
-    world = _World(sensor, scene, aerosol, seed, intensity_model)
+    world = _World(sensor, scene, aerosol, seed, intensity_model, walkers, vehicles,
+                   dark_objects)
     times = np.arange(frames) / rate_hz
     distance = speed_mps * times
     reach = world.scene.main.u_max - world.scene.start_u - 15.0
@@ -129,7 +151,8 @@ def simulate_session(sensor: str | Sensor = "vlp16", scene: str = "tunnel", aero
     scans = [world.scan(p, float(t), r, k)
              for k, (p, t, r) in enumerate(zip(poses, times, rngs))]
     return Session(world.sensor.name, scene, aerosol, _check_seed(seed), scans, poses, times,
-                   accumulate_map(scans, poses, map_voxel_m))
+                   accumulate_map(scans, poses, map_voxel_m), walkers, vehicles,
+                   bool(dark_objects))
 
 
 def accumulate_map(scans: list[Cloud], poses: np.ndarray, voxel_m: float = MAP_VOXEL_M) -> Cloud:
