@@ -28,9 +28,14 @@ KEPT = 0
 # Free-space carving of a map from its session's scans (smokeclean.maps.carve): not a stage of
 # a single cloud, but a way a map point leaves the cleaned map.
 CARVE = 13
+# Temporal evidence of a session's scans (smokeclean.temporal): aerosol that the scans around a
+# scan saw through, and, only when asked for (map building), moving people and vehicles.
+TEMPORAL = 14
+MOVING = 15
 # Stage code -> name, as written into .marked clouds: 0 kept, 1 beyond r_max, then the stages.
 STAGE_NAMES: dict[int, str] = {KEPT: "kept", BEYOND_R_MAX: "beyond_r_max",
-                               **{stage.code: stage.name for stage in REGISTRY}, CARVE: "carve"}
+                               **{stage.code: stage.name for stage in REGISTRY}, CARVE: "carve",
+                               TEMPORAL: "temporal", MOVING: "moving"}
 
 
 class Partition:
@@ -60,12 +65,13 @@ class Partition:
 
 
 def _check_codes() -> None:
-    codes = [KEPT, BEYOND_R_MAX, CARVE, *(stage.code for stage in REGISTRY)]
+    codes = [KEPT, BEYOND_R_MAX, CARVE, TEMPORAL, MOVING, *(stage.code for stage in REGISTRY)]
     if len(set(codes)) != len(codes) or len(BY_NAME) != len(REGISTRY):
         raise ValueError(f"stage codes or names repeat: {codes}, {list(BY_NAME)}")
 
 
 _check_codes()
 
-__all__ = ["BEYOND_R_MAX", "BY_NAME", "CARVE", "KEPT", "NEEDS", "REGISTRY", "STAGE_NAMES",
-           "Partition", "RangeConfig", "ScanView", "Stage", "StageOutput"]
+__all__ = ["BEYOND_R_MAX", "BY_NAME", "CARVE", "KEPT", "MOVING", "NEEDS", "REGISTRY",
+           "STAGE_NAMES", "TEMPORAL", "Partition", "RangeConfig", "ScanView", "Stage",
+           "StageOutput"]

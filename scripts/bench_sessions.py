@@ -1,0 +1,319 @@
+#!/usr/bin/env python
+"""Session cleaning on simulated labelled sessions: single-scan (every preset, what `batch` does
+today) against temporal evidence (:mod:`smokeclean.temporal`), pooled per session.
+
+THE SPLIT (fixed before any tuning; whole factors held out). TUNING uses only the VLP-16 and
+HDL-32 sensors, the tunnel and yard scenes, and smoke, dust and snow. Every HELD_OUT session has
+at least one factor never seen there: the OS1-64 or VLP-32C sensor (OS1-64 with the ouster
+photon-signal model), the junction or road scene, or haze. The first three held-out sessions are
+the kind the temporal work was asked for: a VLP-16 junction with smoke + haze + dust, the same
+with three people walking through the aerosol, an OS1-64 tunnel with the drone's dust (20 scans).
+Walkers and vehicles move through both splits; dark objects (tyres, a mat, a hose of
+reflectivity 0.03-0.035) lie near the start of several sessions of each. Every sensor reports
+with its own intensity model; the robot drives at 1.2 m/s, 10 scans per second.
+
+Single-scan: ``pipeline.run`` on every scan with its velocity from the poses (central
+differences, smoothed over a second) and, for presets with an adaptive r_min, r_min chosen once
+per second of sensor time from the first scan of the second, as `batch` does. Temporal:
+``default`` on every scan, then :func:`smokeclean.temporal.clean_session` over a sliding
+window of the session's scans with their poses and times.
+
+Metrics, pooled over the scans of a session (counts summed): P, R, F1 of aerosol (label 1);
+environment (label 0) kept within 5 m of the sensor; static objects kept (label 2, not a mover);
+walking people kept (source walker); moving vehicles kept (source moving_vehicle, tyres and glass
+included). ms/scan: the median per scan of the method's own work (for temporal: the window
+module only, without the single-scan stage).
+
+    python scripts/bench_sessions.py --cache /tmp/bs                  # both splits, every preset
+    python scripts/bench_sessions.py --cache /tmp/bs --split tuning --methods default,temporal
+    python scripts/bench_sessions.py --cache /tmp/bs --set window_scans=4 --per-session
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+PRESETS = ("default", "paper", "ror", "sor", "dror", "dsor", "lior", "lidror")
+RATE_HZ = 10.0
+SPEED_MPS = 1.2
+
+
+class Variant(NamedTuple):
+    sensor: str
+    scene: str
+    aerosol: str
+    walkers: int
+    vehicles: int
+    dark_objects: bool
+    frames: int
+    seed: int
+
+    @property
+    def name(self) -> str:
+        movers = (f" +{self.walkers}w" if self.walkers else "") + \
+            (f" +{self.vehicles}v" if self.vehicles else "")
+        return (f"{self.sensor} {self.scene} {self.aerosol}{movers}"
+                f"{' +dark' if self.dark_objects else ''} ({self.frames})")
+
+    @property
+    def folder(self) -> str:
+        return (f"{self.sensor}_{self.scene}_{self.aerosol}_w{self.walkers}v{self.vehicles}"
+                f"{'d' if self.dark_objects else ''}_f{self.frames}_s{self.seed}")
+
+
+TUNING = (
+    Variant("vlp16", "tunnel", "smoke", 0, 0, True, 30, 100),
+    Variant("vlp16", "tunnel", "smoke+dust", 3, 0, True, 30, 101),
+    Variant("vlp16", "tunnel", "dust", 3, 1, False, 30, 102),
+    Variant("hdl32", "tunnel", "smoke", 3, 0, True, 30, 103),
+    Variant("hdl32", "yard", "dust", 3, 1, False, 30, 104),
+    Variant("vlp16", "yard", "snow", 3, 1, False, 30, 105),
+    Variant("hdl32", "yard", "smoke+dust", 0, 0, True, 30, 106),
+    Variant("hdl32", "yard", "dust+snow", 3, 0, False, 30, 107),
+)
+HELD_OUT = (
+    Variant("vlp16", "junction", "smoke+haze+dust", 0, 0, False, 30, 200),
+    Variant("vlp16", "junction", "smoke+haze+dust", 3, 0, False, 30, 201),
+    Variant("os1-64", "tunnel", "dust", 0, 0, False, 20, 202),
+    Variant("os1-64", "junction", "smoke", 3, 0, True, 30, 203),
+    Variant("vlp32c", "road", "snow", 3, 1, False, 30, 204),
+    Variant("vlp32c", "tunnel", "smoke+dust", 0, 0, True, 30, 205),
+    Variant("hdl32", "road", "smoke", 3, 1, False, 30, 206),
+    Variant("os1-64", "yard", "dust", 0, 1, False, 30, 207),
+    Variant("vlp16", "road", "dust+snow", 3, 0, False, 30, 208),
+    Variant("vlp32c", "junction", "smoke+haze", 3, 0, True, 30, 209),
+)
+
+
+class SimSession(NamedTuple):
+    scans: list
+    poses: np.ndarray
+    times: np.ndarray
+
+
+def load_session(variant: Variant, cache: Path | None) -> SimSession:
+    """The simulated session, from ``cache`` when it holds it (written there otherwise)."""
+    from smokeclean.io import load
+    from smokeclean.sessions.poses import read_poses
+    from smokeclean.sim import simulate_session, write_session
+
+    folder = cache / variant.folder if cache else None
+    if folder is not None and (folder / "poses.txt").is_file():
+        trajectory = read_poses(folder / "poses.txt")
+        scans = [load(folder / "scans" / f"{i:06d}.pcd") for i in range(len(trajectory))]
+        return SimSession(scans, trajectory.poses, trajectory.times_s)
+    session = simulate_session(variant.sensor, variant.scene, variant.aerosol,
+                               frames=variant.frames, speed_mps=SPEED_MPS, rate_hz=RATE_HZ,
+                               seed=variant.seed, walkers=variant.walkers,
+                               vehicles=variant.vehicles, dark_objects=variant.dark_objects)
+    if folder is not None:
+        write_session(session, folder, overwrite=True)
+    return SimSession(session.scans, session.poses, session.times)
+
+
+class SessionCounts(NamedTuple):
+    """Counts of one method over scans: the aerosol and environment counts, and kept / total
+    of the static objects, the walkers and the moving vehicles."""
+
+    counts: object
+    static: tuple[int, int]
+    walkers: tuple[int, int]
+    vehicles: tuple[int, int]
+
+    def __add__(self, other):
+        from smokeclean.analysis.metrics import pooled
+
+        def add(a, b):
+            return (a[0] + b[0], a[1] + b[1])
+
+        return SessionCounts(pooled([self.counts, other.counts]), add(self.static, other.static),
+                             add(self.walkers, other.walkers), add(self.vehicles, other.vehicles))
+
+
+def score_scan(scan, removed: np.ndarray) -> SessionCounts:
+    from smokeclean.analysis.metrics import count
+    from smokeclean.sim import LABEL_OBJECT, SOURCE_MOVING_VEHICLE, SOURCE_WALKER
+    from smokeclean.sim.codes import MOVING_SOURCES
+
+    labels, source = scan.column("label"), scan.column("source")
+    kept = ~removed
+
+    def share(mask):
+        return (int((mask & kept).sum()), int(mask.sum()))
+
+    static = (labels == LABEL_OBJECT) & ~np.isin(source, MOVING_SOURCES)
+    return SessionCounts(count(labels, removed, scan.positions), share(static),
+                         share(source == SOURCE_WALKER), share(source == SOURCE_MOVING_VEHICLE))
+
+
+def single_scan(session: SimSession, preset: str) -> tuple[list[np.ndarray], list[float], list]:
+    """(removed mask per scan, ms per scan, results): ``preset`` on every scan with its velocity
+    and the once-a-second r_min, as `batch` runs it."""
+    import dataclasses
+
+    from smokeclean.config import preset_config
+    from smokeclean.pipeline import adaptive_r_min, run
+    from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
+
+    base = preset_config(preset)
+    velocities = scan_velocities_mps(session.times, session.poses[:, :3, 3], session.times)
+    adaptive = base.range.split and base.range.min_range_m is None
+    firsts = once_per_second(session.times) if adaptive else [None] * len(session.scans)
+    chosen: dict[int, float | None] = {}
+    removed, ms, results = [], [], []
+    for scan, velocity, first in zip(session.scans, velocities, firsts):
+        config = dataclasses.replace(base, range=dataclasses.replace(
+            base.range, velocity_mps=round(float(velocity), 6)))
+        if first is not None:
+            if first not in chosen:
+                chosen[first] = adaptive_r_min(session.scans[first], config)
+            config = dataclasses.replace(config, range=dataclasses.replace(
+                config.range, min_range_m=chosen[first]))
+        started = time.perf_counter()
+        result = run(scan, config, empty_ok=True)
+        ms.append((time.perf_counter() - started) * 1e3)
+        removed.append(result.smoke_mask)
+        results.append(result)
+    return removed, ms, results
+
+
+def pooled_counts(session: SimSession, removed: list[np.ndarray]) -> SessionCounts:
+    total = None
+    for scan, mask in zip(session.scans, removed):
+        counts = score_scan(scan, mask)
+        total = counts if total is None else total + counts
+    return total
+
+
+def _percent(pair: tuple[int, int]) -> str:
+    kept, total = pair
+    return f"{100 * kept / total:.2f}" if total else "n/a"
+
+
+def _ratio(value: float) -> str:
+    return "n/a" if value != value else f"{value:.3f}"
+
+
+ROW_HEADER = ["session", "method", "P", "R", "F1", "env <5 m kept %", "static objects kept %",
+              "walkers kept %", "moving vehicles kept %", "ms/scan"]
+
+
+def row(name: str, method: str, counts: SessionCounts, ms: list[float]) -> list[str]:
+    c = counts.counts
+    return [name, method, _ratio(c.precision), _ratio(c.recall), _ratio(c.f1),
+            "n/a" if not c.environment_near else f"{100 * c.env_kept_near:.2f}",
+            _percent(counts.static), _percent(counts.walkers), _percent(counts.vehicles),
+            f"{np.median(ms):.1f}" if ms else "n/a"]
+
+
+def markdown(rows: list[list[str]]) -> str:
+    from smokeclean.outputs.tables import markdown_table
+
+    return markdown_table(ROW_HEADER, rows, [False, False] + [True] * (len(ROW_HEADER) - 2))
+
+
+def parse_options(pairs: list[str]) -> dict:
+    """``name=value`` pairs as TemporalConfig overrides, each value of the option's type."""
+    from dataclasses import fields
+
+    from smokeclean.temporal import TemporalConfig
+
+    kinds = {f.name: type(f.default) for f in fields(TemporalConfig)}
+    options = {}
+    for pair in pairs:
+        name, _, value = pair.partition("=")
+        if name not in kinds:
+            raise SystemExit(f"unknown temporal option {name!r}; choose from {', '.join(kinds)}")
+        kind = kinds[name]
+        options[name] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
+    return options
+
+
+def run_variant(variant: Variant, cache: Path | None, methods: list[str],
+                options: dict) -> dict[str, tuple[SessionCounts, list[float]]]:
+    """{method: (pooled counts, ms per scan)} of one session."""
+    session = load_session(variant, cache)
+    out = {}
+    default_results = None
+    for method in methods:
+        if method == "temporal":
+            continue
+        removed, ms, results = single_scan(session, method)
+        if method == "default":
+            default_results = results
+        out[method] = (pooled_counts(session, removed), ms)
+    if "temporal" in methods:
+        from smokeclean.temporal import clean_session
+
+        if default_results is None:
+            _, _, default_results = single_scan(session, "default")
+        temporal = list(clean_session(zip(session.scans, default_results), session.poses,
+                                      session.times, **options))
+        out["temporal"] = (pooled_counts(session, [r.smoke_mask for r in temporal]),
+                           [r.milliseconds for r in temporal])
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--split", choices=("tuning", "held-out", "both"), default="both")
+    parser.add_argument("--cache", type=Path, help="folder caching the simulated sessions")
+    parser.add_argument("--methods", default=",".join(PRESETS + ("temporal",)),
+                        help="comma-separated presets and/or temporal")
+    parser.add_argument("--only", default="", help="run only the sessions whose folder name "
+                        "contains this text")
+    parser.add_argument("--set", action="append", default=[], metavar="OPTION=VALUE",
+                        help="a temporal option (repeatable)")
+    parser.add_argument("--per-session", action="store_true",
+                        help="a row per session and method (default: only the baseline table)")
+    args = parser.parse_args(argv)
+
+    from smokeclean.pipeline import preload
+
+    preload()
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    options = parse_options(args.set)
+    if args.cache:
+        args.cache.mkdir(parents=True, exist_ok=True)
+    print("command: python scripts/bench_sessions.py " + " ".join(
+        sys.argv[1:] if argv is None else argv) + "\n")
+    splits = [(name, items) for name, items in (("held-out", HELD_OUT), ("tuning", TUNING))
+              if args.split in (name, "both")]
+    started = time.perf_counter()
+    for split, variants in splits:
+        rows, totals = [], {}
+        for variant in variants:
+            if args.only and args.only not in variant.folder:
+                continue
+            results = run_variant(variant, args.cache, methods, options)
+            for method, (counts, ms) in results.items():
+                rows.append(row(variant.name, method, counts, ms))
+                before = totals.get(method)
+                totals[method] = (counts if before is None else before[0] + counts,
+                                  (before[1] if before else []) + ms)
+            print(f"  {variant.name}: done ({time.perf_counter() - started:.0f} s)",
+                  file=sys.stderr)
+        label = "HELD-OUT (results)" if split == "held-out" else \
+            "TUNING (what the options were chosen on; for reference, not a result)"
+        print(f"## {label}\n")
+        print(markdown(rows) + "\n")
+        print("Pooled over the split:\n")
+        print(markdown([row("all", m, c, ms) for m, (c, ms) in totals.items()]) + "\n")
+    print(f"(benchmark took {time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    from smokeclean.errors import SmokecleanError
+
+    try:
+        sys.exit(main())
+    except SmokecleanError as error:
+        print(f"bench_sessions: {error}", file=sys.stderr)
+        sys.exit(1)

@@ -1,0 +1,110 @@
+"""Moving bodies: the points of a scan that other views see through, not because they were
+aerosol but because a person or a vehicle stood there and moved on.
+
+The candidates are the points that at least one view saw through and that are not persistent.
+Candidates on neighbouring beams of the scan's range image at nearly the same range form groups
+(:func:`smokeclean.temporal.views.image_groups`: within ``link_m`` + 3 % of the range). A group
+is a body when it is a solid, bright thing that moves as one:
+
+* bright: at least ``min_points`` of its points, and at least a quarter of them, are brighter
+  than the dark gate (aerosol groups are dark but for a few per cent; a person or a car is
+  not, though its tyres and glass may be);
+* moving as one: a view of the window (tried nearest in time first) holds its bright points
+  again, shifted, among the bright points of that view that this scan saw through (where the
+  body was when the view looked, once it has moved clear of where it is now). The shift is
+  fitted by a few rounds of translation-only ICP, started from each group of those moved points
+  (in touching voxels of edge ``link_m``, :class:`smokeclean.filters.voxels.VoxelIndex`; the
+  difference of the two centroids; each round adds the median offset from each body point
+  to its nearest moved point); it must be at most ``max_speed_mps`` times the time between the
+  scans, and at least ``match_share`` of the bright points must then lie within ``match_m`` of
+  a moved point. What a later view sees of aerosol (new dust, drifted smoke) is dark and not
+  the same shape moved.
+
+Every point of a body, dark or bright (a car's glass and tyres), belongs to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from smokeclean.filters.neighbors import query_workers
+from smokeclean.filters.voxels import VoxelIndex
+from smokeclean.temporal.views import THROUGH, RangeImage, image_groups, look
+
+ICP_ROUNDS = 4
+# Neighbouring beams belong to one group when their ranges differ by at most link_m plus this
+# share of the range.
+LINK_RATIO = 0.03
+# A body's group holds at least this share of bright points (aerosol groups a few per cent).
+BRIGHT_SHARE = 0.25
+
+
+@dataclass(frozen=True)
+class View:
+    """A scan in the window: its range image, its world points (float32), which of them are
+    dark, and its time (s)."""
+
+    image: RangeImage
+    world: np.ndarray
+    dark: np.ndarray
+    time_s: float
+
+
+def _moved(body: np.ndarray, view: View, own: RangeImage, dt_s: float, *, voxel_m: float,
+           max_speed_mps: float, support_m: float, through_m: float, match_m: float,
+           match_share: float) -> bool:
+    """Whether ``view`` holds the ``body`` points again, moved as one (module docstring)."""
+    limit = max_speed_mps * abs(dt_s) + match_m
+    lo, hi = body.min(axis=0) - limit, body.max(axis=0) + limit
+    near = view.world[np.all((view.world >= lo) & (view.world <= hi), axis=1) & ~view.dark]
+    if not len(near):
+        return False
+    moved = near[look(own, near, support_m=support_m, through_m=through_m) == THROUGH]
+    if len(moved) < 3:
+        return False
+    tree = cKDTree(moved)
+    voxels = VoxelIndex(moved, voxel_m)
+    group = voxels.components()[voxels.of_point]
+    size = np.bincount(group)
+    centre = body.mean(axis=0)
+    for g in np.flatnonzero(size >= max(3, len(body) // 3)):  # each moved group as a start
+        shift = moved[group == g].mean(axis=0) - centre
+        for _ in range(ICP_ROUNDS):
+            _, nearest = tree.query(body + shift, workers=query_workers())
+            shift = shift + np.median(moved[nearest] - (body + shift), axis=0)
+        if np.linalg.norm(shift) > limit:
+            continue
+        distance, _ = tree.query(body + shift, distance_upper_bound=match_m,
+                                 workers=query_workers())
+        if np.mean(np.isfinite(distance)) >= match_share:
+            return True
+    return False
+
+
+def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarray,
+                  dark: np.ndarray, own: RangeImage, time_s: float, views: list[View], *,
+                  link_m: float, min_points: int, max_speed_mps: float, support_m: float,
+                  through_m: float, match_m: float, match_share: float) -> np.ndarray:
+    """(N,) bool: the points of the scan's moving bodies (see the module docstring).
+    ``ranges_m``: the points' ranges; ``candidates``, ``dark``: (N,) bool; ``own``: the scan's
+    range image; ``views``: the window's scans."""
+    body = np.zeros(len(world), dtype=bool)
+    if (candidates & ~dark).sum() < min_points or not views:
+        return body
+    group = image_groups(own, candidates, ranges_m, link_m=link_m, link_ratio=LINK_RATIO)
+    inside = group >= 0
+    size = np.bincount(group[inside])
+    bright_count = np.bincount(group[inside], ~dark[inside], minlength=len(size))
+    by_gap = sorted(views, key=lambda v: abs(v.time_s - time_s))
+    moving = np.zeros(len(size), dtype=bool)
+    for g in np.flatnonzero((bright_count >= min_points) & (bright_count >= BRIGHT_SHARE * size)):
+        shown = world[(group == g) & ~dark]
+        moving[g] = any(_moved(shown, view, own, view.time_s - time_s, voxel_m=link_m,
+                               max_speed_mps=max_speed_mps, support_m=support_m,
+                               through_m=through_m, match_m=match_m, match_share=match_share)
+                        for view in by_gap)
+    body[inside] = moving[group[inside]]
+    return body

@@ -1,0 +1,49 @@
+"""One decision per point from a scan's own cleaning and the evidence of the scans around it.
+
+With ``removed`` the scan's own verdict (any stage code but kept and beyond r_max), in order:
+
+1. a point of a moving body (:mod:`smokeclean.temporal.bodies`) is kept, or removed under
+   MOVING (15) when ``moving`` is ``remove``;
+2. a persistent point (supported tightly by most views, seen through by none) is kept: a dark
+   tyre in the smoke is a surface every pose sees again;
+3. a transient dark point (seen through by ``min_through`` views and by ``through_ratio`` of
+   those that saw through or supported it, I <= ``dark_ratio`` x the surfaces' intensity) is
+   removed: aerosol that drifted away, dust thrown up anew, snow that fell through;
+4. with ``vote``, any other point takes the verdict of most of the scans that saw it: its own,
+   and one per supporting view, that view's own verdict on its return there (a tie keeps the
+   point's own), so the scans that see one smoke front or one dark wall agree;
+5. anything else keeps its own verdict.
+
+A point removed here that its own cleaning kept gets TEMPORAL (14); a point still removed keeps
+its stage's code; beyond r_max (code 1) is left as it is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smokeclean.stages import BEYOND_R_MAX, KEPT, MOVING, TEMPORAL
+from smokeclean.temporal.config import TemporalConfig
+from smokeclean.temporal.evidence import Evidence
+
+
+def decide(stage: np.ndarray, evidence: Evidence, dark: np.ndarray, body: np.ndarray,
+           cfg: TemporalConfig) -> np.ndarray:
+    """(N,) uint8 stage codes after the rules of the module docstring; ``stage`` holds the
+    scan's own codes, ``dark`` and ``body`` (N,) bool."""
+    stage = np.asarray(stage, dtype=np.uint8)
+    judged = stage != BEYOND_R_MAX
+    removed = judged & (stage != KEPT)
+    verdict = removed.copy()
+    if cfg.vote:
+        kept_support = evidence.supported - evidence.supported_removed
+        votes_removed = removed + evidence.supported_removed.astype(np.int64)
+        votes_kept = ~removed + kept_support.astype(np.int64)
+        verdict = np.where(votes_removed == votes_kept, removed, votes_removed > votes_kept)
+    transient = evidence.transient(cfg.min_through, cfg.through_ratio) & dark
+    persistent = evidence.persistent(cfg.persist_views, cfg.persist_share, cfg.persist_kept)
+    verdict = np.where(persistent, False, verdict | transient)
+    out = np.where(verdict, np.where(removed, stage, TEMPORAL), KEPT).astype(np.uint8)
+    out[body] = MOVING if cfg.moving == "remove" else KEPT
+    out[~judged] = stage[~judged]
+    return out

@@ -1,0 +1,144 @@
+"""Temporal evidence over a whole session, one scan after the other, with a sliding window.
+
+Each scan comes with its pose, its time and its own cleaning (a pipeline result: the stage code
+per point, and whether the aerosol stage compared I r^2). :func:`prepare` turns it into what
+the window holds (its range image with its own verdicts, its world points, its dark mask);
+:func:`judge` decides one scan from its window; :func:`clean_session` runs both over the
+session, holding only the scans some window still needs.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from smokeclean.cloud import Cloud
+from smokeclean.errors import InputError
+from smokeclean.filters.intensity_gate import (
+    photon_signal,
+    range_compensated,
+    reference_intensity,
+)
+from smokeclean.stages import KEPT, MOVING, TEMPORAL, Partition
+from smokeclean.temporal.bodies import View, moving_bodies
+from smokeclean.temporal.config import TemporalConfig
+from smokeclean.temporal.decide import decide
+from smokeclean.temporal.evidence import Evidence, scan_evidence
+from smokeclean.temporal.views import range_image
+from smokeclean.temporal.window import session_windows, sliding
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A scan as the window holds it: its :class:`View` (range image with its own verdicts,
+    world points, dark mask, time), its own stage codes and its ranges."""
+
+    cloud: Cloud
+    view: View
+    stage: np.ndarray
+    ranges_m: np.ndarray
+
+
+@dataclass
+class TemporalResult(Partition):
+    """One scan after temporal evidence: ``stage`` per point (the scan's own codes, TEMPORAL
+    where the window removed a point its cleaning kept, MOVING for moving bodies when asked to
+    remove them), the evidence, the moving bodies' points, the views that judged it (indices
+    into the session) and the milliseconds the judgement took."""
+
+    cloud: Cloud
+    stage: np.ndarray
+    own: np.ndarray
+    evidence: Evidence
+    body: np.ndarray
+    views: tuple[int, ...]
+    milliseconds: float
+
+    def changes(self) -> dict[str, int]:
+        """Points kept that the scan's cleaning removed, points removed that it kept (aerosol
+        by temporal evidence), and points of moving bodies."""
+        own_removed = self.own != KEPT
+        return {"kept": int((own_removed & (self.stage == KEPT)).sum()),
+                "removed": int((self.stage == TEMPORAL).sum()),
+                "moving": int(self.body.sum()),
+                "moving_removed": int((self.stage == MOVING).sum())}
+
+
+def _dark(cloud: Cloud, ranges_m: np.ndarray, result, cfg: TemporalConfig) -> np.ndarray:
+    """I <= dark_ratio x the surfaces' intensity, on the aerosol stage's scale (I r^2 when it
+    compared that; without an aerosol stage, when the intensity is a photon signal). A cloud
+    without intensity has no dark point."""
+    if not cloud.has("intensity"):
+        return np.zeros(len(cloud), dtype=bool)
+    values = cloud.column("intensity").astype(np.float64)
+    report = result.report("aerosol") if hasattr(result, "report") else None
+    details = getattr(report, "details", None)
+    compensated = details.range_compensated if details is not None \
+        else photon_signal(values, ranges_m)
+    if compensated:
+        values = range_compensated(values, ranges_m)
+    return values <= cfg.dark_ratio * reference_intensity(values, ranges_m)
+
+
+def prepare(cloud: Cloud, pose: np.ndarray, time_s: float, result,
+            cfg: TemporalConfig) -> Prepared:
+    """What the window holds of one scan; ``result`` is its own cleaning (a pipeline result,
+    or anything with ``stage`` and ``smoke_mask``)."""
+    stage = np.asarray(result.stage, dtype=np.uint8)
+    if len(stage) != len(cloud):
+        raise InputError(f"a scan of {len(cloud)} points came with {len(stage)} stage codes")
+    pose = np.asarray(pose, dtype=np.float64)
+    positions = cloud.positions
+    ranges = np.sqrt(np.einsum("ij,ij->i", positions, positions))
+    ring = cloud.column("ring") if cloud.has("ring") else None
+    image = range_image(positions, pose, ring, removed=stage != KEPT)
+    world = (positions @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    dark = _dark(cloud, ranges, result, cfg)
+    return Prepared(cloud, View(image, world, dark, float(time_s)), stage, ranges)
+
+
+def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> TemporalResult:
+    """The decision on one scan from the scans of its window (:mod:`smokeclean.temporal.decide`).
+    """
+    started = time.perf_counter()
+    world = scan.view.world
+    evidence = scan_evidence(world, scan.ranges_m, [v.view.image for v in views.values()],
+                             support_m=cfg.support_m, tight_m=cfg.tight_m,
+                             through_m=cfg.through_m, max_range_m=cfg.max_range_m,
+                             smooth_ratio=cfg.smooth_ratio)
+    dark = scan.view.dark
+    candidates = (evidence.through >= 1) & ~evidence.persistent(
+        cfg.persist_views, cfg.persist_share, cfg.persist_kept)
+    body = moving_bodies(world, scan.ranges_m, candidates, dark, scan.view.image,
+                         scan.view.time_s, [v.view for v in views.values()],
+                         link_m=cfg.body_link_m, min_points=cfg.body_points,
+                         max_speed_mps=cfg.max_speed_mps, support_m=cfg.support_m,
+                         through_m=cfg.through_m, match_m=cfg.match_m,
+                         match_share=cfg.match_share)
+    stage = decide(scan.stage, evidence, dark, body, cfg)
+    return TemporalResult(scan.cloud, stage, scan.stage, evidence, body, tuple(views),
+                          (time.perf_counter() - started) * 1000)
+
+
+def clean_session(scans: Iterable[tuple[Cloud, object]], poses: np.ndarray, times_s: np.ndarray,
+                  config: TemporalConfig | None = None, **options) -> Iterator[TemporalResult]:
+    """Temporal evidence for every scan of a session, in order: ``scans`` yields (cloud, its own
+    cleaning) one scan at a time, ``poses`` (S, 4, 4) sensor to world and ``times_s`` (S,)
+    belong to them. ``options`` override fields of ``config`` (default: TemporalConfig())."""
+    cfg = replace(config or TemporalConfig(), **options)
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.isfinite(poses).all():
+        raise InputError(f"a session needs finite poses of shape (S, 4, 4), got {poses.shape}")
+    windows = session_windows(times_s, poses[:, :3, 3], window_s=cfg.window_s, views=cfg.views,
+                              max_distance_m=cfg.max_distance_m)
+    times_s = np.asarray(times_s, dtype=np.float64)
+
+    def enter(i: int, item) -> Prepared:
+        cloud, result = item
+        return prepare(cloud, poses[i], times_s[i], result, cfg)
+
+    for _, scan, views in sliding(scans, windows, enter):
+        yield judge(scan, views, cfg)
