@@ -45,13 +45,6 @@ import numpy as np
 
 from smokeclean.cloud import Cloud
 from smokeclean.errors import ConfigError, InputError
-from smokeclean.filters.voxels import (
-    BITS,
-    VoxelIndex,
-    expand,
-    neighbour_offsets,
-    voxel_keys,
-)
 from smokeclean.stages import Partition
 
 VOXEL_M = 0.2
@@ -68,6 +61,11 @@ FLAT_EIGEN_RATIO = 0.2
 # Ray samples (and beam-point pairs) per block, about 100 bytes each; small blocks also let a
 # point that a beam of the scan passed through skip the tests of the scan's later blocks.
 CHUNK_SAMPLES = 1 << 17
+# Voxel keys pack three 21-bit indices into an int64.
+_BITS = 21
+_OFFSET = 1 << (_BITS - 1)
+# A 64-bit odd multiplier for the key hash of the voxel filter (Fibonacci hashing).
+_HASH_MULTIPLIER = np.int64(-7046029254386353131)
 _MOMENT_PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 RULE_OPTIONS = ("min_free", "min_ratio")
 COUNT_OPTIONS = ("voxel_m", "end_margin_m", "max_range_m", "pass_radius_m", "surface_margin_m",
@@ -90,6 +88,30 @@ def _check_metres(name: str, value, positive: bool, allow_inf: bool = False) -> 
                           f"{bound} m, got {value}")
 
 
+def voxel_keys(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
+    """int64 key of the voxel ``floor(xyz / voxel_m)`` of each (N, 3) point: the three indices
+    offset by 2^20 and packed 21 bits each (about +-200 km at 0.2 m). The packing is linear, so
+    ``key + (dx << 42) + (dy << 21) + dz`` is the key of the voxel (dx, dy, dz) away."""
+    index = np.floor(xyz / voxel_m).astype(np.int64) + _OFFSET
+    if index.size and (index.min() < 0 or index.max() >= 1 << _BITS):
+        raise InputError(f"points lie farther than {_OFFSET * voxel_m / 1000:.0f} km from the "
+                         "origin; shift the map and scans closer to it")
+    return (index[:, 0] << (2 * _BITS)) + (index[:, 1] << _BITS) + index[:, 2]
+
+
+def _neighbour_offsets(distance_voxels: int) -> np.ndarray:
+    """Key offsets of the (2d + 1)^3 voxels within Chebyshev distance d."""
+    d = np.arange(-distance_voxels, distance_voxels + 1, dtype=np.int64)
+    dx, dy, dz = np.meshgrid(d, d, d, indexing="ij")
+    return ((dx << (2 * _BITS)) + (dy << _BITS) + dz).ravel()
+
+
+def _expand(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(owner, local) of ``sizes.sum()`` items: item j of owner i is (i, j)."""
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    return owner, np.arange(len(owner)) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+
+
 def _blocks(sizes: np.ndarray, limit: int) -> list[np.ndarray]:
     """Consecutive index runs whose ``sizes`` add up to at most about ``limit`` (an item larger
     than ``limit`` alone in its run)."""
@@ -97,7 +119,46 @@ def _blocks(sizes: np.ndarray, limit: int) -> list[np.ndarray]:
     return np.split(np.arange(len(sizes)), np.flatnonzero(np.diff(block)) + 1)
 
 
-def _surface_normals(map_xyz: np.ndarray, voxels: VoxelIndex) -> tuple[np.ndarray, np.ndarray]:
+class _MapVoxels:
+    """The map's occupied voxels as sorted keys; each point's voxel, and the points of each
+    voxel (``order[starts[v]:starts[v] + sizes[v]]``). A table of flags indexed by a hash of the
+    key rejects most keys of empty voxels before the binary search."""
+
+    def __init__(self, map_xyz: np.ndarray, voxel_m: float):
+        self.keys, self.of_point, self.sizes = np.unique(
+            voxel_keys(map_xyz, voxel_m), return_inverse=True, return_counts=True)
+        self.order = np.argsort(self.of_point, kind="stable")
+        self.starts = np.cumsum(self.sizes) - self.sizes
+        self._hash_bits = int(np.clip(np.ceil(np.log2(8 * len(self.keys) + 1)), 16, 26))
+        self._table = np.zeros(1 << self._hash_bits, dtype=bool)
+        self._table[self._hash(self.keys)] = True
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def _hash(self, keys: np.ndarray) -> np.ndarray:
+        with np.errstate(over="ignore"):
+            return (keys * _HASH_MULTIPLIER) >> (64 - self._hash_bits) \
+                & ((1 << self._hash_bits) - 1)
+
+    def lookup(self, keys: np.ndarray) -> np.ndarray:
+        """Index of each key among the map's voxels, -1 where the map has none."""
+        out = np.full(len(keys), -1, dtype=np.int64)
+        maybe = np.flatnonzero(self._table[self._hash(keys)])
+        if len(maybe):
+            index = np.minimum(np.searchsorted(self.keys, keys[maybe]), len(self.keys) - 1)
+            found = self.keys[index] == keys[maybe]
+            out[maybe[found]] = index[found]
+        return out
+
+    def points_of(self, voxel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(owner, point): for every point of every listed voxel, the position of its voxel in
+        ``voxel`` and the point's index."""
+        owner, local = _expand(self.sizes[voxel])
+        return owner, self.order[self.starts[voxel][owner] + local]
+
+
+def _surface_normals(map_xyz: np.ndarray, voxels: _MapVoxels) -> tuple[np.ndarray, np.ndarray]:
     """(K, 3) normal of each voxel's local surface and (K,) whether it is flat: from the map
     points in the 3 x 3 x 3 voxels around it, else (aerosol or an object next to a floor) from
     those of the voxel alone (see :func:`_principal_plane`)."""
@@ -106,7 +167,7 @@ def _surface_normals(map_xyz: np.ndarray, voxels: VoxelIndex) -> tuple[np.ndarra
     own = np.column_stack([np.bincount(voxels.of_point, column, len(voxels))
                            for column in moments.T])
     sums = np.zeros_like(own)
-    for offset in neighbour_offsets(1):
+    for offset in _neighbour_offsets(1):
         index = voxels.lookup(voxels.keys + offset)
         found = index >= 0
         sums[found] += own[index[found]]
@@ -151,16 +212,16 @@ def _sample_keys(origin: np.ndarray, directions: np.ndarray, samples: np.ndarray
     origin_voxels = origin / voxel_m
     base = np.floor(origin_voxels)
     origin_key = voxel_keys((base + 0.5)[None] * voxel_m, voxel_m)[0]
-    beam, step = expand(samples)
+    beam, step = _expand(samples)
     position = np.repeat(directions.astype(np.float32), samples, axis=0)
     position *= step.astype(np.float32)[:, None]
     position += (origin_voxels - base).astype(np.float32)
     index = np.floor(position).astype(np.int64)
-    return beam, (index[:, 0] << (2 * BITS)) + (index[:, 1] << BITS) + index[:, 2] + origin_key
+    return beam, (index[:, 0] << (2 * _BITS)) + (index[:, 1] << _BITS) + index[:, 2] + origin_key
 
 
 def _passed_voxels(origin: np.ndarray, directions: np.ndarray, samples: np.ndarray,
-                   voxels: VoxelIndex, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+                   voxels: _MapVoxels, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(map voxel, beam) index pairs: the map voxels the beams' samples fall in, once per beam
     and voxel."""
     beam, keys = _sample_keys(origin, directions, samples, voxel_m)
@@ -184,9 +245,9 @@ class _Counter:
         self.points, self.voxel_m, self.chunk_samples = points, voxel_m, chunk_samples
         self.end_margin_m, self.max_range_m = end_margin_m, max_range_m
         self.pass_radius_m, self.surface_margin_m = pass_radius_m, surface_margin_m
-        self.voxels = VoxelIndex(points, voxel_m)
+        self.voxels = _MapVoxels(points, voxel_m)
         self.normals, self.flat = _surface_normals(points, self.voxels)
-        self.offsets = neighbour_offsets(dilation_voxels)
+        self.offsets = _neighbour_offsets(dilation_voxels)
         self.free = np.zeros(len(points), dtype=np.int64)
         self.hits = np.zeros(len(self.voxels), dtype=np.int64)
 
