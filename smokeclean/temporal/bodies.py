@@ -9,18 +9,21 @@ is a body when it is a solid, bright thing that moves as one:
 * bright: at least ``min_points`` of its points, and at least a quarter of them, are brighter
   than the dark gate (aerosol groups are dark but for a few per cent; a person or a car is
   not, though its tyres and glass may be);
-* moving as one: a view of the window (tried nearest in time first) holds its bright points
-  again, shifted, among the bright points of that view that this scan saw through (where the
-  body was when the view looked, once it has moved clear of where it is now). The shift is
-  fitted by a few rounds of translation-only ICP, started from each group of those moved points
-  (in touching voxels of edge ``link_m``, :class:`smokeclean.filters.voxels.VoxelIndex`; the
-  difference of the two centroids; each round adds the median offset from each body point
-  to its nearest moved point); it must be at most ``max_speed_mps`` times the time between the
-  scans, and at least ``match_share`` of the bright points must then lie within ``match_m`` of
-  a moved point. What a later view sees of aerosol (new dust, drifted smoke) is dark and not
-  the same shape moved.
+* moving as one: a view of the window within 0.8 s (tried nearest in time first) holds its
+  bright points again, shifted, among the bright points of that view that this scan saw
+  through (where the body was when the view looked, once it has moved clear of where it is
+  now). The shift is fitted by a few rounds of translation-only ICP, started from each group
+  of those moved points (grouped on the view's own range image as above): the difference of
+  the two centroids, then each round adds the median offset from each body point to its
+  nearest moved point. It must be at most ``max_speed_mps`` times the time between the scans,
+  and at least ``match_share`` of the bright points must then lie within ``match_m`` of a
+  moved point. What a later view sees of aerosol (new dust, drifted smoke) is dark and not the
+  same shape moved.
 
-Every point of a body, dark or bright (a car's glass and tyres), belongs to it.
+Every point of a body, dark or bright (a car's glass and tyres), belongs to it, and so do the
+growable points (those that are not persistent) up to two beams beyond it at nearly the same
+range: the parts of a walker that the smoke around it darkened so much that no view saw
+through them.
 """
 
 from __future__ import annotations
@@ -30,11 +33,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from smokeclean.filters.neighbors import query_workers
-from smokeclean.filters.voxels import VoxelIndex
-from smokeclean.temporal.views import THROUGH, RangeImage, image_groups, look
+from smokeclean.temporal.views import THROUGH, RangeImage, image_groups, image_grow, look
 
 ICP_ROUNDS = 4
+# A body takes in the growable points up to this many beams beyond it.
+GROW_STEPS = 2
+# Views at most this far in time test whether a group moved (enough for a walker to step clear
+# of where it stood; farther ones only widen the search).
+MOTION_WINDOW_S = 0.8
 # Neighbouring beams belong to one group when their ranges differ by at most link_m plus this
 # share of the range.
 LINK_RATIO = 0.03
@@ -44,53 +50,50 @@ BRIGHT_SHARE = 0.25
 
 @dataclass(frozen=True)
 class View:
-    """A scan in the window: its range image, its world points (float32), which of them are
-    dark, and its time (s)."""
+    """A scan in the window: its range image, its world points (float32), their ranges, which
+    of them are dark, and its time (s)."""
 
     image: RangeImage
     world: np.ndarray
+    ranges_m: np.ndarray
     dark: np.ndarray
     time_s: float
 
 
-def _moved(body: np.ndarray, view: View, own: RangeImage, dt_s: float, *, voxel_m: float,
-           max_speed_mps: float, support_m: float, through_m: float, match_m: float,
-           match_share: float) -> bool:
-    """Whether ``view`` holds the ``body`` points again, moved as one (module docstring)."""
+def _moved(body: np.ndarray, moved: np.ndarray, group: np.ndarray, dt_s: float, *,
+           max_speed_mps: float, match_m: float, match_share: float) -> bool:
+    """Whether the ``moved`` points of a view (its bright points this scan saw through, in
+    groups ``group``) hold the ``body`` points again, moved as one (module docstring)."""
     limit = max_speed_mps * abs(dt_s) + match_m
     lo, hi = body.min(axis=0) - limit, body.max(axis=0) + limit
-    near = view.world[np.all((view.world >= lo) & (view.world <= hi), axis=1) & ~view.dark]
-    if not len(near):
-        return False
-    moved = near[look(own, near, support_m=support_m, through_m=through_m) == THROUGH]
+    near = np.all((moved >= lo) & (moved <= hi), axis=1)
+    moved, group = moved[near], group[near]
     if len(moved) < 3:
         return False
     tree = cKDTree(moved)
-    voxels = VoxelIndex(moved, voxel_m)
-    group = voxels.components()[voxels.of_point]
-    size = np.bincount(group)
+    labels, size = np.unique(group, return_counts=True)
     centre = body.mean(axis=0)
-    for g in np.flatnonzero(size >= max(3, len(body) // 3)):  # each moved group as a start
-        shift = moved[group == g].mean(axis=0) - centre
+    for label in labels[size >= max(3, len(body) // 3)]:  # each moved group as a start
+        shift = moved[group == label].mean(axis=0) - centre
         for _ in range(ICP_ROUNDS):
-            _, nearest = tree.query(body + shift, workers=query_workers())
+            _, nearest = tree.query(body + shift, workers=1)
             shift = shift + np.median(moved[nearest] - (body + shift), axis=0)
         if np.linalg.norm(shift) > limit:
             continue
-        distance, _ = tree.query(body + shift, distance_upper_bound=match_m,
-                                 workers=query_workers())
+        distance, _ = tree.query(body + shift, distance_upper_bound=match_m, workers=1)
         if np.mean(np.isfinite(distance)) >= match_share:
             return True
     return False
 
 
 def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarray,
-                  dark: np.ndarray, own: RangeImage, time_s: float, views: list[View], *,
-                  link_m: float, min_points: int, max_speed_mps: float, support_m: float,
-                  through_m: float, match_m: float, match_share: float) -> np.ndarray:
+                  dark: np.ndarray, growable: np.ndarray, own: RangeImage, time_s: float,
+                  views: list[View], *, link_m: float, min_points: int, max_speed_mps: float,
+                  support_m: float, through_m: float, match_m: float,
+                  match_share: float) -> np.ndarray:
     """(N,) bool: the points of the scan's moving bodies (see the module docstring).
-    ``ranges_m``: the points' ranges; ``candidates``, ``dark``: (N,) bool; ``own``: the scan's
-    range image; ``views``: the window's scans."""
+    ``ranges_m``: the points' ranges; ``candidates``, ``dark``, ``growable``: (N,) bool;
+    ``own``: the scan's range image; ``views``: the window's scans."""
     body = np.zeros(len(world), dtype=bool)
     if (candidates & ~dark).sum() < min_points or not views:
         return body
@@ -98,13 +101,27 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
     inside = group >= 0
     size = np.bincount(group[inside])
     bright_count = np.bincount(group[inside], ~dark[inside], minlength=len(size))
-    by_gap = sorted(views, key=lambda v: abs(v.time_s - time_s))
+    by_gap = sorted((v for v in views if abs(v.time_s - time_s) <= MOTION_WINDOW_S),
+                    key=lambda v: abs(v.time_s - time_s))
+    moved: dict[int, tuple] = {}  # per view, found once: its bright points seen through
+
+    def moved_of(k: int) -> tuple[np.ndarray, np.ndarray]:
+        if k not in moved:
+            view = by_gap[k]
+            mask = (look(own, view.world, support_m=support_m, through_m=through_m)
+                    == THROUGH) & ~view.dark
+            labels = image_groups(view.image, mask, view.ranges_m, link_m=link_m,
+                                  link_ratio=LINK_RATIO)
+            mask &= labels >= 0
+            moved[k] = (view.world[mask], labels[mask])
+        return moved[k]
+
     moving = np.zeros(len(size), dtype=bool)
     for g in np.flatnonzero((bright_count >= min_points) & (bright_count >= BRIGHT_SHARE * size)):
         shown = world[(group == g) & ~dark]
-        moving[g] = any(_moved(shown, view, own, view.time_s - time_s, voxel_m=link_m,
-                               max_speed_mps=max_speed_mps, support_m=support_m,
-                               through_m=through_m, match_m=match_m, match_share=match_share)
-                        for view in by_gap)
+        moving[g] = any(_moved(shown, *moved_of(k), view.time_s - time_s,
+                               max_speed_mps=max_speed_mps, match_m=match_m,
+                               match_share=match_share) for k, view in enumerate(by_gap))
     body[inside] = moving[group[inside]]
-    return body
+    return image_grow(own, body, growable & ~body, ranges_m, link_m=link_m,
+                      link_ratio=LINK_RATIO, steps=GROW_STEPS)

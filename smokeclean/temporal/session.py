@@ -27,7 +27,7 @@ from smokeclean.temporal.bodies import View, moving_bodies
 from smokeclean.temporal.config import TemporalConfig
 from smokeclean.temporal.decide import decide
 from smokeclean.temporal.evidence import Evidence, scan_evidence
-from smokeclean.temporal.views import range_image
+from smokeclean.temporal.views import range_image, transform
 from smokeclean.temporal.window import session_windows, sliding
 
 
@@ -95,9 +95,10 @@ def prepare(cloud: Cloud, pose: np.ndarray, time_s: float, result,
     ranges = np.sqrt(np.einsum("ij,ij->i", positions, positions))
     ring = cloud.column("ring") if cloud.has("ring") else None
     image = range_image(positions, pose, ring, removed=stage != KEPT)
-    world = (positions @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    world = np.column_stack(transform(positions, pose[:3, :3])) + pose[:3, 3]
+    world = world.astype(np.float32)
     dark = _dark(cloud, ranges, result, cfg)
-    return Prepared(cloud, View(image, world, dark, float(time_s)), stage, ranges)
+    return Prepared(cloud, View(image, world, ranges, dark, float(time_s)), stage, ranges)
 
 
 def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> TemporalResult:
@@ -110,9 +111,9 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
                              through_m=cfg.through_m, max_range_m=cfg.max_range_m,
                              smooth_ratio=cfg.smooth_ratio)
     dark = scan.view.dark
-    candidates = (evidence.through >= 1) & ~evidence.persistent(
-        cfg.persist_views, cfg.persist_share, cfg.persist_kept)
-    body = moving_bodies(world, scan.ranges_m, candidates, dark, scan.view.image,
+    static = evidence.persistent(cfg.persist_views, cfg.persist_share, cfg.persist_kept)
+    candidates = (evidence.through >= 1) & ~static
+    body = moving_bodies(world, scan.ranges_m, candidates, dark, ~static, scan.view.image,
                          scan.view.time_s, [v.view for v in views.values()],
                          link_m=cfg.body_link_m, min_points=cfg.body_points,
                          max_speed_mps=cfg.max_speed_mps, support_m=cfg.support_m,

@@ -54,7 +54,9 @@ class RangeImage:
     (``rotation`` sensor to world, ``origin``), the nearest and farthest return, and
     ``removed`` (rows * columns,) bool: whether the scan's own cleaning removed each cell's
     return (None: not known), and ``cell_of`` (N,) the cell of each of the scan's points (-1:
-    not a measurement, or a farther return of a shared cell)."""
+    not a measurement, or a farther return of a shared cell). ``padded_m`` and
+    ``padded_removed`` hold the same cells with the columns wrapped around
+    (:func:`_padded`), so that :func:`look` indexes them without a modulo."""
 
     rotation: np.ndarray
     origin: np.ndarray
@@ -67,6 +69,8 @@ class RangeImage:
     row_table: np.ndarray
     removed: np.ndarray | None = None
     cell_of: np.ndarray | None = None
+    padded_m: np.ndarray | None = None
+    padded_removed: np.ndarray | None = None
 
     @property
     def rows(self) -> int:
@@ -151,7 +155,22 @@ def range_image(points: np.ndarray, pose: np.ndarray, ring: np.ndarray | None = 
         verdict[cell[held]] = np.asarray(removed, dtype=bool).reshape(-1)[valid][held]
     return RangeImage(pose[:3, :3].copy(), pose[:3, 3].copy(), sin_elevation, phase, columns,
                       image, float(r.min()), float(r.max()), _row_table(sin_elevation), verdict,
-                      cell_of)
+                      cell_of, _padded(image, rows, columns),
+                      None if verdict is None else _padded(verdict, rows, columns))
+
+
+def _pad(columns: int) -> int:
+    """Columns before column 0 in a padded row: a point's first bracketing column lies in
+    [-columns / 2 - 1, columns / 2] (arctan2 in [-pi, pi], the phase within half a column)."""
+    return columns // 2 + 2
+
+
+def _padded(cells: np.ndarray, rows: int, columns: int) -> np.ndarray:
+    """(rows * (columns + 2 pad)) the cells of each row, column k of the padded row holding
+    column (k - pad) mod columns."""
+    pad = _pad(columns)
+    wrap = (np.arange(columns + 2 * pad) - pad) % columns
+    return cells.reshape(rows, columns)[:, wrap].ravel()
 
 
 def _row_table(sin_elevation: np.ndarray) -> np.ndarray:
@@ -170,73 +189,101 @@ def _half_gaps(sin_elevation: np.ndarray) -> tuple[float, float]:
     return (sin_elevation[1] - sin_elevation[0]) / 2, (sin_elevation[-1] - sin_elevation[-2]) / 2
 
 
+def transform(points: np.ndarray, rotation: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(x, y, z) of ``rotation`` @ p for each of the (N, 3) ``points``, written out: a BLAS
+    product would start threads for a 3 x 3 matrix, which costs more than it saves on a busy
+    machine."""
+    return tuple(points[:, 0] * rotation[k, 0] + points[:, 1] * rotation[k, 1]
+                 + points[:, 2] * rotation[k, 2] for k in range(3))
+
+
 def look(image: RangeImage, world: np.ndarray, *, support_m: float, through_m: float,
          tight_m: float | None = None, smooth_ratio: float = 0.5) -> np.ndarray:
     """What ``image``'s scan saw at each of the ``world`` points (M, 3): one code per point,
     UNSEEN, SUPPORTED, THROUGH, OCCLUDED or MIXED (see the module docstring), and on a
     supported point the flags TIGHT (supported within ``tight_m`` too) and REMOVED (the
     closest beam's return was removed by the image's own cleaning)."""
-    out = np.zeros(len(world), dtype=np.uint8)
     if image.rows < 2 or not len(world):
-        return out
-    local = (np.asarray(world, dtype=np.float32) - image.origin.astype(np.float32)) \
-        @ image.rotation.astype(np.float32)
-    t = np.sqrt(np.einsum("ij,ij->i", local, local))
-    sin_el = local[:, 2] / np.maximum(t, 1e-6)
-    lo, hi = image.sin_elevation[0], image.sin_elevation[-1]
+        return np.zeros(len(world), dtype=np.uint8)
+    f32 = np.float32
+    x, y, z = transform(np.asarray(world, dtype=f32) - image.origin.astype(f32),
+                        image.rotation.T.astype(f32))
+    t = np.sqrt(x * x + y * y + z * z)
+    sin_el = z / np.maximum(t, f32(1e-6))
+    sines = image.sin_elevation.astype(f32)
+    lo, hi = sines[0], sines[-1]
     below_lo, above_hi = _half_gaps(image.sin_elevation)
-    seen = np.flatnonzero((sin_el >= lo - below_lo) & (sin_el <= hi + above_hi)
-                          & (t >= image.min_range_m) & (t <= image.max_range_m))
-    if not len(seen):
-        return out
-    t, sin_el, local = t[seen], sin_el[seen], local[seen]
-    scale = _ROW_BINS / (hi - lo)
-    bins = np.clip(((sin_el - lo) * scale).astype(np.int64), 0, _ROW_BINS - 1)
+    seen = (sin_el >= lo - f32(below_lo)) & (sin_el <= hi + f32(above_hi)) \
+        & (t >= f32(image.min_range_m)) & (t <= f32(image.max_range_m))
+    bins = np.clip(((sin_el - lo) * f32(_ROW_BINS / (hi - lo))).astype(np.int64), 0,
+                   _ROW_BINS - 1)
     below = image.row_table[bins]  # rows whose sine is at most the point's
-    below += sin_el >= image.sin_elevation[np.minimum(below, image.rows - 1)]
+    below += sin_el >= sines[np.minimum(below, image.rows - 1)]
     upper = np.minimum(below, image.rows - 1)  # the rows above and below the point (one row
     lower = np.maximum(below - 1, 0)           # twice beyond the outer rows)
-    position = np.arctan2(local[:, 1], local[:, 0]) * np.float32(image.columns / (2 * np.pi))
-    ranges, columns = image.ranges_m, image.columns
-    nearest = farthest = closest = cell = None  # over the four beams: min R, max R, min |R - t|
-    inverse = []                                # and its cell; per row: 1 / R in azimuth
+    position = np.arctan2(y, x) * f32(image.columns / (2 * np.pi))
+    width = image.columns + 2 * _pad(image.columns)
+    ranges = image.padded_m
+    beams, cells, inverse = [], [], []  # the four beams; per row: 1 / R in azimuth
     for row in (lower, upper):
         offset = position - image.phase[row]
         first = np.floor(offset)
         share = offset - first
-        first = first.astype(np.int64)
-        base = row * columns
-        cells = (base + first % columns, base + (first + 1) % columns)
-        pair = (ranges.take(cells[0]), ranges.take(cells[1]))
+        cell = row * width + first.astype(np.int64) + _pad(image.columns)
+        pair = (ranges.take(cell), ranges.take(cell + 1))
         inverse.append((1 - share) / pair[0] + share / pair[1])
-        for here, beam in zip(cells, pair):
-            gap = np.abs(beam - t)
-            if nearest is None:
-                nearest, farthest, closest, cell = beam.copy(), beam.copy(), gap, here
-                continue
-            better = gap < closest
-            cell = np.where(better, here, cell)
-            np.minimum(nearest, beam, out=nearest)
-            np.maximum(farthest, beam, out=farthest)
-            np.minimum(closest, gap, out=closest)
-    s_lower, s_upper = image.sin_elevation[lower], image.sin_elevation[upper]
-    weight = np.clip((sin_el - s_lower) / np.where(upper > lower, s_upper - s_lower, np.inf),
+        beams += pair
+        cells += (cell, cell + 1)
+    nearest = np.minimum(np.minimum(beams[0], beams[1]), np.minimum(beams[2], beams[3]))
+    farthest = np.maximum(np.maximum(beams[0], beams[1]), np.maximum(beams[2], beams[3]))
+    gaps = [np.abs(beam - t) for beam in beams]
+    closest = np.minimum(np.minimum(gaps[0], gaps[1]), np.minimum(gaps[2], gaps[3]))
+    s_lower, s_upper = sines[lower], sines[upper]
+    weight = np.clip((sin_el - s_lower) / np.where(upper > lower, s_upper - s_lower, f32(np.inf)),
                      0, 1)
     surface = (1 - weight) * inverse[0] + weight * inverse[1]  # 1 / its range at the point
-    off_surface = np.where(farthest <= (1 + smooth_ratio) * nearest,
-                           np.abs(t * surface - 1) * t, np.inf)  # m; inf: no one surface
+    off_surface = np.where(farthest <= f32(1 + smooth_ratio) * nearest,
+                           np.abs(t * surface - 1) * t, f32(np.inf))  # m; inf: no one surface
     miss = np.minimum(closest, off_surface)
-    supported = miss <= support_m
-    code = np.full(len(seen), MIXED, dtype=np.uint8)
-    code[nearest >= t + through_m] = THROUGH
-    code[farthest <= t - support_m] = OCCLUDED
+    supported = seen & (miss <= support_m)
+    code = np.where(seen, MIXED, UNSEEN).astype(np.uint8)
+    code[seen & (nearest >= t + f32(through_m))] = THROUGH
+    code[seen & (farthest <= t - f32(support_m))] = OCCLUDED
     code[supported] = SUPPORTED
     if tight_m is not None:
         code[supported & (miss <= tight_m)] |= TIGHT
-    if image.removed is not None:
-        code[supported & image.removed[cell]] |= REMOVED
-    out[seen] = code
-    return out
+    if image.padded_removed is not None:
+        held = np.flatnonzero(supported)
+        best = closest[held]
+        cell = cells[3][held]
+        for k in (2, 1, 0):  # the closest beam's cell (the first of equals)
+            cell = np.where(gaps[k][held] == best, cells[k][held], cell)
+        code[held[image.padded_removed[cell]]] |= REMOVED
+    return code
+
+
+def _linked_pairs(image: RangeImage, points: np.ndarray, ranges_m: np.ndarray, *,
+                  link_m: float, link_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) positions within ``points`` (indices of the image's own scan) of the pairs that
+    are neighbours in the range image (the next column, the next row, or diagonally) with
+    ranges within link_m + link_ratio x range of each other."""
+    at = np.full(image.rows * image.columns, -1, dtype=np.int64)  # cell -> position in points
+    cell = image.cell_of[points]
+    at[cell] = np.arange(len(points))
+    row, column = cell // image.columns, cell % image.columns
+    source, target = [], []
+    for d_row, d_column in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        other_row = row + d_row
+        ok = other_row < image.rows
+        other = at[np.where(ok, other_row * image.columns + (column + d_column) % image.columns,
+                            0)]
+        ok &= other >= 0
+        here, there = np.flatnonzero(ok), other[ok]
+        r_here, r_there = ranges_m[points[here]], ranges_m[points[there]]
+        close = np.abs(r_here - r_there) <= link_m + link_ratio * np.minimum(r_here, r_there)
+        source.append(here[close])
+        target.append(there[close])
+    return np.concatenate(source), np.concatenate(target)
 
 
 def image_groups(image: RangeImage, members: np.ndarray, ranges_m: np.ndarray, *,
@@ -252,25 +299,29 @@ def image_groups(image: RangeImage, members: np.ndarray, ranges_m: np.ndarray, *
     points = np.flatnonzero(members & (image.cell_of >= 0))
     if not len(points):
         return label
-    size = image.rows * image.columns
-    at = np.full(size, -1, dtype=np.int64)  # cell -> position among the members
-    at[image.cell_of[points]] = np.arange(len(points))
-    cell = image.cell_of[points]
-    row, column = cell // image.columns, cell % image.columns
-    source, target = [np.arange(len(points))], [np.arange(len(points))]
-    for d_row, d_column in ((0, 1), (1, -1), (1, 0), (1, 1)):
-        other_row = row + d_row
-        ok = other_row < image.rows
-        other = at[np.where(ok, other_row * image.columns + (column + d_column) % image.columns,
-                            0)]
-        ok &= other >= 0
-        here, there = np.flatnonzero(ok), other[ok]
-        r_here, r_there = ranges_m[points[here]], ranges_m[points[there]]
-        close = np.abs(r_here - r_there) <= link_m + link_ratio * np.minimum(r_here, r_there)
-        source.append(here[close])
-        target.append(there[close])
-    source, target = np.concatenate(source), np.concatenate(target)
+    source, target = _linked_pairs(image, points, ranges_m, link_m=link_m,
+                                   link_ratio=link_ratio)
     graph = coo_matrix((np.ones(len(source), dtype=np.int8), (source, target)),
                        shape=(len(points), len(points)))
     label[points] = connected_components(graph, directed=False)[1]
     return label
+
+
+def image_grow(image: RangeImage, seeds: np.ndarray, allowed: np.ndarray,
+               ranges_m: np.ndarray, *, link_m: float, link_ratio: float,
+               steps: int) -> np.ndarray:
+    """``seeds`` (N,) bool grown ``steps`` times onto ``allowed`` points linked to them as in
+    :func:`image_groups`."""
+    grown = seeds.copy()
+    points = np.flatnonzero((seeds | allowed) & (image.cell_of >= 0))
+    if not len(points) or not seeds.any():
+        return grown
+    source, target = _linked_pairs(image, points, ranges_m, link_m=link_m,
+                                   link_ratio=link_ratio)
+    for _ in range(steps):
+        inside = grown[points]
+        reach = np.zeros(len(points), dtype=bool)
+        reach[target[inside[source]]] = True
+        reach[source[inside[target]]] = True
+        grown[points[reach]] = True
+    return grown
