@@ -21,9 +21,9 @@ is a body when it is a solid, bright thing that moves as one:
   same shape moved.
 
 Every point of a body, dark or bright (a car's glass and tyres), belongs to it, and so do the
-growable points (those that are not persistent) up to two beams beyond it at nearly the same
-range: the parts of a walker that the smoke around it darkened so much that no view saw
-through them.
+growable points (dark or removed by the scan's own cleaning, and not persistent) up to two
+beams beyond it at nearly the same range: the parts of a walker that the smoke around it
+darkened so much that no view saw through them.
 """
 
 from __future__ import annotations

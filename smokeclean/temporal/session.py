@@ -113,7 +113,8 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
     dark = scan.view.dark
     static = evidence.persistent(cfg.persist_views, cfg.persist_share, cfg.persist_kept)
     candidates = (evidence.through >= 1) & ~static
-    body = moving_bodies(world, scan.ranges_m, candidates, dark, ~static, scan.view.image,
+    doubtful = ~static & ((scan.stage != KEPT) | dark)  # what a body may take in beyond it
+    body = moving_bodies(world, scan.ranges_m, candidates, dark, doubtful, scan.view.image,
                          scan.view.time_s, [v.view for v in views.values()],
                          link_m=cfg.body_link_m, min_points=cfg.body_points,
                          max_speed_mps=cfg.max_speed_mps, support_m=cfg.support_m,

@@ -22,9 +22,11 @@ distance from this sensor and R_k the four beams' ranges (inf when empty):
   passed its place and reached farther (or nothing), so nothing stood there at this scan's
   time; a thing between the beams cannot hide, since all four pass;
 * ``OCCLUDED``: every R_k <= t - support_m: something nearer hid it;
-* ``MIXED``: anything else (an edge, a surface at grazing incidence between the rows);
-* ``UNSEEN``: beyond this scan's outer rows (by more than half their gap), nearer than its
-  nearest return or farther than its farthest.
+* ``MIXED``: anything else (an edge, a surface at grazing incidence between the rows), and
+  any point beyond the outer rows that is not supported: only one row passes it there, so
+  neither its beams' reaching farther nor their stopping short says what is at the point;
+* ``UNSEEN``: beyond this scan's outer rows (by more than half their gap), or nearer than its
+  nearest return or farther than its farthest (by more than support_m).
 
 The cost is a few vector operations per point and view, no search: a transform, a square root,
 one arctangent and four gathers.
@@ -214,7 +216,7 @@ def look(image: RangeImage, world: np.ndarray, *, support_m: float, through_m: f
     lo, hi = sines[0], sines[-1]
     below_lo, above_hi = _half_gaps(image.sin_elevation)
     seen = (sin_el >= lo - f32(below_lo)) & (sin_el <= hi + f32(above_hi)) \
-        & (t >= f32(image.min_range_m)) & (t <= f32(image.max_range_m))
+        & (t >= f32(image.min_range_m - support_m)) & (t <= f32(image.max_range_m + support_m))
     bins = np.clip(((sin_el - lo) * f32(_ROW_BINS / (hi - lo))).astype(np.int64), 0,
                    _ROW_BINS - 1)
     below = image.row_table[bins]  # rows whose sine is at most the point's
@@ -247,8 +249,9 @@ def look(image: RangeImage, world: np.ndarray, *, support_m: float, through_m: f
     miss = np.minimum(closest, off_surface)
     supported = seen & (miss <= support_m)
     code = np.where(seen, MIXED, UNSEEN).astype(np.uint8)
-    code[seen & (nearest >= t + f32(through_m))] = THROUGH
-    code[seen & (farthest <= t - f32(support_m))] = OCCLUDED
+    bracketed = seen & (upper > lower)  # beyond the outer rows only the support counts
+    code[bracketed & (nearest >= t + f32(through_m))] = THROUGH
+    code[bracketed & (farthest <= t - f32(support_m))] = OCCLUDED
     code[supported] = SUPPORTED
     if tight_m is not None:
         code[supported & (miss <= tight_m)] |= TIGHT
