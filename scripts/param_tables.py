@@ -22,21 +22,26 @@ def _value(value) -> str:
     return str(value).lower() if isinstance(value, bool) else str(value)
 
 
+def _rows(section: str, options) -> list[str]:
+    """One table row per declared option of a section (``options``: an instance)."""
+    rows = []
+    for f in fields(options):
+        meta = f.metadata
+        choices = f" ({' / '.join(meta['choices'])})" if meta["choices"] else ""
+        rows.append(f"| `{section}.{f.name}` | {_value(getattr(options, f.name))} | "
+                    f"{meta['unit']} | {meta['eq']} | {meta['doc']}{choices} |")
+    return rows
+
+
 def tables() -> str:
     paper = Config()
     lines = []
-    for section, cls in SECTIONS.items():
+    for section in SECTIONS:
         title = BY_NAME[section].title if section in BY_NAME else TITLES[section]
         code = f", stage code {BY_NAME[section].code}" if section in BY_NAME else ""
         lines += [f"#### {title}: `{section}`{code}", "",
                   "| option | default (paper) | unit | eq. | meaning |", "|---|---|---|---|---|"]
-        for f in fields(cls):
-            meta = f.metadata
-            value = _value(getattr(getattr(paper, section), f.name))
-            choices = f" ({' / '.join(meta['choices'])})" if meta["choices"] else ""
-            lines.append(f"| `{section}.{f.name}` | {value} | {meta['unit']} | {meta['eq']} | "
-                         f"{meta['doc']}{choices} |")
-        lines.append("")
+        lines += _rows(section, getattr(paper, section)) + [""]
     lines += ["#### Presets", "", "| preset | what it changes from the paper's defaults |",
               "|---|---|"]
     for name, (summary, overrides) in PRESETS.items():
@@ -44,6 +49,14 @@ def tables() -> str:
                             for k, v in opts.items()) or "nothing"
         lines.append(f"| `{name}` | {summary}: {changes} |")
     return "\n".join(lines) + "\n"
+
+
+def temporal_table() -> str:
+    """The options of temporal evidence (docs/temporal.md)."""
+    from smokeclean.temporal import TemporalConfig
+
+    lines = ["| option | default | unit | eq. | meaning |", "|---|---|---|---|---|"]
+    return "\n".join(lines + _rows(TemporalConfig.SECTION, TemporalConfig())) + "\n"
 
 
 if __name__ == "__main__":

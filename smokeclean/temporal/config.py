@@ -52,8 +52,8 @@ class TemporalConfig(Section):
                               lo=1)
     max_speed_mps: float = option(15.0, "... that moved at most this fast", unit="m/s", lo=0,
                                   lo_open=True)
-    match_m: float = option(0.15, "... and lies, shifted, within this of what the nearest view "
-                            "saw there", unit="m", lo=0, lo_open=True)
+    match_m: float = option(0.15, "... and lies, shifted, within this of what a view within "
+                            "0.8 s saw there", unit="m", lo=0, lo_open=True)
     match_share: float = option(0.5, "... with at least this share of its points", lo=0, hi=1)
     moving: str = option("keep", "moving bodies: keep (a robot must see people and vehicles) "
                          "or remove (map building; stage code 15)", choices=("keep", "remove"))

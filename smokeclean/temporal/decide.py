@@ -11,7 +11,8 @@ With ``removed`` the scan's own verdict (any stage code but kept and beyond r_ma
    removed: aerosol that drifted away, dust thrown up anew, snow that fell through;
 4. with ``vote``, any other point takes the verdict of most of the scans that saw it: its own,
    and one per supporting view, that view's own verdict on its return there (a tie keeps the
-   point's own), so the scans that see one smoke front or one dark wall agree;
+   point's own), so the scans that see one smoke front or one dark wall agree; a bright point
+   its own cleaning kept stays (the views around a walker in the smoke removed the smoke);
 5. anything else keeps its own verdict.
 
 A point removed here that its own cleaning kept gets TEMPORAL (14); a point still removed keeps
@@ -40,6 +41,7 @@ def decide(stage: np.ndarray, evidence: Evidence, dark: np.ndarray, body: np.nda
         votes_removed = removed + evidence.supported_removed.astype(np.int64)
         votes_kept = ~removed + kept_support.astype(np.int64)
         verdict = np.where(votes_removed == votes_kept, removed, votes_removed > votes_kept)
+        verdict &= removed | dark  # a bright point the scan kept is not aerosol
     transient = evidence.transient(cfg.min_through, cfg.through_ratio) & dark
     persistent = evidence.persistent(cfg.persist_views, cfg.persist_share, cfg.persist_kept)
     verdict = np.where(persistent, False, verdict | transient)

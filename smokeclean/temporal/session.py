@@ -34,12 +34,14 @@ from smokeclean.temporal.window import session_windows, sliding
 @dataclass(frozen=True)
 class Prepared:
     """A scan as the window holds it: its :class:`View` (range image with its own verdicts,
-    world points, dark mask, time), its own stage codes and its ranges."""
+    world points, dark mask, time), its own stage codes, its ranges and the milliseconds
+    preparing it took."""
 
     cloud: Cloud
     view: View
     stage: np.ndarray
     ranges_m: np.ndarray
+    milliseconds: float = 0.0
 
 
 @dataclass
@@ -47,7 +49,8 @@ class TemporalResult(Partition):
     """One scan after temporal evidence: ``stage`` per point (the scan's own codes, TEMPORAL
     where the window removed a point its cleaning kept, MOVING for moving bodies when asked to
     remove them), the evidence, the moving bodies' points, the views that judged it (indices
-    into the session) and the milliseconds the judgement took."""
+    into the session) and the milliseconds it cost (preparing the scan for the window and
+    judging it)."""
 
     cloud: Cloud
     stage: np.ndarray
@@ -86,7 +89,8 @@ def _dark(cloud: Cloud, ranges_m: np.ndarray, result, cfg: TemporalConfig) -> np
 def prepare(cloud: Cloud, pose: np.ndarray, time_s: float, result,
             cfg: TemporalConfig) -> Prepared:
     """What the window holds of one scan; ``result`` is its own cleaning (a pipeline result,
-    or anything with ``stage`` and ``smoke_mask``)."""
+    or anything with ``stage``)."""
+    started = time.perf_counter()
     stage = np.asarray(result.stage, dtype=np.uint8)
     if len(stage) != len(cloud):
         raise InputError(f"a scan of {len(cloud)} points came with {len(stage)} stage codes")
@@ -98,7 +102,8 @@ def prepare(cloud: Cloud, pose: np.ndarray, time_s: float, result,
     world = np.column_stack(transform(positions, pose[:3, :3])) + pose[:3, 3]
     world = world.astype(np.float32)
     dark = _dark(cloud, ranges, result, cfg)
-    return Prepared(cloud, View(image, world, ranges, dark, float(time_s)), stage, ranges)
+    return Prepared(cloud, View(image, world, ranges, dark, float(time_s)), stage, ranges,
+                    (time.perf_counter() - started) * 1000)
 
 
 def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> TemporalResult:
@@ -122,7 +127,7 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
                          match_share=cfg.match_share)
     stage = decide(scan.stage, evidence, dark, body, cfg)
     return TemporalResult(scan.cloud, stage, scan.stage, evidence, body, tuple(views),
-                          (time.perf_counter() - started) * 1000)
+                          scan.milliseconds + (time.perf_counter() - started) * 1000)
 
 
 def clean_session(scans: Iterable[tuple[Cloud, object]], poses: np.ndarray, times_s: np.ndarray,
