@@ -22,11 +22,13 @@ Metrics, pooled over the scans of a session (counts summed): P, R, F1 of aerosol
 environment (label 0) kept within 5 m of the sensor; static objects kept (label 2, not a mover);
 walking people kept (source walker); moving vehicles kept (source moving_vehicle, tyres and glass
 included). ms/scan: the median per scan of the method's own work (for temporal: the window
-module only, without the single-scan stage).
+module only, preparing the scan for the window and judging it, without the single-scan stage).
+``--cost`` times both interleaved, each scan cleaned by ``default`` as the window reads it.
 
     python scripts/bench_sessions.py --cache /tmp/bs                  # both splits, every preset
     python scripts/bench_sessions.py --cache /tmp/bs --split tuning --methods default,temporal
-    python scripts/bench_sessions.py --cache /tmp/bs --set window_scans=4 --per-session
+    python scripts/bench_sessions.py --cache /tmp/bs --split tuning --set views=4 --methods temporal
+    python scripts/bench_sessions.py --cache /tmp/bs --cost --split held-out   # cost per scan
 """
 
 from __future__ import annotations
@@ -260,6 +262,41 @@ def run_variant(variant: Variant, cache: Path | None, methods: list[str],
     return out
 
 
+COST_HEADER = ["session", "points/scan", "default ms/scan", "temporal ms/scan",
+               "temporal / default"]
+
+
+def cost_row(variant: Variant, cache: Path | None, options: dict) -> list[str]:
+    """Medians per scan of ``default`` and of temporal evidence (preparing a scan for the
+    window and judging it), interleaved: each scan is cleaned as the window reads it."""
+    from smokeclean.config import preset_config
+    from smokeclean.pipeline import run
+    from smokeclean.temporal import clean_session
+
+    session = load_session(variant, cache)
+    config = preset_config("default")
+    default_ms = []
+
+    def cleaned():
+        for scan in session.scans:
+            started = time.perf_counter()
+            result = run(scan, config, empty_ok=True)
+            default_ms.append((time.perf_counter() - started) * 1e3)
+            yield scan, result
+
+    temporal_ms = [r.milliseconds for r in clean_session(cleaned(), session.poses,
+                                                          session.times, **options)]
+    default, temporal = float(np.median(default_ms)), float(np.median(temporal_ms))
+    return [variant.name, str(int(np.median([len(s) for s in session.scans]))),
+            f"{default:.1f}", f"{temporal:.1f}", f"{temporal / default:.2f}"]
+
+
+def cost_table(rows: list[list[str]]) -> str:
+    from smokeclean.outputs.tables import markdown_table
+
+    return markdown_table(COST_HEADER, rows, [False] + [True] * (len(COST_HEADER) - 1))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--split", choices=("tuning", "held-out", "both"), default="both")
@@ -270,8 +307,8 @@ def main(argv=None) -> int:
                         "contains this text")
     parser.add_argument("--set", action="append", default=[], metavar="OPTION=VALUE",
                         help="a temporal option (repeatable)")
-    parser.add_argument("--per-session", action="store_true",
-                        help="a row per session and method (default: only the baseline table)")
+    parser.add_argument("--cost", action="store_true",
+                        help="only the cost table: default and temporal per scan, interleaved")
     args = parser.parse_args(argv)
 
     from smokeclean.pipeline import preload
@@ -286,6 +323,11 @@ def main(argv=None) -> int:
     splits = [(name, items) for name, items in (("held-out", HELD_OUT), ("tuning", TUNING))
               if args.split in (name, "both")]
     started = time.perf_counter()
+    if args.cost:
+        rows = [cost_row(v, args.cache, options) for _, items in splits for v in items
+                if args.only in v.folder]
+        print(cost_table(rows))
+        return 0
     for split, variants in splits:
         rows, totals = [], {}
         for variant in variants:
