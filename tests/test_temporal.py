@@ -327,6 +327,28 @@ def test_clean_session_partitions_every_scan_and_drops_what_it_no_longer_needs()
     assert STAGE_NAMES[TEMPORAL] == "temporal" and STAGE_NAMES[MOVING] == "moving"
 
 
+def test_the_dark_gate_reads_the_field_the_cleaning_read_as_intensity():
+    """A scan whose cleaning read ``reflectivity`` as its intensity: the blob is dark there (and
+    bright in ``intensity``), so it is removed; with no such field nothing is dark."""
+    scans = [cast(x, [BLOB] if k == 2 else []) for k, x in enumerate(XS)]
+    renamed = [Cloud.from_arrays(s.positions, reflectivity=s.column("intensity"),
+                                 intensity=np.full(len(s), BRIGHT, np.float32),
+                                 ring=s.column("ring")) for s in scans]
+    owns = [ReadAs(own(s).stage, "reflectivity") for s in renamed]
+    blob = in_box(renamed[2], XS[2], BLOB)
+    assert np.all(judged(renamed, XS, TIMES, 2, owns).stage[blob] == TEMPORAL)
+    owns = [ReadAs(own(s).stage, None) for s in renamed]
+    assert np.all(judged(renamed, XS, TIMES, 2, owns).stage == KEPT)
+
+
+@dataclass(frozen=True)
+class ReadAs:
+    """A scan's own cleaning that read ``intensity_field`` as its intensity."""
+
+    stage: np.ndarray
+    intensity_field: str | None
+
+
 def test_bad_inputs_and_options():
     scan = cast(0.0)
     with pytest.raises(InputError, match="stage codes"):

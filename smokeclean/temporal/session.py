@@ -71,12 +71,14 @@ class TemporalResult(Partition):
 
 
 def _dark(cloud: Cloud, ranges_m: np.ndarray, result, cfg: TemporalConfig) -> np.ndarray:
-    """I <= dark_ratio x the surfaces' intensity, on the aerosol stage's scale (I r^2 when it
-    compared that; without an aerosol stage, when the intensity is a photon signal). A cloud
-    without intensity has no dark point."""
-    if not cloud.has("intensity"):
+    """I <= dark_ratio x the surfaces' intensity, read from the field the scan's cleaning read
+    as intensity (``result.intensity_field``; else ``intensity``) on the aerosol stage's scale
+    (I r^2 when it compared that; without an aerosol stage, when the intensity is a photon
+    signal). A cloud without that field has no dark point."""
+    field = getattr(result, "intensity_field", "intensity")
+    if field is None or not cloud.has(field):
         return np.zeros(len(cloud), dtype=bool)
-    values = cloud.column("intensity").astype(np.float64)
+    values = cloud.column(field).astype(np.float64)
     report = result.report("aerosol") if hasattr(result, "report") else None
     details = getattr(report, "details", None)
     compensated = details.range_compensated if details is not None \
