@@ -153,21 +153,21 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     spacing = np.maximum(alpha_rad * ranges_m, min_spacing_m)
     near = wide[(values[wide] <= threshold) & (ranges_m[wide] <= dense_range_m)]
     band = np.setdiff1d(wide, near, assume_unique=True)
-    # The dark context needs only the k_context nearest points; the k_nn nearest (thickness,
-    # graph, join) are fetched for the candidates that pass it, the only ones that can be seeds.
-    near_dist, near_nbr = _knn(tree, points, near, k_context, max_distance_m)
+    # One k_nn query per tested candidate serves every test: its first column is the isolated
+    # test's nearest point, its first k_context columns the dark context, all of it the
+    # thickness, the graph and the join. The far band is first pruned by a 1-nn query: only its
+    # isolated candidates are tested.
     band_dist, _ = _knn(tree, points, band, 1, max_distance_m)
     band_sparse = band[band_dist[:, 0] > beta * spacing[band]]
-    _, sparse_nbr = _knn(tree, points, band_sparse, k_context, max_distance_m)
-    near_sparse = near_dist[:, 0] > beta * spacing[near]
     tested = np.r_[near, band_sparse]
-    is_sparse = np.r_[near_sparse, np.ones(len(band_sparse), dtype=bool)]
+    dist, nbr = _knn(tree, points, tested, k_nn, max_distance_m)
+    is_sparse = np.r_[dist[:len(near), 0] > beta * spacing[near],
+                      np.ones(len(band_sparse), dtype=bool)]
     is_dense = ~is_sparse  # near, dark and not sparse: the volume test
     gate = np.where(is_sparse, sparse_threshold, threshold)
-    brightest = values[np.vstack([near_nbr, sparse_nbr])].max(axis=1)
+    brightest = values[nbr[:, :k_context]].max(axis=1)
     context = (brightest <= np.maximum(context_ratio * gate, context_min)) | geometry_only
-    neighbours = np.repeat(tested[:, None], k_nn, axis=1)
-    neighbours[context] = _knn(tree, points, tested[context], k_nn, max_distance_m)[1]
+    neighbours = np.where(context[:, None], nbr, tested[:, None])
     thick = np.ones(len(tested), dtype=bool)
     rows = np.flatnonzero(is_dense & context)
     floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m
