@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from smokeclean.filters.intensity import WeibullFit, fit_weibull, weibull_quantile
+from smokeclean.filters.peaks import find_peaks
 
 # The gate's knobs, with the defaults measured on the real frames (docs/quality.md).
 QUANTILE = 0.7
@@ -227,8 +228,6 @@ def lowest_mode_valley(counts: np.ndarray, widths: np.ndarray) -> int | None:
     or None when there are fewer than two peaks. A peak counts when its prominence is >= 2 x
     its counting noise (sqrt(n) / w) and >= 0.5 % of the highest density, so noise makes no
     mode (the criterion of ``smokeclean.filters.intensity.lowest_mode_split``, on any bins)."""
-    from scipy.signal import find_peaks
-
     if len(counts) < 3:
         return None
     density = counts / widths
@@ -236,8 +235,8 @@ def lowest_mode_valley(counts: np.ndarray, widths: np.ndarray) -> int | None:
     padded = np.r_[density[1], density, 0.0]
     smooth = np.convolve(padded, [0.25, 0.5, 0.25], mode="same")[1:-1]
     framed = np.r_[0.0, smooth, 0.0]
-    peaks, props = find_peaks(framed, prominence=0.005 * smooth.max())
-    peaks, prominence = peaks - 1, props["prominences"]
+    peaks, prominence = find_peaks(framed, 0.005 * smooth.max())
+    peaks = peaks - 1
     peaks = peaks[prominence >= 2 * noise[peaks]]
     if len(peaks) < 2:
         return None
