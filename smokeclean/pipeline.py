@@ -9,6 +9,7 @@ are the two sides of one mask.
 
 from __future__ import annotations
 
+import importlib
 import time
 from dataclasses import dataclass, field
 
@@ -29,14 +30,15 @@ THRESHOLD_STAGES = ("aerosol", "intensity")
 Origins = str | np.ndarray
 
 
-def preload() -> None:
-    """Import the filters' lazily imported dependencies now (scipy's submodules take up to
-    seconds on a busy machine), so that a timed run or a forked worker does not pay for them."""
-    import scipy.ndimage  # noqa: F401
-    import scipy.optimize  # noqa: F401
-    import scipy.signal  # noqa: F401
-    import scipy.sparse.csgraph  # noqa: F401
-    import scipy.spatial  # noqa: F401
+def preload(config: Config | None = None) -> None:
+    """Import the lazily imported dependencies of the stages ``config`` enables (default: of
+    every stage) now: scipy's submodules take up to seconds on a busy machine, so that a timed
+    run or a forked worker does not pay for them. :func:`run` calls it before its clock starts,
+    so the first scan of a process reports the stages' time, not the imports'."""
+    stages = REGISTRY if config is None else [s for s in REGISTRY
+                                              if getattr(config, s.name).enabled]
+    for name in dict.fromkeys(m for s in stages for m in s.imports):
+        importlib.import_module(name)
 
 
 @dataclass(frozen=True)
@@ -139,6 +141,7 @@ def run(cloud: Cloud, config: Config, *, origins: Origins = "sensor",
     ``empty_ok``: a cloud of 0 points gives an empty result (a session's empty scan) instead of
     an EmptyCloudError (what ``filter`` says).
     """
+    preload(config)
     started = time.perf_counter()
     if empty_ok and len(cloud) == 0:
         nothing = np.zeros(0, dtype=bool)

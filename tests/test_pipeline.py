@@ -521,3 +521,33 @@ def test_report_and_threshold_stage_of_a_run(tunnel):
     assert default.report("sor") is None and default.threshold_stage().name == "aerosol"
     assert smokeclean.clean(tunnel, preset="paper").threshold_stage().name == "intensity"
     assert smokeclean.clean(tunnel, preset="ror").threshold_stage() is None
+
+
+@pytest.mark.parametrize("preset", ["default", "paper", "lidror"])
+def test_preload_imports_what_the_run_imports(preset):
+    """A fresh process that preloads a preset's stages imports no further scipy module while
+    running them (run() preloads before its clock starts: its time is the stages', not the
+    imports'); ``default`` imports neither scipy.signal nor scipy.optimize."""
+    import subprocess
+    import sys
+
+    script = f"""
+import sys
+import smokeclean
+from smokeclean.config import resolve
+from smokeclean.pipeline import preload, run
+config = resolve({preset!r})[1]
+cloud = smokeclean.load({str(Path(__file__).resolve().parents[1] / "data" /
+                             "vlp16_junction_dust.pcd")!r})
+preload(config)
+before = set(sys.modules)
+run(cloud, config)
+print(" ".join(sorted(m for m in set(sys.modules) - before if m.startswith("scipy"))))
+print(" ".join(sorted(m for m in sys.modules if m in ("scipy.signal", "scipy.optimize"))))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          check=True)
+    late, heavy = (done.stdout.splitlines() + ["", ""])[:2]
+    assert late == ""
+    if preset == "default":
+        assert heavy == ""

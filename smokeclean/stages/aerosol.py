@@ -356,4 +356,5 @@ def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
 STAGE = Stage(12, "The aerosol stage (default)", AerosolConfig, apply,
               needs=frozenset({"intensity", "origin"}), fit=StageFit(_gather, _combine),
               reach=lambda cfg, reach: _bound(cfg),
-              groups=GroupTest(_tile_seeds, lambda seeds, n, cfg: _resolve(seeds, n, cfg)[0]))
+              groups=GroupTest(_tile_seeds, lambda seeds, n, cfg: _resolve(seeds, n, cfg)[0]),
+              imports=("scipy.spatial", "scipy.sparse.csgraph"))

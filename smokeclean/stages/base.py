@@ -127,7 +127,8 @@ class Stage:
     ``fit`` fixes its global parameters for a tiled map; ``reach(settings, reach)`` is the
     farthest (m) its test looks from a point (inf: unbounded; None: only the point itself);
     ``groups``, for a stage whose decision rests on groups that can span tiles, splits it into a
-    local and a map-wide part.
+    local and a map-wide part. ``imports``: the modules its filters import on first use
+    (:func:`smokeclean.pipeline.preload` imports them before a run starts its clock).
     """
 
     code: int
@@ -139,6 +140,7 @@ class Stage:
     fit: StageFit | None = None
     reach: Callable[[Section, Reach], float] | None = None
     groups: GroupTest | None = None
+    imports: tuple[str, ...] = ("scipy.spatial",)
 
     def __post_init__(self) -> None:
         unknown = set(self.needs) - set(NEEDS)

@@ -133,4 +133,4 @@ def _reach(cfg: IntensityConfig, reach: Reach) -> float:
 
 STAGE = Stage(2, "Stage 2, Weibull intensity threshold (Sec. III-B)", IntensityConfig, apply,
               needs=frozenset({"intensity", "origin"}), fit=StageFit(_gather, _combine),
-              reach=_reach)
+              reach=_reach, imports=("scipy.spatial", "scipy.optimize"))

@@ -74,4 +74,5 @@ def apply(scan: ScanView, index: np.ndarray, cfg: SavgolConfig, earlier) -> Stag
 
 
 STAGE = Stage(10, "Stage 4, Savitzky-Golay along scan lines (Sec. III-D)", SavgolConfig, apply,
-              needs=frozenset({"origin", "scan_lines"}), reads=("intensity",))
+              needs=frozenset({"origin", "scan_lines"}), reads=("intensity",),
+              imports=("scipy.signal", "scipy.ndimage"))
