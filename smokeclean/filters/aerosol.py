@@ -235,7 +235,7 @@ def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarr
     """(removed mask over the ``n_points``, kept seeds): the seeds in k-nn graph components of
     at least ``min_component`` seeds, and the candidates listed by at least join_share x k_nn of
     the kept seeds (``neighbours`` -1: no neighbour)."""
-    from scipy.sparse import coo_matrix
+    from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
     removed = np.zeros(n_points, dtype=bool)
@@ -246,9 +246,9 @@ def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarr
         node = np.full(n_points + 1, -1, dtype=np.int64)  # the last slot: "no neighbour"
         node[rows] = np.arange(len(rows))
         target = node[np.where(neighbours < 0, n_points, neighbours)]
-        linked = target >= 0
-        source = np.broadcast_to(np.arange(len(rows))[:, None], target.shape)[linked]
-        graph = coo_matrix((np.ones(len(source), dtype=np.int8), (source, target[linked])),
+        linked = target >= 0  # row by row: the seed graph's CSR arrays as they stand
+        indptr = np.r_[0, np.cumsum(linked.sum(axis=1))]
+        graph = csr_matrix((np.ones(int(indptr[-1])), target[linked], indptr),
                            shape=(len(rows), len(rows)))
         _, label = connected_components(graph, directed=True, connection="weak")
         keep = np.bincount(label)[label] >= min_component
