@@ -1,0 +1,147 @@
+#!/usr/bin/env python
+"""Where `default`'s time goes on one scan: CPU time per step of the pipeline, per scan kind.
+
+Each step is a function of the pipeline, timed exclusively (a step's time leaves out the steps
+it calls) in CPU seconds of this process, with one thread per k-d tree query so the figures add
+up; medians over ``--repeats`` runs after a warm-up. The scans are those of
+``scripts/bench_speed.py``: simulated tunnel scans with smoke and dust (velodyne model, seed 0)
+and the first real snow and dust frames of ``../shared/data`` when present.
+
+    python scripts/profile_scan.py                      # every kind, 7 repeats
+    python scripts/profile_scan.py --kinds vlp16,real-snow --repeats 15
+
+CPU time is steadier than wall time on a shared machine; ``valgrind --tool=callgrind`` counts
+instructions, steadier still (docs/profile.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ["SMOKECLEAN_QUERY_THREADS"] = "1"
+
+import numpy as np  # noqa: E402
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data"
+SIMULATED = ("vlp16", "os1-64", "os0-128")
+# (module, function, step): the functions timed, in the order the steps are listed
+STEPS = [
+    ("smokeclean.pipeline", "prepare", "prepare: positions, valid points, spherical coordinates"),
+    ("smokeclean.stages.aerosol", "_compensates", "gate: photon-signal test (range profile)"),
+    ("smokeclean.stages.aerosol", "_reference", "gate: the surfaces' reference intensity"),
+    ("smokeclean.stages.aerosol", "_gate", "gate: histogram, modes, Weibull fit"),
+    ("smokeclean.filters.neighbors", "kdtree", "k-d tree build"),
+    ("smokeclean.filters.aerosol", "direction_tree", "direction tree build"),
+    ("smokeclean.filters.radius", "azimuth_ratios", "alpha: 1-nn of 500 sampled points"),
+    ("smokeclean.filters.aerosol", "_knn", "k-nn queries of the candidates (and samples)"),
+    ("smokeclean.filters.aerosol", "local_thickness", "thickness: smallest eigenvalues"),
+    ("smokeclean.filters.aerosol", "_around", "direction queries (in front, seen through)"),
+    ("smokeclean.filters.aerosol", "resolve_seeds", "components and join"),
+]
+
+
+class StepClock:
+    """Wraps functions so each call adds its exclusive CPU time to its step."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.stack: list[float] = []
+
+    def wrap(self, fn, step: str):
+        def timed(*args, **kwargs):
+            self.stack.append(0.0)
+            started = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent = time.process_time() - started
+                inner = self.stack.pop()
+                self.seconds[step] = self.seconds.get(step, 0.0) + spent - inner
+                if self.stack:
+                    self.stack[-1] += spent
+        return timed
+
+
+def install(clock: StepClock) -> list[str]:
+    """Wrap every STEPS function wherever a module of the package holds it; the steps found."""
+    import importlib
+
+    modules = [importlib.import_module(m) for m in (
+        "smokeclean.pipeline", "smokeclean.stages.aerosol", "smokeclean.filters.aerosol",
+        "smokeclean.filters.radius", "smokeclean.filters.neighbors")]
+    found = []
+    for module_name, name, step in STEPS:
+        original = getattr(importlib.import_module(module_name), name, None)
+        if original is None:
+            continue
+        wrapped = clock.wrap(original, step)
+        for module in modules:
+            if getattr(module, name, None) is original:
+                setattr(module, name, wrapped)
+        found.append(step)
+    return found
+
+
+def scans(kinds: list[str], real: Path):
+    import smokeclean
+    from smokeclean.sim import simulate_scan
+
+    for kind in kinds:
+        if kind in SIMULATED:
+            yield kind, simulate_scan(kind, "tunnel", "smoke+dust", seed=0,
+                                      intensity_model="velodyne")
+        else:
+            frames = sorted((real / kind).glob("*.pcd"))
+            if frames:
+                yield kind, smokeclean.load(frames[0])
+            else:
+                print(f"{kind}: skipped, {real / kind} holds no frames", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--kinds", default="vlp16,os1-64,os0-128,real-snow,real-dust")
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--preset", default="default")
+    parser.add_argument("--real", type=Path, default=REAL,
+                        help="folder with real-snow/ and real-dust/ (default ../shared/data)")
+    args = parser.parse_args(argv)
+
+    from smokeclean.config import resolve
+    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.pipeline import preload, run
+
+    _, config = resolve(args.preset)
+    preload()
+    clock = StepClock()
+    steps = install(clock)
+    kinds, columns, totals = [], [], []
+    for kind, cloud in scans([k.strip() for k in args.kinds.split(",") if k.strip()],
+                              args.real):
+        run(cloud, config)
+        per_run, whole = [], []
+        for _ in range(args.repeats):
+            clock.seconds = {}
+            started = time.process_time()
+            run(cloud, config)
+            whole.append(time.process_time() - started)
+            per_run.append(dict(clock.seconds))
+        total = float(np.median(whole)) * 1e3
+        medians = [float(np.median([r.get(s, 0.0) for r in per_run])) * 1e3 for s in steps]
+        kinds.append(f"{kind} ({len(cloud) // 1000}k)")
+        columns.append(medians + [max(total - sum(medians), 0.0), total])
+        totals.append(total)
+    rows = [[step, *(f"{c[i]:.1f}" for c in columns)]
+            for i, step in enumerate([*steps, "everything else", "whole run"])]
+    print(f"`{args.preset}`, CPU ms per step (exclusive), one query thread, median of "
+          f"{args.repeats} runs\n")
+    print(markdown_table(["step", *kinds], rows, [False, *([True] * len(kinds))]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
