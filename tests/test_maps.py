@@ -61,11 +61,25 @@ def test_tiled_equals_untiled(big_map, preset):
     assert tiled.fitted == whole.fitted
 
 
-def test_tiles_on_two_processes_equal_one(big_map):
-    cloud, trajectory = big_map
-    one = clean_map(cloud, preset_config("dror"), trajectory, tile_size_m=20.0, jobs=1)
-    two = clean_map(cloud, preset_config("dror"), trajectory, tile_size_m=20.0, jobs=2)
-    assert np.array_equal(one.stage, two.stage)
+@pytest.fixture(scope="module")
+def session_map() -> tuple[Cloud, np.ndarray]:
+    """The bundled session map (15k points, 8 x 9 m) and its trajectory."""
+    return (smokeclean.load(DATA / "map.pcd"),
+            read_trajectory(DATA / "poses.txt").positions_m)
+
+
+@pytest.mark.parametrize("preset", ["default", "paper", "ror", "sor", "dror", "dsor", "lior",
+                                    "lidror"])
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_small_tiles_on_any_number_of_processes_equal_untiled(session_map, preset, jobs):
+    """3 m tiles, so most points lie in some tile's halo: a tile reads the codes of its halo as
+    they were before the pass, whichever tiles ran before it (with one job they all do)."""
+    cloud, trajectory = session_map
+    whole = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=10_000.0)
+    tiled = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=3.0, jobs=jobs)
+    assert tiled.tiles >= 9 and whole.tiles == 1
+    assert np.array_equal(tiled.stage, whole.stage)
+    assert tiled.fitted == whole.fitted
 
 
 def test_nearest_pose_origins_match_a_hand_computation():

@@ -257,9 +257,12 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
         for segment in _segments(config, have):
             _STATE.segment = segment
             seeds = []
+            # every tile of the pass reads the codes as they were before it (so the tiles may
+            # run in any order, as the untiled run sees them)
+            after = _STATE.codes.copy()
             for tile, (core_codes, counts, tile_notes, tile_warnings, tile_seeds) in zip(
                     tiles, _pool_map(_apply_tile, len(tiles), jobs, advance)):
-                _STATE.codes[tile.core] = core_codes
+                after[tile.core] = core_codes
                 for entry in counts:
                     total = per_stage.setdefault(entry["name"], {
                         **entry, "points_in": 0, "removed": 0, "milliseconds": 0.0})
@@ -269,6 +272,7 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
                 warnings += [w for w in tile_warnings if w not in warnings]
                 if tile_seeds is not None:
                     seeds.append(tile_seeds)
+            _STATE.codes = after
             if segment[-1].groups is not None:
                 _resolve_groups(segment[-1], seeds, config, per_stage)
         codes = _STATE.codes
