@@ -543,6 +543,22 @@ def test_a_maps_sample_is_gathered_within_the_tiles_halo():
     np.testing.assert_array_equal(floor_ranges, view.ranges_m[picks])
 
 
+def test_a_maps_floor_needs_three_k_neighbourhoods_pooled_not_per_tile():
+    """Small tiles hold fewer than 3 k_nn sampled points within the volume test's range each:
+    every tile still gives its neighbourhoods, and the minimum is the pooled sample's (what
+    an untiled run sees)."""
+    from smokeclean.stages.aerosol import _combine
+
+    _, sample, cfg, part = _gathered(np.inf, n=60)
+    floors = part[4]
+    assert 0 < len(floors) < 3 * cfg.k_nn  # too few for one tile alone
+    three = _combine([part] * 3, cfg)
+    assert three["surface_floor_m"] == pytest.approx(np.median(np.tile(floors, 3)[
+        np.tile(part[5], 3) > reference_intensity(np.tile(part[0], 3), np.tile(part[1], 3))]))
+    assert three["surface_floor_m"] > 0
+    assert _combine([part], cfg)["surface_floor_m"] == 0.0
+
+
 def test_a_tile_with_two_points_or_no_sample_adds_what_it_has():
     from smokeclean.stages.aerosol import _combine, _gather
 

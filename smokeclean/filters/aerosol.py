@@ -99,12 +99,14 @@ def _knn(tree, points: np.ndarray, queries: np.ndarray, k: int,
 
 
 def surface_floor_m(points: np.ndarray, bright: np.ndarray, k: int, sample: int = 500,
-                    max_distance_m: float = np.inf, tree=None) -> tuple[np.ndarray, np.ndarray]:
+                    max_distance_m: float = np.inf, tree=None, min_bright: int | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """(indices, sqrt(lambda_3) [m]) of the k-nn neighbourhoods of up to ``sample`` of the
     ``bright`` points (evenly spaced in index order): how thick this sensor's surfaces look
-    (their median: its range noise); none when there are fewer than 3 k bright points."""
+    (their median: its range noise); none when there are fewer than ``min_bright`` (default
+    3 k) bright points (a map's tile passes 0: the minimum applies to the pooled sample)."""
     picks = np.flatnonzero(bright)
-    if len(picks) < 3 * k:
+    if not len(picks) or len(picks) < (3 * k if min_bright is None else min_bright):
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     picks = picks[np.linspace(0, len(picks) - 1, min(sample, len(picks))).astype(int)]
     tree = tree if tree is not None else kdtree(points)

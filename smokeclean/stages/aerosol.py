@@ -313,7 +313,7 @@ def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: AerosolC
     mask = np.zeros(len(index), dtype=bool)
     mask[near] = True
     picks, floors = surface_floor_m(points, mask, cfg.k_nn, sample=len(near),
-                                    max_distance_m=bound_m, tree=tree)
+                                    max_distance_m=bound_m, tree=tree, min_bright=0)
     return (values[sample], ranges[sample], ratios, nearest, floors, values[picks],
             ranges[picks])
 
@@ -332,6 +332,8 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
     the sampled neighbourhoods brighter than the surfaces' reference)."""
     values, ranges, ratios, nearest, floors, floor_values, floor_ranges = (
         np.concatenate([p[i] for p in parts]) if parts else np.zeros(0) for i in range(7))
+    if len(floors) < 3 * cfg.k_nn:  # as surface_floor_m on one cloud: too few to measure
+        floors = floor_values = floor_ranges = np.zeros(0)
     on = _compensates(values, ranges, cfg)
     if on:
         values = range_compensated(values, ranges)
