@@ -23,19 +23,6 @@ from smokeclean.sessions.poses import Trajectory, write_poses
 DATA = Path(__file__).resolve().parents[1] / "data" / "session_vlp16_tunnel_smoke"
 
 
-@pytest.fixture(scope="module")
-def big_map() -> tuple[Cloud, np.ndarray]:
-    """The bundled session map repeated on a 3 x 3 grid 30 m apart (larger than a 20 m tile in
-    every direction), with the trajectory repeated likewise."""
-    cloud = smokeclean.load(DATA / "map.pcd")
-    trajectory = read_trajectory(DATA / "poses.txt").positions_m
-    shifts = [np.array([30.0 * i, 30.0 * j, 0.0]) for i in range(3) for j in range(3)]
-    positions = np.concatenate([cloud.positions + s for s in shifts]).astype(np.float32)
-    fields = {n: np.tile(v, len(shifts)) for n, v in cloud.fields.items() if n not in "xyz"}
-    return (Cloud.from_arrays(positions, **fields),
-            np.concatenate([trajectory + s for s in shifts]))
-
-
 def test_tiles_cover_every_point_once_and_halos_reach_far_enough():
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 100, (5000, 2))
@@ -48,17 +35,6 @@ def test_tiles_cover_every_point_once_and_halos_reach_far_enough():
         near = np.flatnonzero((np.abs(xy[:, None, :] - core_xy[None, :, :]).max(axis=2)
                                <= 2.0).any(axis=1))
         assert set(near.tolist()) <= inside
-
-
-@pytest.mark.parametrize("preset", ["default", "paper", "ror", "sor", "dror", "dsor", "lior",
-                                    "lidror"])
-def test_tiled_equals_untiled(big_map, preset):
-    cloud, trajectory = big_map
-    tiled = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=20.0)
-    whole = clean_map(cloud, preset_config(preset), trajectory, tile_size_m=10_000.0)
-    assert tiled.tiles >= 9 and whole.tiles == 1
-    assert np.array_equal(tiled.stage, whole.stage)
-    assert tiled.fitted == whole.fitted
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +56,75 @@ def test_small_tiles_on_any_number_of_processes_equal_untiled(session_map, prese
     assert tiled.tiles >= 9 and whole.tiles == 1
     assert np.array_equal(tiled.stage, whole.stage)
     assert tiled.fitted == whole.fitted
+    assert tiled.warnings == whole.warnings and tiled.notes == whole.notes
+
+
+@pytest.mark.parametrize("start_method", ["fork", "spawn"])
+def test_tile_tasks_carry_what_they_read_under_fork_and_spawn(session_map, start_method):
+    """Spawned workers inherit nothing: the same codes as one process; the parent's environment
+    and neighbour-query threads are left as they were, and the shared arrays' scratch file is
+    gone afterwards."""
+    import os
+
+    from smokeclean.filters.neighbors import query_workers
+    from smokeclean.shared_arrays import MEMORY_FOLDER
+
+    cloud, trajectory = session_map
+    environment, threads = dict(os.environ), query_workers()
+    scratch = lambda: set(MEMORY_FOLDER.glob(f".shared-arrays.tmp-*-{os.getpid()}-*"))  # noqa
+    one = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=3.0)
+    two = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=3.0, jobs=2,
+                    start_method=start_method)
+    assert np.array_equal(one.stage, two.stage) and one.smoke_mask.any()
+    assert one.fitted == two.fitted and one.warnings == two.warnings
+    assert dict(os.environ) == environment and query_workers() == threads
+    assert not scratch()
+
+
+def test_kill_9_of_map_leaves_no_worker_and_the_next_run_removes_its_scratch_file(tmp_path):
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import tempfile
+
+    from test_workers import alive, children, wait_until
+
+    from smokeclean.shared_arrays import MEMORY_FOLDER
+
+    cloud = smokeclean.load(DATA / "map.pcd")
+    trajectory = read_trajectory(DATA / "poses.txt")
+    shifts = [np.array([30.0 * i, 30.0 * j, 0.0]) for i in range(3) for j in range(3)]
+    positions = np.concatenate([cloud.positions + s for s in shifts]).astype(np.float32)
+    fields = {n: np.tile(v, len(shifts)) for n, v in cloud.fields.items() if n not in "xyz"}
+    smokeclean.save(Cloud.from_arrays(positions, **fields), tmp_path / "big.pcd")
+    poses = np.concatenate([trajectory.poses] * len(shifts))
+    poses[:, :3, 3] = np.concatenate([trajectory.positions_m + s for s in shifts])
+    write_poses(Trajectory(poses), tmp_path / "poses.txt", "kitti")
+    command = [sys.executable, "-m", "smokeclean", "map", "--trajectory",
+               str(tmp_path / "poses.txt"), "-j", "2", "--tile-size", "3"]
+    process = subprocess.Popen([*command, str(tmp_path / "big.pcd"), "-o", str(tmp_path / "a")],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    host = socket.gethostname()
+    pattern = f".shared-arrays.tmp-{host}-{process.pid}-*"
+    scratch = lambda: [p for folder in (MEMORY_FOLDER, Path(tempfile.gettempdir()))  # noqa
+                       for p in folder.glob(pattern)]
+    try:
+        assert wait_until(lambda: scratch() and len(children(process.pid)) >= 2, 120)
+        workers = children(process.pid)
+        assert process.poll() is None and all(alive(w) for w in workers)  # killed mid-run
+        assert not (tmp_path / "a" / "big.report.json").exists()
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+        assert wait_until(lambda: not any(alive(w) for w in workers), 10)
+        left = scratch()
+        assert left  # a killed run cannot remove it; the next one does
+        rerun = subprocess.run([*command, str(DATA / "map.pcd"), "-o", str(tmp_path / "b")],
+                               capture_output=True, text=True)
+        assert rerun.returncode == 0, rerun.stderr
+        assert not any(path.exists() for path in left)
+    finally:
+        process.kill()
 
 
 def test_nearest_pose_origins_match_a_hand_computation():

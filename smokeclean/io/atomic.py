@@ -49,20 +49,28 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
             break
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = None
-    try:
-        with _signals_held():  # a Ctrl-C between creating the file and naming it would leave it
-            fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.tmp-{_HOST}-{os.getpid()}-",
-                                            suffix=target.suffix, dir=folder)
-            tmp = Path(tmp_name)
-            os.close(fd)
+    with temporary_file(folder, target.stem, target.suffix) as tmp:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         os.replace(tmp, target)
-    except BaseException:
+
+
+@contextlib.contextmanager
+def temporary_file(folder: str | os.PathLike, stem: str, suffix: str = "") -> Iterator[Path]:
+    """Yield a new empty file ``.<stem>.tmp-<host>-<pid>-<random><suffix>`` in ``folder`` (the
+    pattern :func:`remove_stale_temporaries` knows); whatever is at its name when the block
+    ends is removed."""
+    tmp = None
+    try:
+        with _signals_held():  # a Ctrl-C between creating the file and naming it would leave it
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{stem}.tmp-{_HOST}-{os.getpid()}-",
+                                            suffix=suffix, dir=folder)
+            tmp = Path(tmp_name)
+            os.close(fd)
+        yield tmp
+    finally:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
-        raise
 
 
 @contextlib.contextmanager

@@ -4,40 +4,55 @@ A map is in the world frame and has no sensor origin per point. With a trajector
 origin is the nearest trajectory position (:mod:`.origins`), so the range split and the
 range-scaled tests work; without one, the stages that need an origin are skipped and said so.
 
-Two passes over tiles with halos (:mod:`.tiles`):
+A run is a sequence of passes over tiles with halos (:mod:`.tiles`):
 
 1. **fit**: each stage with global parameters (an intensity threshold, the moments of a
    statistic, a beam spacing; :class:`~smokeclean.stages.base.StageFit`) gathers them from the
    sampled points of every tile's core (one point in ``stride`` by map index, so the sample does
    not depend on the tiling) and combines them into fixed option values;
-2. **apply**: the pipeline runs on each tile (core and halo) with those fixed values; the core's
-   stage codes are kept.
+2. **apply**, once per segment of the enabled stages (a segment ends after a stage decided over
+   groups, :class:`~smokeclean.stages.base.GroupTest`): the pipeline runs the segment's stages
+   on each tile (core and halo) with those fixed values, on the stage codes of the points as
+   they were before the pass; the core's codes are kept, and a closing group stage is decided
+   over the whole map from the seeds of every tile.
 
 Every test then looks no farther than the halo (the sum of the stages' reaches), so the tiled
-result equals the untiled one. In a map the adaptive r_min has no scan to budget: r_min is
-``range.min_range_m`` or the top of ``range.min_range_bounds_m``.
+result equals the untiled one, whichever tiles run first and on however many processes. In a map
+the adaptive r_min has no scan to budget: r_min is ``range.min_range_m`` or the top of
+``range.min_range_bounds_m``.
+
+The tile tasks read nothing but what they are sent: a :class:`MapRun` (the map's arrays in a
+store a worker opens, the config, the sample stride and the halo) and the task (the tile, the
+codes of its points, the stages to run), so the workers may be started by ``fork`` or ``spawn``.
+With more than one job the arrays go once into a scratch file the workers map
+(:mod:`smokeclean.shared_arrays`), and each task carries only the tile's indices and codes.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass
+from itertools import repeat
 
 import numpy as np
 
 from smokeclean.cloud import Cloud
 from smokeclean.config import Config
-from smokeclean.errors import EmptyCloudError
+from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError
 from smokeclean.maps.origins import RANGE_EDGES_M, nearest_origins, range_histogram
 from smokeclean.maps.tiles import Tile, make_tiles
-from smokeclean.stages import KEPT, REGISTRY, Partition
+from smokeclean.shared_arrays import LocalArrays, SharedArrays
+from smokeclean.stages import BY_NAME, KEPT, REGISTRY, Partition
 from smokeclean.stages.base import Reach
 
 # Neighbour searches without a bound of their own (SOR's, DSOR's k nearest) look this far.
 KNN_BOUND_M = 1.0
 SAMPLE_POINTS = 200_000
+# The fields of the map a tile reads (the stages need positions and intensity only).
+TILE_FIELDS = ("x", "y", "z", "intensity")
 
 
 @dataclass
@@ -59,6 +74,144 @@ class MapResult(Partition):
     sample: np.ndarray  # indices of the points the fits sampled
 
 
+@dataclass(frozen=True)
+class MapRun:
+    """What every tile task of a run reads: ``arrays`` (the map's :data:`TILE_FIELDS`, and with
+    a trajectory ``origin_index``, each point's nearest pose, and ``trajectory_m``, the poses'
+    positions) in a store any process can open, the config the tiles run (fitted values fixed),
+    the stride of the fit sample and the halo (m)."""
+
+    arrays: LocalArrays | SharedArrays
+    config: Config
+    stride: int
+    halo_m: float
+
+    def tile_input(self, tile: Tile) -> tuple[Cloud, object]:
+        """The tile's points (core first) and their origins (an (n, 3) array, or "unknown"
+        without a trajectory), as :func:`smokeclean.pipeline.prepare` takes them."""
+        arrays = self.arrays.open()
+        cloud = Cloud({name: np.asarray(arrays[name][tile.points]) for name in TILE_FIELDS
+                       if name in arrays})
+        if "origin_index" not in arrays:
+            return cloud, "unknown"
+        return cloud, arrays["trajectory_m"][arrays["origin_index"][tile.points]]
+
+
+@dataclass(frozen=True)
+class FitTask:
+    """Pass 1 on one tile: the fitting stages' parts of the sample."""
+
+    tile: Tile
+    stages: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ApplyTask:
+    """An apply pass on one tile: ``codes`` are those of ``tile.points`` before the pass;
+    ``stages`` the segment's, the last maybe a group stage."""
+
+    tile: Tile
+    codes: np.ndarray
+    stages: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class TileOutcome:
+    """What an apply pass found on one tile: its core's codes; per stage its core counts and
+    why it tested nothing (``skipped``, None when it ran); the notes; for a closing group stage
+    its seeds (map indices)."""
+
+    core_codes: np.ndarray
+    counts: list[dict]
+    notes: list[str]
+    seeds: object | None
+
+
+def gather_tile(run: MapRun, task: FitTask) -> dict[str, object]:
+    """Pass 1 on one tile: each fitting stage's part."""
+    from smokeclean.pipeline import prepare
+
+    tile = task.tile
+    cloud, origins = run.tile_input(tile)
+    prepared = prepare(cloud, run.config, origins)
+    sampled = np.zeros(len(tile.points), dtype=bool)
+    core = np.arange(len(tile.core))
+    sampled[core[tile.core % run.stride == 0]] = True
+    parts = {}
+    for stage in prepared.stages:
+        if stage.name not in task.stages:
+            continue
+        index = np.flatnonzero(prepared.split.bands[prepared.band(stage)])
+        sample = np.flatnonzero(sampled[index])
+        parts[stage.name] = stage.fit.gather(prepared.scan, index, sample,
+                                             getattr(run.config, stage.name), run.halo_m)
+    return parts
+
+
+def apply_tile(run: MapRun, task: ApplyTask) -> TileOutcome:
+    """An apply pass on one tile: the segment's stages on the points still kept (see
+    :class:`TileOutcome`)."""
+    from smokeclean.filters.aerosol import Seeds
+    from smokeclean.pipeline import prepare, run_prepared
+
+    tile = task.tile
+    cloud, origins = run.tile_input(tile)
+    prepared = prepare(cloud, run.config, origins)
+    stages = [s for s in prepared.stages if s.name in task.stages]
+    group = stages.pop() if stages and stages[-1].groups is not None else None
+    result = run_prepared(prepared, stages=stages, codes=task.codes, guard_all=False)
+    n_core = len(tile.core)
+    codes = result.stage[:n_core]
+    counts = [{"name": r.name, "code": r.code, "points_in": int((r.candidates < n_core).sum()),
+               "removed": int((codes == r.code).sum()), "milliseconds": r.milliseconds,
+               "skipped": r.skipped} for r in result.stages[1:]]
+    seeds = None
+    if group is not None:
+        started = time.perf_counter()
+        index = np.flatnonzero(prepared.split.bands[prepared.band(group)]
+                               & (result.stage == KEPT))
+        queries = np.flatnonzero(index < n_core)
+        found = group.groups.seeds(prepared.scan, index, queries,
+                                   getattr(run.config, group.name))
+        if found is not None:
+            to_map = tile.points[index]
+            seeds = Seeds(to_map[found.candidates], to_map[found.rows],
+                          np.where(found.neighbours >= 0, to_map[found.neighbours], -1))
+        skipped = (None if found is not None else group.groups.untested) if len(queries) \
+            else f"no points left in the {prepared.band(group)} band"
+        counts.append({"name": group.name, "code": group.code, "points_in": len(queries),
+                       "removed": 0, "milliseconds": (time.perf_counter() - started) * 1000,
+                       "skipped": skipped})
+    return TileOutcome(codes, counts, result.notes, seeds)
+
+
+class _TileRunner:
+    """Runs a pass's tile tasks here (one job, or one tile), or on ``jobs`` worker processes
+    started at the first pass with more than one tile; the map's arrays are then written once
+    into a shared store the workers open. ``advance(1)`` is called as each tile finishes."""
+
+    def __init__(self, jobs: int, start_method: str | None, stack: ExitStack,
+                 advance: Callable[[int], None]):
+        self.jobs, self.start_method, self.stack, self.advance = jobs, start_method, stack, advance
+        self.pool = self.shared = None
+
+    def map(self, function: Callable, run: MapRun, tasks: Sequence) -> Iterator:
+        if self.jobs <= 1 or len(tasks) <= 1:
+            for task in tasks:
+                yield function(run, task)
+                self.advance(1)
+            return
+        if self.pool is None:
+            from smokeclean.shared_arrays import shared_arrays
+            from smokeclean.workers import worker_pool
+
+            self.shared = self.stack.enter_context(shared_arrays(run.arrays.open()))
+            self.pool = self.stack.enter_context(worker_pool(self.jobs, self.start_method))
+        shared = dataclasses.replace(run, arrays=self.shared)
+        for value in self.pool.map(function, repeat(shared), tasks, chunksize=1):
+            yield value
+            self.advance(1)
+
 
 def map_config(config: Config) -> Config:
     """The config as a map runs it: r_min fixed (no per-scan budget), k-nearest searches bounded
@@ -73,6 +226,34 @@ def map_config(config: Config) -> Config:
     return dataclasses.replace(config, **changes)
 
 
+def check_map(cloud: Cloud, config: Config, name: str = "the map") -> None:
+    """Refuse before any work (``name`` says which map): 0 points, no valid point (every one
+    NaN, infinite or the (0, 0, 0) no-return), or no intensity (finite at the valid points)
+    when an enabled stage needs it."""
+    if len(cloud) == 0:
+        raise EmptyCloudError(f"{name} holds 0 points; there is nothing to clean")
+    valid = _valid(cloud)
+    if not valid.any():
+        raise EmptyCloudError(f"{name}: all {len(cloud)} points are NaN, infinite or (0, 0, 0) "
+                              "no-returns; there is nothing to clean")
+    if not any("intensity" in s.needs for s in REGISTRY if getattr(config, s.name).enabled):
+        return
+    if not cloud.has("intensity"):
+        raise MissingFieldError("intensity", cloud.field_names,
+                                f"{name} needs it for {config.base}; use a preset without "
+                                "intensity stages (ror, sor, dror, dsor) or add the field")
+    bad = int((valid & ~np.isfinite(cloud.column("intensity"))).sum())
+    if bad:
+        raise InputError(f"{name}: intensity is NaN or infinite at {bad} points with valid "
+                         "coordinates; fix the map or drop those points")
+
+
+def _valid(cloud: Cloud) -> np.ndarray:
+    """The points that are measurements (as the pipeline's): finite and not (0, 0, 0)."""
+    x, y, z = (cloud.fields[a] for a in "xyz")
+    return np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & ((x != 0) | (y != 0) | (z != 0))
+
+
 def _reach_of(config: Config, reach: Reach) -> float:
     """The halo: how far the tests of the enabled stages can look, added up (a stage's decision
     about a point can depend on earlier stages' decisions about its neighbours)."""
@@ -82,91 +263,6 @@ def _reach_of(config: Config, reach: Reach) -> float:
         if section.enabled and stage.reach is not None:
             total += stage.reach(section, reach)
     return max(total, 1e-3)
-
-
-@dataclass
-class _State:
-    """What the tile tasks read; set before the worker processes start, so they share it.
-    ``origin_index``: each point's nearest trajectory pose (None without a trajectory)."""
-
-    cloud: Cloud
-    config: Config
-    trajectory_m: np.ndarray | None
-    origin_index: np.ndarray | None
-    stride: int
-    tiles: list[Tile] = field(default_factory=list)
-    halo_m: float = 0.0
-    fits: list[str] = field(default_factory=list)
-    codes: np.ndarray | None = None  # every point's stage code so far
-    segment: list = field(default_factory=list)  # the stages this pass runs, the last maybe
-    # a group stage (decided over the whole map after the pass)
-
-
-_STATE: _State | None = None
-
-
-def _tile_cloud(tile: Tile) -> tuple[Cloud, object]:
-    cloud = _STATE.cloud.take(tile.points)
-    if _STATE.origin_index is None:
-        return cloud, "unknown"
-    return cloud, _STATE.trajectory_m[_STATE.origin_index[tile.points]]
-
-
-def _gather_tile(number: int) -> dict[str, object]:
-    """Pass 1 on one tile: each fitting stage's part."""
-    from smokeclean.pipeline import prepare
-
-    tile = _STATE.tiles[number]
-    cloud, origins = _tile_cloud(tile)
-    prepared = prepare(cloud, _STATE.config, origins)
-    sampled = np.zeros(len(cloud), dtype=bool)
-    core = np.arange(len(tile.core))
-    sampled[core[tile.core % _STATE.stride == 0]] = True
-    parts = {}
-    for stage in prepared.stages:
-        if stage.name not in _STATE.fits:
-            continue
-        index = np.flatnonzero(prepared.split.bands[prepared.band(stage)])
-        sample = np.flatnonzero(sampled[index])
-        parts[stage.name] = stage.fit.gather(prepared.scan, index, sample,
-                                             getattr(_STATE.config, stage.name), _STATE.halo_m)
-    return parts
-
-
-def _apply_tile(number: int):
-    """Pass 2 on one tile: the segment's stages on the points still kept; the core's codes,
-    per-stage core counts, notes, warnings and, for a closing group stage, its seeds (map
-    indices)."""
-    from smokeclean.filters.aerosol import Seeds
-    from smokeclean.pipeline import prepare, run_prepared
-
-    tile = _STATE.tiles[number]
-    cloud, origins = _tile_cloud(tile)
-    prepared = prepare(cloud, _STATE.config, origins)
-    stages = [s for s in _STATE.segment if s in prepared.stages]
-    group = stages.pop() if stages and stages[-1].groups is not None else None
-    result = run_prepared(prepared, stages=stages, codes=_STATE.codes[tile.points],
-                          guard_all=False)
-    n_core = len(tile.core)
-    codes = result.stage[:n_core]
-    counts = [{"name": r.name, "code": r.code, "points_in": int((r.candidates < n_core).sum()),
-               "removed": int((codes == r.code).sum()), "milliseconds": r.milliseconds}
-              for r in result.stages[1:]]
-    seeds = None
-    if group is not None:
-        started = time.perf_counter()
-        index = np.flatnonzero(prepared.split.bands[prepared.band(group)]
-                               & (result.stage == KEPT))
-        queries = np.flatnonzero(index < n_core)
-        found = group.groups.seeds(prepared.scan, index, queries,
-                                   getattr(_STATE.config, group.name))
-        if found is not None:
-            to_map = tile.points[index]
-            seeds = Seeds(to_map[found.candidates], to_map[found.rows],
-                          np.where(found.neighbours >= 0, to_map[found.neighbours], -1))
-        counts.append({"name": group.name, "code": group.code, "points_in": len(queries),
-                       "removed": 0, "milliseconds": (time.perf_counter() - started) * 1000})
-    return codes, counts, result.notes, result.warnings, seeds
 
 
 def _segments(config: Config, have: set[str]) -> list[list]:
@@ -181,103 +277,122 @@ def _segments(config: Config, have: set[str]) -> list[list]:
     return segments + ([current] if current else [])
 
 
-def _fitting_stages(config: Config, have_origin: bool) -> list[str]:
-    names = []
-    for stage in REGISTRY:
-        section = getattr(config, stage.name)
-        if section.enabled and stage.fit is not None and (have_origin or
-                                                         "origin" not in stage.needs):
-            names.append(stage.name)
-    return names
+def _fitting_stages(config: Config, have_origin: bool) -> tuple[str, ...]:
+    return tuple(stage.name for stage in REGISTRY
+                 if getattr(config, stage.name).enabled and stage.fit is not None
+                 and (have_origin or "origin" not in stage.needs))
 
 
-def _pool_map(function: Callable, count: int, jobs: int, advance: Callable[[int], None]):
-    """function(i) for i < count, on ``jobs`` forked processes sharing the module state."""
-    if jobs <= 1 or count <= 1:
-        for i in range(count):
-            yield function(i)
-            advance(1)
-        return
-    from smokeclean.workers import worker_pool
+def _map_arrays(cloud: Cloud, trajectory_m: np.ndarray | None,
+                origin_index: np.ndarray | None) -> dict[str, np.ndarray]:
+    arrays = {name: cloud.fields[name] for name in TILE_FIELDS if cloud.has(name)}
+    if trajectory_m is not None:
+        arrays.update(origin_index=origin_index, trajectory_m=trajectory_m)
+    return arrays
 
-    with worker_pool(jobs, "fork") as pool:
-        for value in pool.map(function, range(count), chunksize=1):
-            yield value
-            advance(1)
+
+def _fit_pass(run: MapRun, tiles: list[Tile], names: tuple[str, ...],
+              runner: _TileRunner) -> dict[str, dict]:
+    """Pass 1: the fitted option values of each fitting stage."""
+    parts = list(runner.map(gather_tile, run, [FitTask(tile, names) for tile in tiles]))
+    fitted = {}
+    for name in names:
+        stage = BY_NAME[name]
+        fitted[name] = stage.fit.combine([p[name] for p in parts if name in p],
+                                         getattr(run.config, name))
+    return fitted
+
+
+def _apply_pass(run: MapRun, tiles: list[Tile], codes: np.ndarray, segment: list,
+                runner: _TileRunner, per_stage: dict[str, dict], notes: list[str]
+                ) -> np.ndarray:
+    """One apply pass: the codes after it; each stage's totals and the notes are added to."""
+    names = tuple(stage.name for stage in segment)
+    tasks = [ApplyTask(tile, codes[tile.points], names) for tile in tiles]
+    after = codes.copy()
+    seeds = []
+    for tile, outcome in zip(tiles, runner.map(apply_tile, run, tasks)):
+        after[tile.core] = outcome.core_codes
+        for entry in outcome.counts:
+            total = per_stage.setdefault(entry["name"], {
+                "name": entry["name"], "code": entry["code"], "points_in": 0, "removed": 0,
+                "milliseconds": 0.0, "skipped": []})
+            for key in ("points_in", "removed", "milliseconds"):
+                total[key] += entry[key]
+            if entry["skipped"] is not None:
+                total["skipped"].append((entry["points_in"], entry["skipped"]))
+            else:
+                total["ran"] = True
+        notes += [n for n in outcome.notes if n not in notes]
+        if outcome.seeds is not None:
+            seeds.append(outcome.seeds)
+    if segment[-1].groups is not None:
+        _resolve_groups(segment[-1], seeds, after, run.config, per_stage)
+    return after
+
+
+def _skip_warnings(per_stage: dict[str, dict]) -> list[str]:
+    """A stage that tested no point in any tile, with why: the reasons of the tiles that had
+    points in its band, else that its band was empty (what one run over the map would say); a
+    stage that ran in some tile is not warned about for the tiles where it could not."""
+    out = []
+    for entry in per_stage.values():
+        skipped = entry.pop("skipped")
+        if entry.pop("ran", False) or not skipped:
+            continue
+        reasons = [why for seen, why in skipped if seen] or [why for _, why in skipped]
+        out += [f"{entry['name']}: {why}" for why in dict.fromkeys(reasons)]
+    return out
 
 
 def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray | None = None,
               *, tile_size_m: float = 50.0, jobs: int = 1,
-              advance: Callable[[int], None] = lambda n: None) -> MapResult:
+              advance: Callable[[int], None] = lambda n: None,
+              start_method: str | None = None) -> MapResult:
     """Clean ``cloud`` (a map, world frame) in tiles; see the module docstring.
 
-    ``advance(n)`` is called as tiles finish, two passes' worth when stages fit parameters.
+    ``jobs`` worker processes (started by ``start_method``: ``fork``, ``forkserver``, ``spawn``
+    or the platform's default); ``advance(n)`` is called as tiles finish, one pass' worth per
+    pass.
     """
-    global _STATE
     started = time.perf_counter()
-    if len(cloud) == 0:
-        raise EmptyCloudError("the map holds 0 points; there is nothing to clean")
+    check_map(cloud, config)
     config = map_config(config)
     have_origin = trajectory_positions_m is not None
     x, y = cloud.fields["x"], cloud.fields["y"]
     valid = np.isfinite(x) & np.isfinite(y) & np.isfinite(cloud.fields["z"])
     origin_index, ranges = None, np.zeros(0)
     if have_origin:
-        trajectory_positions_m = np.asarray(trajectory_positions_m, dtype=np.float64)
+        trajectory_positions_m = np.ascontiguousarray(trajectory_positions_m, dtype=np.float64)
         origin_index, ranges = nearest_origins(cloud, trajectory_positions_m)
     max_range = float(ranges[np.isfinite(ranges)].max()) if len(ranges) else 0.0
     if config.range.apply_max_range:
         max_range = min(max_range, _r_max(config))
     stride = max(1, int(valid.sum()) // SAMPLE_POINTS)
-    _STATE = _State(cloud, config, trajectory_positions_m, origin_index, stride,
-                    fits=_fitting_stages(config, have_origin))
+    run = MapRun(LocalArrays(_map_arrays(cloud, trajectory_positions_m, origin_index)), config,
+                 stride, KNN_BOUND_M)
+    fitting = _fitting_stages(config, have_origin)
+    have = {"intensity", "origin"} if have_origin else {"intensity"}
+    per_stage: dict[str, dict] = {}
+    notes: list[str] = []
     fitted = {}
-    try:
-        if _STATE.fits:
-            _STATE.halo_m = KNN_BOUND_M
-            _STATE.tiles = make_tiles(x, y, max(tile_size_m, KNN_BOUND_M), KNN_BOUND_M)
-            parts = list(_pool_map(_gather_tile, len(_STATE.tiles), jobs, advance))
-            for stage in REGISTRY:
-                if stage.name in _STATE.fits:
-                    section = getattr(config, stage.name)
-                    values = stage.fit.combine([p[stage.name] for p in parts
-                                                if stage.name in p], section)
-                    fitted[stage.name] = values
-                    config = dataclasses.replace(
-                        config, **{stage.name: dataclasses.replace(section, **values)})
-            _STATE.config = config
+    with ExitStack() as stack:
+        runner = _TileRunner(jobs, start_method, stack, advance)
+        if fitting:
+            fit_tiles = make_tiles(x, y, max(tile_size_m, KNN_BOUND_M), KNN_BOUND_M)
+            fitted = _fit_pass(run, fit_tiles, fitting, runner)
+            del fit_tiles
+            config = dataclasses.replace(config, **{
+                name: dataclasses.replace(getattr(config, name), **values)
+                for name, values in fitted.items()})
         r_min = config.range.min_range_m if config.range.split else None
         halo = max(_reach_of(config, Reach(max_range, np.deg2rad(0.2), r_min)), KNN_BOUND_M)
-        _STATE.halo_m = halo
-        _STATE.tiles = tiles = make_tiles(x, y, max(tile_size_m, halo), halo)
-        _STATE.codes = np.zeros(len(cloud), dtype=np.uint8)
-        per_stage: dict[str, dict] = {}
-        notes, warnings = [], []
-        have = {"intensity", "origin"} if have_origin else {"intensity"}
+        run = dataclasses.replace(run, config=config, halo_m=halo)
+        tiles = make_tiles(x, y, max(tile_size_m, halo), halo)
+        codes = np.zeros(len(cloud), dtype=np.uint8)
         for segment in _segments(config, have):
-            _STATE.segment = segment
-            seeds = []
-            # every tile of the pass reads the codes as they were before it (so the tiles may
-            # run in any order, as the untiled run sees them)
-            after = _STATE.codes.copy()
-            for tile, (core_codes, counts, tile_notes, tile_warnings, tile_seeds) in zip(
-                    tiles, _pool_map(_apply_tile, len(tiles), jobs, advance)):
-                after[tile.core] = core_codes
-                for entry in counts:
-                    total = per_stage.setdefault(entry["name"], {
-                        **entry, "points_in": 0, "removed": 0, "milliseconds": 0.0})
-                    for key in ("points_in", "removed", "milliseconds"):
-                        total[key] += entry[key]
-                notes += [n for n in tile_notes if n not in notes]
-                warnings += [w for w in tile_warnings if w not in warnings]
-                if tile_seeds is not None:
-                    seeds.append(tile_seeds)
-            _STATE.codes = after
-            if segment[-1].groups is not None:
-                _resolve_groups(segment[-1], seeds, config, per_stage)
-        codes = _STATE.codes
-    finally:
-        _STATE = None
+            codes = _apply_pass(run, tiles, codes, segment, runner, per_stage, notes)
+    warnings = _skip_warnings(per_stage)
     if not have_origin:
         skipped = [s.name for s in REGISTRY if getattr(config, s.name).enabled
                    and s.needs & {"origin", "scan_lines"}]
@@ -293,21 +408,20 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
                      have_origin, sample)
 
 
-def _resolve_groups(stage, seeds: list, config: Config, per_stage: dict) -> None:
-    """The group stage's map-wide decision over the seeds of every tile."""
+def _resolve_groups(stage, seeds: list, codes: np.ndarray, config: Config,
+                    per_stage: dict) -> None:
+    """The group stage's map-wide decision over the seeds of every tile, written into
+    ``codes``."""
     from smokeclean.filters.aerosol import Seeds
 
     started = time.perf_counter()
-    codes = _STATE.codes
     if seeds:
         merged = Seeds(np.concatenate([s.candidates for s in seeds]),
                        np.concatenate([s.rows for s in seeds]),
                        np.vstack([s.neighbours for s in seeds]))
         removed = stage.groups.resolve(merged, len(codes), getattr(config, stage.name))
         codes[removed & (codes == KEPT)] = stage.code
-    entry = per_stage.setdefault(stage.name, {"name": stage.name, "code": stage.code,
-                                              "points_in": 0, "removed": 0,
-                                              "milliseconds": 0.0})
+    entry = per_stage[stage.name]
     entry["removed"] = int((codes == stage.code).sum())
     entry["milliseconds"] += (time.perf_counter() - started) * 1000
 

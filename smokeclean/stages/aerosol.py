@@ -38,6 +38,10 @@ from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
 from smokeclean.options import Section, band_option, option, search_bound_option
 from smokeclean.stages.base import GroupTest, ScanView, Stage, StageFit, StageOutput
 
+# Why the stage tests nothing when its gate is undefined.
+UNTESTED = ("intensity holds one value, so there is no dark return to test "
+            "(aerosol.constant_intensity: geometry tests every point)")
+
 
 @dataclass(frozen=True)
 class AerosolConfig(Section):
@@ -269,9 +273,7 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
         else None
     seeds, details = seeds_of(scan, index, cfg, directions=directions)
     if seeds is None:
-        return StageOutput.keep_all(len(index), "intensity holds one value, so there is no "
-                                    "dark return to test (aerosol.constant_intensity: "
-                                    "geometry tests every point)", details)
+        return StageOutput.keep_all(len(index), UNTESTED, details)
     removed, kept = _resolve(seeds, len(index), cfg)
     through = 0
     if cfg.through_front:
@@ -358,5 +360,6 @@ def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
 STAGE = Stage(12, "The aerosol stage (default)", AerosolConfig, apply,
               needs=frozenset({"intensity", "origin"}), fit=StageFit(_gather, _combine),
               reach=lambda cfg, reach: _bound(cfg),
-              groups=GroupTest(_tile_seeds, lambda seeds, n, cfg: _resolve(seeds, n, cfg)[0]),
+              groups=GroupTest(_tile_seeds, lambda seeds, n, cfg: _resolve(seeds, n, cfg)[0],
+                               UNTESTED),
               imports=("scipy.spatial", "scipy.sparse.csgraph"))

@@ -110,11 +110,13 @@ class GroupTest:
     """A stage decided over groups of points (connected components) in two parts, so a tiled map
     gets what one run over the whole map would: ``seeds(scan, index, queries, settings)`` on each
     tile returns a :class:`~smokeclean.filters.aerosol.Seeds` (indices into ``index``) for the
-    candidates among ``queries`` (the core), or None; ``resolve(seeds, n_points, settings)``
-    takes the seeds of every tile (indices into the map) and returns the removed mask."""
+    candidates among ``queries`` (the core), or None when it tests nothing (``untested`` says
+    why); ``resolve(seeds, n_points, settings)`` takes the seeds of every tile (indices into the
+    map) and returns the removed mask."""
 
     seeds: Callable
     resolve: Callable
+    untested: str = "tested no point"
 
 
 @dataclass(frozen=True)
