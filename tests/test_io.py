@@ -1168,3 +1168,26 @@ def test_laz_decoder_panic_is_an_input_error(tmp_path):
     (tmp_path / "noitems.laz").write_bytes(bytes(data))
     with pytest.raises(InputError, match=r"noitems\.laz: not a valid LAS/LAZ file \(.*LazItem"):
         load(tmp_path / "noitems.laz")
+
+
+@pytest.mark.parametrize("name, fields, match", [
+    ("m.las", {"intensity": np.array([1.5, 2.0], np.float32)}, "intensity"),
+    ("m.laz", {"intensity": np.array([1.0, 2.0], np.float32), "half": np.zeros(2, np.float16)},
+     "half"),
+    ("m.ply", {"multi": np.zeros((2, 2), np.float32)}, "shape"),
+    ("m.pcd", {"with space": np.zeros(2, np.float32)}, "with space"),
+    ("m.bin", {"intensity": np.zeros(2, np.float32), "ring": np.zeros(2, np.uint16)}, "ring"),
+])
+def test_check_writable_raises_what_save_would_without_writing(tmp_path, name, fields, match):
+    from smokeclean.io import check_writable
+
+    cloud = Cloud.from_arrays(np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]), **fields)
+    with pytest.raises(OutputError, match=match) as checked:
+        check_writable(cloud, tmp_path / name)
+    assert not list(tmp_path.iterdir())
+    with pytest.raises(OutputError) as saved:
+        save(cloud, tmp_path / name)
+    assert str(checked.value) == str(saved.value) and not list(tmp_path.iterdir())
+    fine = Cloud.from_arrays(np.array([[1.0, 2.0, 3.0]]), intensity=np.array([3.0], np.float32))
+    check_writable(fine, tmp_path / name)
+    assert not list(tmp_path.iterdir())

@@ -37,6 +37,9 @@ WRITERS: dict[str, Callable[..., Path]] = {
     "las": las.write,
     "laz": functools.partial(las.write, compress=True),
 }
+# What each writer would refuse, checked without writing (before a long run).
+CHECKS: dict[str, Callable[..., None]] = {"pcd": pcd.check, "ply": ply.check, "bin": kitti.check,
+                                          "las": las.check, "laz": las.check}
 FORMATS = sorted(READERS)
 # File extension -> format name.
 EXTENSIONS = {".pcd": "pcd", ".ply": "ply", ".bin": "bin", ".las": "las", ".laz": "laz"}
@@ -104,4 +107,12 @@ def save(cloud: Cloud, path: str | os.PathLike, format: str | None = None, **opt
                           f"check the folder's permissions and free space") from None
 
 
-__all__ = ["EXTENSIONS", "FORMATS", "READERS", "WRITERS", "guess_format", "load", "save"]
+def check_writable(cloud: Cloud, path: str | os.PathLike, format: str | None = None) -> None:
+    """Raise the error :func:`save` would for the fields and values of ``cloud`` (a field the
+    format cannot hold, a value out of its range), without writing: what a long run checks
+    before it starts."""
+    CHECKS[guess_format(path, format)](cloud, path)
+
+
+__all__ = ["CHECKS", "EXTENSIONS", "FORMATS", "READERS", "WRITERS", "check_writable",
+           "guess_format", "load", "save"]

@@ -33,13 +33,8 @@ def read(path: str | os.PathLike) -> Cloud:
     return Cloud({name: np.ascontiguousarray(data[:, i]) for i, name in enumerate(FIELDS)})
 
 
-def write(cloud: Cloud, path: str | os.PathLike, *, drop_fields: bool = False) -> Path:
-    """Write ``cloud`` as a KITTI ``.bin`` scan (atomically) and return the path.
-
-    Needs an ``intensity`` field (MissingFieldError otherwise). Fields other than x, y, z and
-    intensity raise OutputError unless ``drop_fields`` is True.
-    """
-    path = Path(path)
+def check(cloud: Cloud, path: str | os.PathLike, *, drop_fields: bool = False) -> None:
+    """Raise the error :func:`write` would for ``cloud``, without writing."""
     if "intensity" not in cloud.fields:
         raise MissingFieldError("intensity", cloud.field_names,
                                 f"{path}: a KITTI .bin scan stores x y z intensity")
@@ -52,6 +47,16 @@ def write(cloud: Cloud, path: str | os.PathLike, *, drop_fields: bool = False) -
         if np.asarray(cloud.fields[name]).ndim != 1:
             raise OutputError(f"{path}: field {name!r} has shape {cloud.fields[name].shape}; "
                               f"KITTI .bin needs one value per point")
+
+
+def write(cloud: Cloud, path: str | os.PathLike, *, drop_fields: bool = False) -> Path:
+    """Write ``cloud`` as a KITTI ``.bin`` scan (atomically) and return the path.
+
+    Needs an ``intensity`` field (MissingFieldError otherwise). Fields other than x, y, z and
+    intensity raise OutputError unless ``drop_fields`` is True.
+    """
+    path = Path(path)
+    check(cloud, path, drop_fields=drop_fields)
     data = np.empty((len(cloud), 4), dtype="<f4")
     for i, name in enumerate(FIELDS):
         data[:, i] = cloud.fields[name]

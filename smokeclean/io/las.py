@@ -249,6 +249,11 @@ def write(cloud: Cloud, path: str | os.PathLike, *, compress: bool = False) -> P
     return path
 
 
+def check(cloud: Cloud, path: str | os.PathLike) -> None:
+    """Raise the OutputError :func:`write` would for ``cloud``, without writing."""
+    _header_for(cloud, Path(path))
+
+
 def _header_for(cloud: Cloud, path: Path):
     """The header to write ``cloud`` with: the cloud's own LAS header adapted, or a new one."""
     laspy = _laspy()

@@ -509,6 +509,11 @@ def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Pat
     return path
 
 
+def check(cloud: Cloud, path: str | os.PathLike) -> None:
+    """Raise the OutputError :func:`write` would for ``cloud``, without writing."""
+    _writable_fields(cloud, Path(path))
+
+
 def _writable_fields(cloud: Cloud, path: Path) -> dict[str, np.ndarray]:
     fields = {}
     for field, values in cloud.fields.items():

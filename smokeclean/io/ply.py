@@ -211,16 +211,7 @@ def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Pat
     if data not in DATA_MODES:
         raise OutputError(f"{path}: PLY data mode {data!r} is unknown; use one of "
                           f"{', '.join(DATA_MODES)}")
-    props = {}
-    for field, values in cloud.fields.items():
-        values = np.asarray(values)
-        if not field or any(c.isspace() for c in field):
-            raise OutputError(f"{path}: field name {field!r} cannot be a PLY property name; "
-                              f"rename the field")
-        if values.ndim != 1:
-            raise OutputError(f"{path}: field {field!r} has shape {values.shape}; PLY holds one "
-                              f"value per property, save as .pcd to keep multi-column fields")
-        props[field] = _narrow(values, field, path)
+    props = _properties(cloud, path)
     n = len(cloud)
     fmt = "binary_little_endian" if data == "binary" else "ascii"
     header = ["ply", f"format {fmt} 1.0"]
@@ -239,6 +230,26 @@ def write(cloud: Cloud, path: str | os.PathLike, *, data: str = "binary") -> Pat
                 records[p] = v
             f.write(records.tobytes())
     return path
+
+
+def check(cloud: Cloud, path: str | os.PathLike) -> None:
+    """Raise the OutputError :func:`write` would for ``cloud``, without writing."""
+    _properties(cloud, Path(path))
+
+
+def _properties(cloud: Cloud, path: Path) -> dict[str, np.ndarray]:
+    """Property name -> values in a dtype PLY holds, or OutputError."""
+    props = {}
+    for field, values in cloud.fields.items():
+        values = np.asarray(values)
+        if not field or any(c.isspace() for c in field):
+            raise OutputError(f"{path}: field name {field!r} cannot be a PLY property name; "
+                              f"rename the field")
+        if values.ndim != 1:
+            raise OutputError(f"{path}: field {field!r} has shape {values.shape}; PLY holds one "
+                              f"value per property, save as .pcd to keep multi-column fields")
+        props[field] = _narrow(values, field, path)
+    return props
 
 
 def _narrow(values: np.ndarray, field: str, path: Path) -> np.ndarray:
