@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-dask", action="store_true")
     args = parser.parse_args(argv)
 
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     smokeclean = [sys.executable, "-m", "smokeclean"]
     rows = []

@@ -6,7 +6,7 @@ Each session is simulated (scans in the sensor frame, poses, labels), and its ma
 a SLAM system would: every raw scan moved into the world frame by its pose, one point (the
 first seen) per 0.1 m voxel, labels kept. Methods:
 
-* carve: :func:`smokeclean.maps.carve.carve_session` on that map with the session's scans;
+* carve: :func:`smokeclean.maps.carve.carve_map` on that map with the session's scans;
 * default: ``smokeclean.pipeline.run(scan, preset_config("default"))`` on every scan, the map
   accumulated from the kept points;
 * default + carve: that map carved with the raw scans' beams (a beam that ended in aerosol
@@ -78,23 +78,23 @@ def occupied(map_xyz: np.ndarray, kept_xyz: np.ndarray) -> np.ndarray:
                    voxel_keys(kept_xyz.astype(np.float64), MAP_VOXEL_M))
 
 
-def timed_carve(map_cloud, scans, poses, options: dict, memory: bool):
+def timed_carve(map_cloud, scans, poses, settings, memory: bool):
     """(transient mask, ms per scan, peak MB or None)."""
-    from smokeclean.maps.carve import carve_session
+    from smokeclean.maps.carve import carve_map
 
     started = time.perf_counter()
-    transient = carve_session(map_cloud, scans, poses, **options)
+    transient = carve_map(map_cloud, scans, poses, settings).smoke_mask
     ms = (time.perf_counter() - started) * 1e3 / len(scans)
     peak_mb = None
     if memory:
         tracemalloc.start()
-        carve_session(map_cloud, scans, poses, **options)
+        carve_map(map_cloud, scans, poses, settings)
         peak_mb = tracemalloc.get_traced_memory()[1] / 2 ** 20
         tracemalloc.stop()
     return transient, ms, peak_mb
 
 
-def run_session(item, cache, options: dict, with_default: bool, memory: bool):
+def run_session(item, cache, options, with_default: bool, memory: bool):
     """Per method: (Counts, [ms per scan]); and the session's cells of the timing table
     (:data:`FACT_COLUMNS` after the name)."""
     from smokeclean.analysis.metrics import count
@@ -132,14 +132,18 @@ def run_session(item, cache, options: dict, with_default: bool, memory: bool):
                      for v in facts]
 
 
-def parse_options(pairs: list[str]) -> dict:
-    options = {}
+def parse_options(pairs: list[str]):
+    """The carving options (:class:`~smokeclean.maps.carve.CarveConfig`), checked as the
+    config checks them, from ``name=value`` pairs (YAML values)."""
+    import yaml
+
+    from smokeclean.config import resolve
+
+    overrides = {}
     for pair in pairs:
         name, _, value = pair.partition("=")
-        number = float(value)
-        options[name] = int(number) if name in ("min_free", "dilation_voxels",
-                                                "chunk_samples") else number
-    return options
+        overrides[f"carve.{name}"] = yaml.safe_load(value)
+    return resolve(None, None, overrides)[1].carve
 
 
 def main(argv=None) -> int:
@@ -156,9 +160,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-memory", action="store_true", help="skip the peak-memory run")
     args = parser.parse_args(argv)
 
+    from smokeclean import tables
     from smokeclean.analysis.evaluation import Score, markdown_table
     from smokeclean.analysis.metrics import pooled
-    from smokeclean.outputs import tables
 
     print("command: python scripts/bench_carve.py " + " ".join(sys.argv[1:] if argv is None
                                                                 else argv) + "\n")

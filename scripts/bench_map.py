@@ -125,7 +125,7 @@ def quality(frames: int) -> list[list[str]]:
 
 def speed(points: int, frames: int) -> None:
     """Throughput and peak memory of each run on one large map (see the module docstring)."""
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -161,7 +161,7 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-speed", action="store_true")
     args = parser.parse_args(argv)
 
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     if not args.skip_speed:
         speed(args.points, args.frames)

@@ -114,7 +114,7 @@ def variant_table(variants, seeds, methods, cache) -> tuple[str, list, dict]:
 
 
 def _markdown(header, rows) -> str:
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     return markdown_table(header, rows, [False] + [True] * (len(header) - 1))
 

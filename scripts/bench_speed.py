@@ -221,7 +221,7 @@ def main(argv=None) -> int:
 
     import smokeclean
     from smokeclean._open3d import open3d
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     o3d = open3d()
     from smokeclean.sim import simulate_scan

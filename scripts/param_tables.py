@@ -13,7 +13,8 @@ from smokeclean.stages import BY_NAME
 
 # Titles of the sections that are not stages.
 TITLES = {"input": "What is read from the cloud",
-          "range": "Stage 1, range split (paper Sec. III-A)"}
+          "range": "Stage 1, range split (paper Sec. III-A)",
+          "carve": "Free-space carving of session maps (`map --session ... --carve`)"}
 
 
 def _value(value) -> str:

@@ -10,7 +10,8 @@ import pytest
 from smokeclean.cloud import Cloud
 from smokeclean.errors import ConfigError, InputError
 from smokeclean.maps.carve import (
-    carve_session,
+    CarveConfig,
+    carve_map,
     free_space_counts,
     transient_mask,
     voxel_keys,
@@ -170,7 +171,7 @@ def _rotation_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def test_carve_session_transforms_sensor_frame_scans(counted):
+def test_carve_map_transforms_sensor_frame_scans(counted):
     scans, xyz, labels, free, hits = counted
     poses = np.tile(np.eye(4), (len(scans), 1, 1))
     clouds = []
@@ -179,8 +180,10 @@ def test_carve_session_transforms_sensor_frame_scans(counted):
         poses[i, :3, 3] = origin
         local = (endpoints - origin) @ poses[i, :3, :3]
         clouds.append(Cloud.from_arrays(local.astype(np.float32)))
-    transient = carve_session(Cloud.from_arrays(xyz), clouds, poses)
+    result = carve_map(Cloud.from_arrays(xyz), clouds, poses)
+    transient = result.smoke_mask
     assert transient.dtype == bool and transient.shape == (len(xyz),)
+    assert result.scans == len(scans) and not result.warnings
     assert transient[labels == 2].all() and not transient[labels != 2].any()
     assert np.array_equal(transient, transient_mask(free, hits))
 
@@ -199,7 +202,7 @@ def test_world_scans_round_trip():
     ({"voxel_m": 0.0}, "voxel_m"), ({"voxel_m": np.nan}, "voxel_m"),
     ({"end_margin_m": -1.0}, "end_margin_m"), ({"max_range_m": 0.0}, "max_range_m"),
     ({"pass_radius_m": np.inf}, "pass_radius_m"), ({"surface_margin_m": "1"}, "surface_margin"),
-    ({"dilation_voxels": 4}, "dilation_voxels"), ({"dilation_voxels": 1.0}, "dilation_voxels"),
+    ({"dilation_voxels": 4}, "dilation_voxels"), ({"dilation_voxels": 1.5}, "dilation_voxels"),
     ({"chunk_samples": 0}, "chunk_samples"),
 ])
 def test_bad_options_are_config_errors(options, match):
@@ -212,11 +215,13 @@ def test_bad_rule_and_unknown_options():
         transient_mask(np.zeros(1), np.zeros(1), min_free=0)
     with pytest.raises(ConfigError, match="min_ratio"):
         transient_mask(np.zeros(1), np.zeros(1), min_ratio=1.5)
-    cloud = Cloud.from_arrays(np.zeros((1, 3)))
-    with pytest.raises(ConfigError, match="unknown carve option voxel"):
-        carve_session(cloud, [cloud], np.eye(4)[None], voxel=0.2)
-    with pytest.raises(ConfigError, match="min_ratio"):
-        carve_session(cloud, [cloud], np.eye(4)[None], min_ratio=-1)
+    from smokeclean.config import resolve
+
+    with pytest.raises(ConfigError, match="unknown option 'carve.voxel'"):
+        resolve(None, {"carve": {"voxel": 0.2}})
+    with pytest.raises(ConfigError, match="carve.min_ratio"):
+        resolve(None, None, {"carve.min_ratio": -1})
+    assert resolve(None, None, {"carve.min_free": 2})[1].carve == CarveConfig(min_free=2)
 
 
 def test_bad_inputs_are_input_errors():
@@ -228,9 +233,11 @@ def test_bad_inputs_are_input_errors():
     with pytest.raises(InputError, match="endpoints"):
         free_space_counts(np.zeros((1, 3)), [(np.zeros(3), np.zeros(3))])
     with pytest.raises(InputError, match="poses of shape"):
-        carve_session(cloud, [cloud, cloud], np.eye(4)[None])
-    with pytest.raises(InputError, match="NaN"):
-        carve_session(cloud, [cloud], np.full((1, 4, 4), np.nan))
+        carve_map(cloud, [cloud, cloud], np.eye(4)[None])
+    poses = np.tile(np.eye(4), (2, 1, 1))
+    poses[1, 0, 3] = np.nan
+    with pytest.raises(InputError, match="pose 1 .of 2. holds NaN"):
+        carve_map(cloud, [cloud, cloud], poses)
     with pytest.raises(InputError, match="km from the origin"):
         free_space_counts(np.array([[1e6, 0.0, 0.0]]), [])
     with pytest.raises(InputError, match="free counts"):

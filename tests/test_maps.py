@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -60,25 +61,45 @@ def test_small_tiles_on_any_number_of_processes_equal_untiled(session_map, prese
 
 
 @pytest.mark.parametrize("start_method", ["fork", "spawn"])
-def test_tile_tasks_carry_what_they_read_under_fork_and_spawn(session_map, start_method):
-    """Spawned workers inherit nothing: the same codes as one process; the parent's environment
-    and neighbour-query threads are left as they were, and the shared arrays' scratch file is
-    gone afterwards."""
-    import os
+def test_tile_tasks_carry_what_they_read_under_fork_and_spawn(tmp_path, session_map,
+                                                                start_method):
+    """Spawned workers inherit nothing: the same codes as one process. In the process that ran
+    the map, the environment and the neighbour-query threads are left as they were and the
+    shared arrays' scratch file is gone. (Run in a process of its own: a spawn pool leaves
+    multiprocessing's resource tracker running beside the process until it exits.)"""
+    import subprocess
+    import sys
 
-    from smokeclean.filters.neighbors import query_workers
-    from smokeclean.shared_arrays import MEMORY_FOLDER
+    script = f"""
+import json, os, sys
+import numpy as np
+import smokeclean
+from smokeclean.config import preset_config
+from smokeclean.filters.neighbors import query_workers
+from smokeclean.maps.clean import clean_map
+from smokeclean.maps.trajectory import read_trajectory
+from smokeclean.shared_arrays import MEMORY_FOLDER
 
+cloud = smokeclean.load({str(DATA / "map.pcd")!r})
+trajectory = read_trajectory({str(DATA / "poses.txt")!r}).positions_m
+environment, threads = dict(os.environ), query_workers()
+result = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=3.0, jobs=2,
+                   start_method={start_method!r})
+np.save({str(tmp_path / "stage.npy")!r}, result.stage)
+scratch = MEMORY_FOLDER.glob(f".shared-arrays.tmp-*-{{os.getpid()}}-*")
+json.dump({{"fitted": result.fitted, "warnings": result.warnings,
+           "environment": dict(os.environ) == environment,
+           "threads": query_workers() == threads, "scratch": [str(p) for p in scratch]}},
+          open({str(tmp_path / "out.json")!r}, "w"))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    out = json.loads((tmp_path / "out.json").read_text())
     cloud, trajectory = session_map
-    environment, threads = dict(os.environ), query_workers()
-    scratch = lambda: set(MEMORY_FOLDER.glob(f".shared-arrays.tmp-*-{os.getpid()}-*"))  # noqa
     one = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=3.0)
-    two = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=3.0, jobs=2,
-                    start_method=start_method)
-    assert np.array_equal(one.stage, two.stage) and one.smoke_mask.any()
-    assert one.fitted == two.fitted and one.warnings == two.warnings
-    assert dict(os.environ) == environment and query_workers() == threads
-    assert not scratch()
+    assert np.array_equal(np.load(tmp_path / "stage.npy"), one.stage) and one.smoke_mask.any()
+    assert out["fitted"] == json.loads(json.dumps(one.fitted)) and out["warnings"] == one.warnings
+    assert out["environment"] and out["threads"] and out["scratch"] == []
 
 
 def test_kill_9_of_map_leaves_no_worker_and_the_next_run_removes_its_scratch_file(tmp_path):
@@ -212,14 +233,68 @@ def test_bad_trajectories_are_one_line_and_leave_no_output(tmp_path, text, fragm
     assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
 
 
-def test_an_empty_map_is_one_line(tmp_path):
-    empty = tmp_path / "empty.pcd"
-    smokeclean.save(Cloud.from_arrays(np.zeros((0, 3), np.float32),
-                                      intensity=np.zeros(0, np.float32)), empty)
-    result = invoke(empty, "-o", tmp_path / "out")
-    assert result.exit_code == 1 and "0 points" in result.stderr
+@pytest.mark.parametrize("kind, fragment", [
+    ("empty", "holds 0 points"), ("all NaN", "all 20 points are NaN"),
+    ("no intensity", "no 'intensity' field"), ("NaN intensity", "intensity is NaN"),
+])
+@pytest.mark.parametrize("with_trajectory", [False, True])
+def test_a_map_with_nothing_to_clean_is_one_line_naming_it(tmp_path, kind, fragment,
+                                                           with_trajectory):
+    """Refused before any work, with the map's path, also with a trajectory (an all-NaN map
+    crashed in the nearest-pose search)."""
+    xyz = np.random.default_rng(0).uniform(0, 5, (20, 3)).astype(np.float32)
+    intensity = np.full(20, 10.0, np.float32)
+    fields = {"intensity": intensity}
+    if kind == "empty":
+        xyz, fields = xyz[:0], {"intensity": intensity[:0]}
+    elif kind == "all NaN":
+        xyz[:] = np.nan
+    elif kind == "no intensity":
+        fields = {}
+    else:
+        intensity[3] = np.nan
+    path = tmp_path / "bad_map.pcd"
+    smokeclean.save(Cloud.from_arrays(xyz, **fields), path)
+    trajectory = ["--trajectory", DATA / "poses.txt"] if with_trajectory else []
+    result = invoke(path, *trajectory, "-o", tmp_path / "out")
+    assert result.exit_code == 1
+    assert fragment in result.stderr and str(path) in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert not (tmp_path / "out").exists()
     with pytest.raises(InputError):
         read_trajectory(tmp_path / "missing.txt")
+
+
+def test_map_as_las_refuses_a_float_intensity_before_cleaning(tmp_path, monkeypatch):
+    """LAS intensity is a uint16: a map whose intensities are fractions (a voxel filter's
+    means) is refused before the cleaning, not after it."""
+    import smokeclean.maps.clean
+
+    cloud = smokeclean.load(DATA / "map.pcd")
+    fractional = cloud.with_field("intensity", cloud.column("intensity") + np.float32(0.25))
+    smokeclean.save(fractional, tmp_path / "voxel_map.pcd")
+
+    def never(*args, **kwargs):
+        raise AssertionError("cleaned before the output format was checked")
+
+    monkeypatch.setattr(smokeclean.maps.clean, "clean_map", never)
+    for extra in ([], ["--marked"]):
+        result = invoke(tmp_path / "voxel_map.pcd", "--format", "las", "-o", tmp_path / "out",
+                        *extra)
+        assert result.exit_code == 1 and "intensity" in result.stderr
+        assert result.stderr.count("\n") == 1 and not (tmp_path / "out").exists()
+
+
+def test_a_voxel_map_leaves_no_return_points_out_without_warnings():
+    import warnings
+
+    from smokeclean.maps.accumulate import first_per_voxel
+
+    positions = np.array([[0.01, 0, 0], [np.nan, 0, 0], [0.02, 0, 0], [0.5, np.inf, 0],
+                          [0.31, 0, 0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert first_per_voxel(positions, 0.2).tolist() == [0, 4]
 
 
 def test_a_session_map_from_batch_outputs(tmp_path):
@@ -298,3 +373,32 @@ def test_a_dark_panel_in_a_voxel_map_is_a_surface():
     result = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=20.0)
     assert result.fitted["aerosol"]["min_spacing_m"] == pytest.approx(0.1, abs=1e-3)
     assert not result.smoke_mask.any()
+
+
+def test_scan_map_and_carve_reports_share_one_core(session_map):
+    """One builder per result type, the same core in each: totals that add up, what each stage
+    removed, the scores from the labels, notes and warnings."""
+    from smokeclean.maps.carve import CarveConfig, carve_map
+    from smokeclean.outputs.report import carve_report, map_report, scan_report
+    from smokeclean.pipeline import run
+
+    cloud, trajectory = session_map
+    scan = smokeclean.load(DATA.parent / "vlp16_junction_dust.pcd")
+    poses = np.tile(np.eye(4), (2, 1, 1))
+    poses[:, :3, 3] = trajectory[:2]
+    reports = [scan_report(run(scan, preset_config("default")), "scan.pcd"),
+               map_report(clean_map(cloud, preset_config("dror"), trajectory), "map.pcd", None),
+               carve_report(carve_map(cloud, [cloud, cloud], poses, CarveConfig(min_free=1)),
+                            "session")]
+    core = {"smokeclean_version", "input", "points", "fields", "stages", "removed_by", "totals",
+            "scores", "notes", "warnings", "config"}
+    for report, source in zip(reports, (scan, cloud, cloud)):
+        assert core <= set(report)
+        totals = report["totals"]
+        assert totals["kept"] + totals["removed"] == totals["points"] == len(source)
+        assert sum(report["removed_by"].values()) == totals["removed"] > 0
+        labels = source.column("label")
+        assert report["scores"]["aerosol"] == int((labels == 1).sum())
+        assert report["scores"]["tp"] + report["scores"]["fp"] == totals["removed"]
+        assert json.loads(json.dumps(report)) == report
+    assert reports[2]["config"] == {"carve": dataclasses.asdict(CarveConfig(min_free=1))}

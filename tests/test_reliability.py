@@ -128,3 +128,58 @@ def test_two_runs_into_one_folder_both_succeed(inputs, tmp_path):
         assert json.loads((tmp_path / f"{path.stem}.report.json").read_text())["input"] == \
             str(path)
     assert not _temporaries(tmp_path)
+
+
+def _read_only_mounts() -> bool:
+    """Whether this process may bind-mount a folder read-only in a mount namespace of its own
+    (root with unshare)."""
+    import shutil
+
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        return False
+    return subprocess.run(["unshare", "-m", "true"], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _read_only_mounts(), reason="needs root and unshare -m")
+@pytest.mark.parametrize("command", ["filter", "map"])
+def test_a_read_only_output_folder_is_one_line_per_input(inputs, tmp_path, command):
+    """On a read-only mount (empty, and holding the outputs of an earlier run, whose report a
+    rerun replaces first): one error line, exit 1, no traceback."""
+    import shlex
+
+    data = Path(__file__).resolve().parents[1] / "data" / "session_vlp16_tunnel_smoke"
+    source = inputs[0] if command == "filter" else data / "map.pcd"
+    for earlier in (False, True):
+        out = tmp_path / f"out{int(earlier)}"
+        out.mkdir()
+        if earlier:
+            assert subprocess.run([*SMOKECLEAN, command, str(source), "-o", str(out)],
+                                  capture_output=True).returncode == 0
+        before = sorted(p.name for p in out.iterdir())
+        run = " ".join(shlex.quote(a) for a in [*SMOKECLEAN, command, str(source), "-o",
+                                                 str(out)])
+        done = subprocess.run(["unshare", "-m", "sh", "-c",
+                               f"mount --bind -o ro {shlex.quote(str(out))} "
+                               f"{shlex.quote(str(out))} && exec {run}"],
+                              capture_output=True, text=True)
+        assert done.returncode == 1, done.stderr
+        assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1, done.stderr
+        assert "Read-only file system" in done.stderr
+        assert sorted(p.name for p in out.iterdir()) == before
+
+
+def test_a_report_that_cannot_be_removed_is_an_output_error(tmp_path, monkeypatch):
+    import errno
+
+    from smokeclean.cloud import Cloud
+    from smokeclean.errors import OutputError
+    from smokeclean.outputs.files import output_paths, write_set
+
+    def read_only(self, missing_ok=False):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(self))
+
+    monkeypatch.setattr(Path, "unlink", read_only)
+    paths = output_paths(Path("scan.pcd"), tmp_path)
+    cloud = Cloud.from_arrays([[1.0, 2.0, 3.0]])
+    with pytest.raises(OutputError, match="scan.report.json: cannot be replaced .Read-only"):
+        write_set(paths, {"clean": cloud}, {})

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 
-from smokeclean.outputs.tables import json_safe, markdown_table
+from smokeclean.tables import json_safe, markdown_table
 
 
 def _fmt(value: float) -> str:

@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from smokeclean import tables
 from smokeclean.analysis.metrics import NEAR_M, Counts, count, pooled
-from smokeclean.outputs import tables
 
 
 @dataclass

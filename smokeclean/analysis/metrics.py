@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -112,7 +112,8 @@ def count(labels: np.ndarray, removed: np.ndarray, positions: np.ndarray | None 
     near_m : radius of the near field around the sensor (origin), metres; points with
         ``|p| < near_m`` count as near.
     """
-    labels = np.asarray(labels).reshape(len(labels), -1)[:, 0]
+    labels = np.asarray(labels)
+    labels = labels[:, 0] if labels.ndim > 1 else labels  # a (N, 1) field: its column
     removed = np.asarray(removed, dtype=bool)
     if removed.shape != labels.shape:
         raise ValueError(f"removed has shape {removed.shape}, labels {labels.shape}")
@@ -139,3 +140,10 @@ def count(labels: np.ndarray, removed: np.ndarray, positions: np.ndarray | None 
         objects=int(objects.sum()),
         objects_kept=int((objects & kept).sum()),
     )
+
+
+def label_scores(labels: np.ndarray, removed: np.ndarray) -> dict:
+    """The counts and metrics of one prediction (default labels, no near field) as one flat
+    mapping: what a report holds for a cloud that carries ground truth."""
+    counts = count(labels, removed)
+    return {**asdict(counts), **counts.metrics()}

@@ -77,29 +77,32 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
       smokeclean map --session cleaned/run1 --voxel 0.1 -o maps/
       smokeclean map --session cleaned/run1 --voxel 0.1 --carve -o maps/
     """
+    _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     if session_dir is not None:
         if map_path is not None:
             raise SmokecleanError("give either MAP or --session, not both")
-        return _session_map(session_dir, out_dir, voxel_m, fmt or "pcd", carve, marked)
+        return _session_map(session_dir, out_dir, voxel_m, fmt or "pcd", carve, marked,
+                            config)
     if carve:
         raise SmokecleanError("--carve needs the scans and poses: use --session")
     if map_path is None:
         raise SmokecleanError("give the MAP to clean (or --session OUTDIR/<session>)")
     from smokeclean.io import load
     from smokeclean.io.atomic import remove_stale_temporaries
-    from smokeclean.maps.clean import clean_map
+    from smokeclean.maps.clean import check_map, clean_map
     from smokeclean.maps.origins import check_trajectory_covers
     from smokeclean.maps.trajectory import read_trajectory
-    from smokeclean.outputs.files import check_outputs, write_map_outputs
+    from smokeclean.outputs.files import check_outputs, check_partition_writable, write_map_outputs
 
     if voxel_m is not None:
         raise SmokecleanError("--voxel applies to --session maps only")
-    _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     ext = fmt or (map_path.suffix.lower().lstrip(".") if map_path.suffix.lower().lstrip(".")
                   in MAP_FORMATS else "pcd")
     check_outputs([map_path], out_dir)
     trajectory = read_trajectory(trajectory_path) if trajectory_path is not None else None
     cloud = load(map_path)
+    check_map(cloud, config, str(map_path))
+    check_partition_writable(cloud, map_path, out_dir, ext=ext, marked=marked)
     positions = None
     trajectory_info = None
     if trajectory is not None:
@@ -117,32 +120,37 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
 
 
 def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: str,
-                 carve: bool, marked: bool) -> None:
-    from smokeclean.io import save
+                 carve: bool, marked: bool, config) -> None:
+    from smokeclean.io import check_writable, save
     from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.maps.accumulate import accumulate, session_scans
 
     name = Path(session_dir).name
     scans = session_scans(session_dir)
     cloud = accumulate(scans.map_files, scans.poses, voxel_m)
-    remove_stale_temporaries(out_dir)
     kind = "cleaned" if scans.cleaned else "raw"
     if not carve:
         target = out_dir / f"{name}.map.{ext}"
+        check_writable(cloud, target)
+        remove_stale_temporaries(out_dir)
         save(cloud, target)
         info_line(f"{name}: {len(scans.map_files)} {kind} scans -> {len(cloud)} map points -> "
                   f"{target}")
         return
     from smokeclean.maps.carve import carve_map
-    from smokeclean.outputs.files import write_carve_outputs
+    from smokeclean.outputs.files import check_partition_writable, write_carve_outputs
 
-    result = carve_map(cloud, scans)
+    check_partition_writable(cloud, Path(f"{name}.map.{ext}"), out_dir, ext=ext, marked=marked)
+    remove_stale_temporaries(out_dir)
+    result = carve_map(cloud, scans.returns, scans.poses, config.carve)
     paths = write_carve_outputs(result, Path(f"{name}.map.{ext}"), out_dir, ext=ext,
                                 marked=marked, source=str(session_dir))
     removed = int(result.smoke_mask.sum())
     info_line(f"{name}: {len(scans.map_files)} {kind} scans -> {len(cloud)} map points, carved "
               f"{removed} ({100 * removed / max(len(cloud), 1):.2f} %) in "
               f"{result.milliseconds / 1000:.1f} s -> {paths['clean']}")
+    for warning in result.warnings:
+        warning_line(f"{name}: {warning}")
 
 
 COMMANDS = [map_command]

@@ -9,6 +9,7 @@ of each voxel is kept as it is, so no coordinate or field value is invented.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +33,22 @@ class SessionScans:
     beams: list[list[Path]]
     poses: np.ndarray
     cleaned: bool
+
+    @property
+    def returns(self) -> Sequence[Cloud]:
+        """Scan i's returns, read from its files when asked (one scan in memory at a time)."""
+        return _ScanReturns(self.beams)
+
+
+class _ScanReturns(Sequence):
+    def __init__(self, beams: list[list[Path]]):
+        self.beams = beams
+
+    def __len__(self) -> int:
+        return len(self.beams)
+
+    def __getitem__(self, i: int) -> Cloud:
+        return load_scan(self.beams[i])
 
 
 def session_scans(session_dir: Path) -> SessionScans:
@@ -78,10 +95,12 @@ def to_world(cloud: Cloud, pose: np.ndarray) -> np.ndarray:
 
 
 def first_per_voxel(positions: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Indices (ascending) of the first point in each voxel of size ``voxel_m``."""
-    keys = np.floor(positions / voxel_m).astype(np.int64)
+    """Indices (ascending) of the first point in each voxel of size ``voxel_m``; a point with a
+    NaN or infinite coordinate (a no-return) is in no voxel and is left out."""
+    finite = np.flatnonzero(np.isfinite(positions).all(axis=1))
+    keys = np.floor(positions[finite] / voxel_m).astype(np.int64)
     _, first = np.unique(keys, axis=0, return_index=True)
-    return np.sort(first)
+    return np.sort(finite[first])
 
 
 def load_scan(paths: list[Path]) -> Cloud:

@@ -38,23 +38,27 @@ observation. A point is transient when ``free >= min_free`` and
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import time
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from smokeclean.cloud import Cloud
 from smokeclean.errors import ConfigError, InputError
-from smokeclean.stages import Partition
+from smokeclean.stages import CARVE, Partition
+from smokeclean.stages.carve import (
+    DILATION_VOXELS,
+    END_MARGIN_M,
+    MAX_RANGE_M,
+    MIN_FREE,
+    MIN_RATIO,
+    PASS_RADIUS_M,
+    SURFACE_MARGIN_M,
+    VOXEL_M,
+    CarveConfig,
+)
 
-VOXEL_M = 0.2
-END_MARGIN_M = 0.3
-MAX_RANGE_M = 30.0
-PASS_RADIUS_M = 0.1
-SURFACE_MARGIN_M = 0.2
-DILATION_VOXELS = 1
-MIN_FREE = 4
-MIN_RATIO = 0.2
 # A neighbourhood is flat when its smallest covariance eigenvalue is at most this times the
 # middle one.
 FLAT_EIGEN_RATIO = 0.2
@@ -67,25 +71,11 @@ _OFFSET = 1 << (_BITS - 1)
 # A 64-bit odd multiplier for the key hash of the voxel filter (Fibonacci hashing).
 _HASH_MULTIPLIER = np.int64(-7046029254386353131)
 _MOMENT_PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-RULE_OPTIONS = ("min_free", "min_ratio")
-COUNT_OPTIONS = ("voxel_m", "end_margin_m", "max_range_m", "pass_radius_m", "surface_margin_m",
-                 "dilation_voxels", "chunk_samples")
 
 
-def _check_integer(name: str, value, low: int, high: float = np.inf) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
-            or not low <= value <= high:
-        bound = f">= {low}" if high == np.inf else f"in [{low}, {high}]"
-        raise ConfigError(f"carve {name} must be an integer {bound}, got {value!r}")
-
-
-def _check_metres(name: str, value, positive: bool, allow_inf: bool = False) -> None:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
-        and (value > 0 if positive else value >= 0) and (allow_inf or np.isfinite(value))
-    if not ok:
-        bound = "> 0" if positive else ">= 0"
-        raise ConfigError(f"carve {name} must be a {'' if allow_inf else 'finite '}number "
-                          f"{bound} m, got {value}")
+def _check_chunk_samples(value) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"carve chunk_samples must be an integer >= 1, got {value!r}")
 
 
 def voxel_keys(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -308,7 +298,8 @@ class _Counter:
 
 def free_space_counts(map_xyz: np.ndarray, scans: Iterable[tuple[np.ndarray, np.ndarray]], *,
                       voxel_m: float = VOXEL_M, end_margin_m: float = END_MARGIN_M,
-                      max_range_m: float = MAX_RANGE_M, pass_radius_m: float = PASS_RADIUS_M,
+                      max_range_m: float | None = MAX_RANGE_M,
+                      pass_radius_m: float = PASS_RADIUS_M,
                       surface_margin_m: float = SURFACE_MARGIN_M,
                       dilation_voxels: int = DILATION_VOXELS,
                       chunk_samples: int = CHUNK_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
@@ -322,8 +313,8 @@ def free_space_counts(map_xyz: np.ndarray, scans: Iterable[tuple[np.ndarray, np.
         left out.
     voxel_m : voxel edge, metres.
     end_margin_m : a beam's free part ends this far short of its endpoint, metres.
-    max_range_m : the free part ends at most this far from the origin, metres (inf: no limit);
-        hits count at any range.
+    max_range_m : the free part ends at most this far from the origin, metres (None: no
+        limit); hits count at any range.
     pass_radius_m : a beam passes through a point when it passes within this distance, metres.
     surface_margin_m : where the map around a point is flat, the beam must end at least this
         far beyond its plane, metres.
@@ -335,14 +326,14 @@ def free_space_counts(map_xyz: np.ndarray, scans: Iterable[tuple[np.ndarray, np.
     Returns
     -------
     free, hits : (N,) int64. Non-finite map points get 0 and 0.
+
+    The options are checked as :class:`CarveConfig` declares them (ConfigError).
     """
-    _check_metres("voxel_m", voxel_m, positive=True)
-    _check_metres("end_margin_m", end_margin_m, positive=False)
-    _check_metres("max_range_m", max_range_m, positive=True, allow_inf=True)
-    _check_metres("pass_radius_m", pass_radius_m, positive=True)
-    _check_metres("surface_margin_m", surface_margin_m, positive=False)
-    _check_integer("dilation_voxels", dilation_voxels, 0, 3)
-    _check_integer("chunk_samples", chunk_samples, 1)
+    CarveConfig(voxel_m=voxel_m, end_margin_m=end_margin_m, max_range_m=max_range_m,
+                pass_radius_m=pass_radius_m, surface_margin_m=surface_margin_m,
+                dilation_voxels=dilation_voxels)
+    _check_chunk_samples(chunk_samples)
+    max_range_m = np.inf if max_range_m is None else max_range_m
     map_xyz = np.asarray(map_xyz, dtype=np.float64)
     if map_xyz.ndim != 2 or map_xyz.shape[1] != 3:
         raise InputError(f"map points must be an (N, 3) array, got shape {map_xyz.shape}")
@@ -358,84 +349,67 @@ def free_space_counts(map_xyz: np.ndarray, scans: Iterable[tuple[np.ndarray, np.
     return free, hits
 
 
-def _check_rule(min_free: int, min_ratio: float) -> None:
-    _check_integer("min_free", min_free, 1)
-    if not 0 <= min_ratio <= 1:
-        raise ConfigError(f"carve min_ratio must be within [0, 1], got {min_ratio}")
-
-
 def transient_mask(free: np.ndarray, hits: np.ndarray, *, min_free: int = MIN_FREE,
                    min_ratio: float = MIN_RATIO) -> np.ndarray:
     """True where a point is transient: ``free >= min_free`` and
     ``free >= min_ratio * (free + hits)``. A point never passed through is kept."""
-    _check_rule(min_free, min_ratio)
+    CarveConfig(min_free=min_free, min_ratio=min_ratio)
     free, hits = np.asarray(free), np.asarray(hits)
     if free.shape != hits.shape:
         raise InputError(f"free counts have shape {free.shape}, hits {hits.shape}")
     return (free >= min_free) & (free >= min_ratio * (free + hits))
 
 
-def world_scans(scans: list[Cloud], poses: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+def world_scans(scans: Sequence[Cloud], poses: np.ndarray
+                ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """(origin, endpoints) per scan in the world frame, ``world = R p + t`` of each pose,
     transformed one scan at a time as they are read; the poses are checked at once."""
     poses = np.asarray(poses, dtype=np.float64)
     if poses.shape != (len(scans), 4, 4):
         raise InputError(f"{len(scans)} scans need poses of shape ({len(scans)}, 4, 4), got "
                          f"{poses.shape}")
-    if not np.isfinite(poses).all():
-        raise InputError("a pose holds NaN or infinite values")
+    bad = np.flatnonzero(~np.isfinite(poses).all(axis=(1, 2)))
+    if len(bad):
+        raise InputError(f"pose {bad[0]} (of {len(poses)}) holds NaN or infinite values")
     from smokeclean.maps.accumulate import to_world
 
     return ((pose[:3, 3], to_world(scan, pose)) for scan, pose in zip(scans, poses))
 
 
-def carve_session(map_cloud: Cloud, scans: list[Cloud], poses: np.ndarray,
-                  **options) -> np.ndarray:
-    """(N,) bool, True where a point of ``map_cloud`` (world frame) is transient, from the
-    sensor-frame ``scans`` and their sensor-to-world ``poses`` (S, 4, 4). ``options``: those
-    of :func:`free_space_counts` and :func:`transient_mask`."""
-    unknown = sorted(set(options) - set(RULE_OPTIONS) - set(COUNT_OPTIONS))
-    if unknown:
-        raise ConfigError(f"unknown carve option {', '.join(unknown)}; choose from "
-                          f"{', '.join(COUNT_OPTIONS + RULE_OPTIONS)}")
-    rule = {name: options.pop(name) for name in RULE_OPTIONS if name in options}
-    _check_rule(rule.get("min_free", MIN_FREE), rule.get("min_ratio", MIN_RATIO))
-    free, hits = free_space_counts(map_cloud.positions, world_scans(scans, poses), **options)
-    return transient_mask(free, hits, **rule)
-
-
 @dataclass
 class CarveResult(Partition):
-    """A map and which of its points carving found transient (stage code CARVE)."""
+    """A map and which of its points carving found transient (stage code CARVE): the scans'
+    counts per point, how many scans, the options and the time taken."""
 
     cloud: Cloud
     stage: np.ndarray
     free: np.ndarray
     hits: np.ndarray
     scans: int
+    settings: CarveConfig
     milliseconds: float
+    warnings: list[str]
 
 
-def carve_map(map_cloud: Cloud, scans, **options) -> CarveResult:
-    """Carve ``map_cloud`` with a session's returns (:class:`~smokeclean.maps.accumulate.
-    SessionScans`, read one scan at a time)."""
-    import time
-
-    from smokeclean.maps.accumulate import load_scan
-    from smokeclean.stages import CARVE
-
+def carve_map(map_cloud: Cloud, scans: Sequence[Cloud], poses: np.ndarray,
+              settings: CarveConfig | None = None) -> CarveResult:
+    """Carve ``map_cloud`` (world frame) with the returns of the sensor-frame ``scans`` (any
+    sequence, e.g. one that reads each scan when asked: one scan is in memory at a time) and
+    their sensor-to-world ``poses`` (S, 4, 4), checked before any scan is read."""
+    settings = CarveConfig() if settings is None else settings
     started = time.perf_counter()
-    rule = {name: options.pop(name) for name in RULE_OPTIONS if name in options}
-    returns = (load_scan(paths) for paths in scans.beams)
-    free, hits = free_space_counts(map_cloud.positions,
-                                   _world(returns, np.asarray(scans.poses)), **options)
-    stage = np.where(transient_mask(free, hits, **rule), CARVE, 0).astype(np.uint8)
-    return CarveResult(map_cloud, stage, free, hits, len(scans.beams),
-                       (time.perf_counter() - started) * 1000)
-
-
-def _world(scans: Iterable[Cloud], poses: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    from smokeclean.maps.accumulate import to_world
-
-    for scan, pose in zip(scans, poses):
-        yield pose[:3, 3], to_world(scan, pose)
+    world = world_scans(scans, poses)
+    free, hits = free_space_counts(
+        map_cloud.positions, world, voxel_m=settings.voxel_m,
+        end_margin_m=settings.end_margin_m, max_range_m=settings.max_range_m,
+        pass_radius_m=settings.pass_radius_m, surface_margin_m=settings.surface_margin_m,
+        dilation_voxels=settings.dilation_voxels)
+    transient = transient_mask(free, hits, min_free=settings.min_free,
+                               min_ratio=settings.min_ratio)
+    stage = np.where(transient, CARVE, 0).astype(np.uint8)
+    warnings = [] if transient.any() else [
+        f"carve: removed nothing: {int((free > 0).sum())} of {len(free)} map points were passed "
+        f"through by a scan, none by {settings.min_free} or more (carve.min_free) making "
+        f"{settings.min_ratio:g} of their observations (carve.min_ratio)"]
+    return CarveResult(map_cloud, stage, free, hits, len(scans), settings,
+                       (time.perf_counter() - started) * 1000, warnings)

@@ -44,6 +44,7 @@ from smokeclean.config import Config
 from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError
 from smokeclean.maps.origins import RANGE_EDGES_M, nearest_origins, range_histogram
 from smokeclean.maps.tiles import Tile, make_tiles
+from smokeclean.pipeline import intensity_field
 from smokeclean.shared_arrays import LocalArrays, SharedArrays
 from smokeclean.stages import BY_NAME, KEPT, REGISTRY, Partition
 from smokeclean.stages.base import Reach
@@ -51,8 +52,6 @@ from smokeclean.stages.base import Reach
 # Neighbour searches without a bound of their own (SOR's, DSOR's k nearest) look this far.
 KNN_BOUND_M = 1.0
 SAMPLE_POINTS = 200_000
-# The fields of the map a tile reads (the stages need positions and intensity only).
-TILE_FIELDS = ("x", "y", "z", "intensity")
 
 
 @dataclass
@@ -72,16 +71,19 @@ class MapResult(Partition):
     milliseconds: float
     trajectory: bool
     sample: np.ndarray  # indices of the points the fits sampled
+    intensity_field: str | None = None  # the field read as intensity (None: the map has none)
 
 
 @dataclass(frozen=True)
 class MapRun:
-    """What every tile task of a run reads: ``arrays`` (the map's :data:`TILE_FIELDS`, and with
-    a trajectory ``origin_index``, each point's nearest pose, and ``trajectory_m``, the poses'
-    positions) in a store any process can open, the config the tiles run (fitted values fixed),
-    the stride of the fit sample and the halo (m)."""
+    """What every tile task of a run reads: ``arrays`` (the map's ``fields``, the ones the
+    stages read: x, y, z and the intensity field; with a trajectory also ``origin_index``, each
+    point's nearest pose, and ``trajectory_m``, the poses' positions) in a store any process can
+    open, the config the tiles run (fitted values fixed), the stride of the fit sample and the
+    halo (m)."""
 
     arrays: LocalArrays | SharedArrays
+    fields: tuple[str, ...]
     config: Config
     stride: int
     halo_m: float
@@ -90,8 +92,7 @@ class MapRun:
         """The tile's points (core first) and their origins (an (n, 3) array, or "unknown"
         without a trajectory), as :func:`smokeclean.pipeline.prepare` takes them."""
         arrays = self.arrays.open()
-        cloud = Cloud({name: np.asarray(arrays[name][tile.points]) for name in TILE_FIELDS
-                       if name in arrays})
+        cloud = Cloud({name: np.asarray(arrays[name][tile.points]) for name in self.fields})
         if "origin_index" not in arrays:
             return cloud, "unknown"
         return cloud, arrays["trajectory_m"][arrays["origin_index"][tile.points]]
@@ -236,16 +237,27 @@ def check_map(cloud: Cloud, config: Config, name: str = "the map") -> None:
     if not valid.any():
         raise EmptyCloudError(f"{name}: all {len(cloud)} points are NaN, infinite or (0, 0, 0) "
                               "no-returns; there is nothing to clean")
-    if not any("intensity" in s.needs for s in REGISTRY if getattr(config, s.name).enabled):
+    try:
+        field = intensity_field(cloud, config)
+    except MissingFieldError as error:
+        raise MissingFieldError(error.field, error.available, f"in {name}: name the map's "
+                                "intensity field with --intensity-field NAME "
+                                "(input.intensity_field)") from None
+    if not _needs_intensity(config):
         return
-    if not cloud.has("intensity"):
+    if field is None:
         raise MissingFieldError("intensity", cloud.field_names,
-                                f"{name} needs it for {config.base}; use a preset without "
-                                "intensity stages (ror, sor, dror, dsor) or add the field")
-    bad = int((valid & ~np.isfinite(cloud.column("intensity"))).sum())
+                                f"in {name}, which {config.base} needs: name its intensity "
+                                "field with --intensity-field NAME (input.intensity_field), or "
+                                "use a preset without intensity stages (ror, sor, dror, dsor)")
+    bad = int((valid & ~np.isfinite(cloud.column(field))).sum())
     if bad:
-        raise InputError(f"{name}: intensity is NaN or infinite at {bad} points with valid "
+        raise InputError(f"{name}: {field} is NaN or infinite at {bad} points with valid "
                          "coordinates; fix the map or drop those points")
+
+
+def _needs_intensity(config: Config) -> bool:
+    return any("intensity" in s.needs for s in REGISTRY if getattr(config, s.name).enabled)
 
 
 def _valid(cloud: Cloud) -> np.ndarray:
@@ -283,9 +295,9 @@ def _fitting_stages(config: Config, have_origin: bool) -> tuple[str, ...]:
                  and (have_origin or "origin" not in stage.needs))
 
 
-def _map_arrays(cloud: Cloud, trajectory_m: np.ndarray | None,
+def _map_arrays(cloud: Cloud, fields: tuple[str, ...], trajectory_m: np.ndarray | None,
                 origin_index: np.ndarray | None) -> dict[str, np.ndarray]:
-    arrays = {name: cloud.fields[name] for name in TILE_FIELDS if cloud.has(name)}
+    arrays = {name: cloud.fields[name] for name in fields}
     if trajectory_m is not None:
         arrays.update(origin_index=origin_index, trajectory_m=trajectory_m)
     return arrays
@@ -369,8 +381,11 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     if config.range.apply_max_range:
         max_range = min(max_range, _r_max(config))
     stride = max(1, int(valid.sum()) // SAMPLE_POINTS)
-    run = MapRun(LocalArrays(_map_arrays(cloud, trajectory_positions_m, origin_index)), config,
-                 stride, KNN_BOUND_M)
+    field = intensity_field(cloud, config)
+    fields = ("x", "y", "z", *((field,) if field is not None and _needs_intensity(config)
+                               else ()))
+    run = MapRun(LocalArrays(_map_arrays(cloud, fields, trajectory_positions_m, origin_index)),
+                 fields, config, stride, KNN_BOUND_M)
     fitting = _fitting_stages(config, have_origin)
     have = {"intensity", "origin"} if have_origin else {"intensity"}
     per_stage: dict[str, dict] = {}
@@ -405,7 +420,7 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     sample = np.flatnonzero(valid & (np.arange(len(cloud)) % stride == 0))
     return MapResult(cloud, codes, config, fitted, list(per_stage.values()), warnings, notes,
                      len(tiles), halo, origin_ranges, (time.perf_counter() - started) * 1000,
-                     have_origin, sample)
+                     have_origin, sample, field)
 
 
 def _resolve_groups(stage, seeds: list, codes: np.ndarray, config: Config,

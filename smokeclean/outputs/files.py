@@ -105,9 +105,13 @@ def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
     """
     from smokeclean.io import save
     from smokeclean.io.atomic import atomic_path
-    from smokeclean.outputs.tables import json_safe
+    from smokeclean.tables import json_safe
 
-    paths["report"].unlink(missing_ok=True)
+    try:
+        paths["report"].unlink(missing_ok=True)
+    except OSError as error:
+        raise OutputError(f"{paths['report']}: cannot be replaced ({error.strerror or error}); "
+                          "check the folder's permissions, or choose another -o folder") from None
     for kind, cloud in clouds.items():
         save(cloud, paths[kind])
     for kind, draw in (pictures or {}).items():
@@ -119,21 +123,51 @@ def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
     return paths
 
 
+def partition_clouds(result, *, ext: str = "pcd", marked: bool = False) -> dict:
+    """The clouds of a result's set: ``clean`` and ``smoke`` (one mask, every field), and with
+    ``marked`` every point with its ``stage`` field; as LAS/LAZ its removed points also get
+    Classification 7 (low noise), as PDAL and CloudCompare users expect."""
+    clouds = {"clean": result.clean, "smoke": result.smoke}
+    if marked:
+        clouds["marked"] = _marked(result.cloud, result.stage, ext)
+    return clouds
+
+
+def _marked(cloud, stage, ext: str):
+    marked = cloud.with_field("stage", stage)
+    if ext in ("las", "laz"):
+        from smokeclean.io.las import mark_low_noise
+
+        marked = mark_low_noise(marked, stage != 0)
+    return marked
+
+
+def check_partition_writable(cloud, input_path: Path, out_dir: Path, *, ext: str = "pcd",
+                             marked: bool = False) -> None:
+    """Refuse before any work a set of ``cloud`` that ``ext`` cannot hold (a float intensity
+    as LAS, a field name PLY refuses): the error writing it would raise at the end."""
+    import numpy as np
+
+    from smokeclean.io import check_writable
+
+    paths = output_paths(input_path, out_dir, marked, ext=ext)
+    check_writable(cloud, paths["clean"])
+    if marked:
+        check_writable(_marked(cloud, np.zeros(len(cloud), np.uint8), ext), paths["marked"])
+
+
 def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bool = False,
                   pictures: Pictures = Pictures(), made_from: dict | None = None,
                   extra: dict | None = None) -> dict[str, Path]:
     """Write every output of one scan (:func:`write_set`) with the ``pictures`` asked for;
     returns kind -> path. The report also holds ``made_from`` (what the set was made from, for
     resuming) and the ``extra`` entries."""
-    from smokeclean.outputs.report import report_dict
+    from smokeclean.outputs.report import scan_report
     from smokeclean.outputs.weibull_figure import write_weibull_figure
 
     paths = output_paths(input_path, out_dir, marked, pictures.screenshot)
     if not pictures.figure:
         del paths["weibull"]
-    clouds = {"clean": result.clean, "smoke": result.smoke}
-    if marked:
-        clouds["marked"] = result.cloud.with_field("stage", result.stage)
     drawn = {}
     if pictures.figure:
         drawn["weibull"] = lambda path: write_weibull_figure(result, path, title=input_path.name)
@@ -143,70 +177,30 @@ def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bo
         drawn["screenshot"] = lambda path: render_comparison(
             result.cloud.positions, result.stage, STAGE_NAMES, path,
             zoom=not pictures.whole_view)
-    report = report_dict(result, input_path, None, made_from, extra)
-    return write_set(paths, clouds, report, pictures=drawn)
+    report = scan_report(result, input_path, made_from, extra)
+    return write_set(paths, partition_clouds(result, marked=marked), report, pictures=drawn)
 
 
 def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",
                       marked: bool = False, trajectory: dict | None = None) -> dict[str, Path]:
-    """Write a map run's outputs (:func:`write_set`) as ``ext`` clouds. ``marked`` adds every
-    point with its ``stage`` field; as LAS/LAZ its removed points also get Classification 7
-    (low noise), as PDAL and CloudCompare users expect."""
-    from smokeclean.outputs.report import map_report_dict
-    from smokeclean.outputs.weibull_figure import write_intensity_figure
+    """Write a map run's outputs (:func:`write_set`) as ``ext`` clouds
+    (:func:`partition_clouds`), with the intensity figure of the fit sample."""
+    from smokeclean.outputs.report import map_report
+    from smokeclean.outputs.weibull_figure import write_map_figure
 
     paths = output_paths(input_path, out_dir, marked, ext=ext)
-    clouds = {"clean": result.clean, "smoke": result.smoke}
-    if marked:
-        cloud = result.cloud.with_field("stage", result.stage)
-        if ext in ("las", "laz"):
-            from smokeclean.io.las import mark_low_noise
-
-            cloud = mark_low_noise(cloud, result.smoke_mask)
-        clouds["marked"] = cloud
-    from smokeclean.pipeline import intensity_field
-
-    sample = result.sample
-    field = intensity_field(result.cloud, result.config)
-    intensity = result.cloud.column(field)[sample].astype("float64") if field else None
-    threshold = _map_threshold(result.fitted)
-    pictures = {"weibull": lambda path: write_intensity_figure(
-        path, intensity, result.smoke_mask[sample], threshold=threshold,
-        title=f"{input_path.name} ({len(sample)} sampled points)",
-        population=len(result.cloud))}
-    report = map_report_dict(result, input_path, trajectory)
-    return write_set(paths, clouds, report, pictures=pictures)
-
-
-def _map_threshold(fitted: dict) -> float | None:
-    """The I_th a map's histogram shows: the intensity stage's, else the aerosol stage's when
-    it gates I itself (not I r^2)."""
-    if fitted.get("intensity", {}).get("threshold") is not None:
-        return fitted["intensity"]["threshold"]
-    aerosol = fitted.get("aerosol", {})
-    return aerosol.get("threshold") if aerosol.get("range_compensation") == "off" else None
+    pictures = {"weibull": lambda path: write_map_figure(result, path, title=input_path.name)}
+    return write_set(paths, partition_clouds(result, ext=ext, marked=marked),
+                     map_report(result, input_path, trajectory), pictures=pictures)
 
 
 def write_carve_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",
                         marked: bool = False, source: str = "") -> dict[str, Path]:
     """Write a carved session map (:class:`smokeclean.maps.carve.CarveResult`) as a set: the
-    kept and the carved points, the report (and every point with its ``stage`` field)."""
-    from smokeclean import __version__
-    from smokeclean.outputs.report import _scores
+    kept and the carved points (:func:`partition_clouds`) and the report."""
+    from smokeclean.outputs.report import carve_report
 
     paths = output_paths(input_path, out_dir, marked, ext=ext)
     del paths["weibull"]
-    clouds = {"clean": result.clean, "smoke": result.smoke}
-    if marked:
-        clouds["marked"] = result.cloud.with_field("stage", result.stage)
-    removed = int(result.smoke_mask.sum())
-    report = {"smokeclean_version": __version__, "session": source, "scans": result.scans,
-              "points": len(result.cloud), "stages": [{"name": "carve", "code": 13,
-                                                       "points_in": len(result.cloud),
-                                                       "removed": removed}],
-              "seen_through": {"points_with_free_observations": int((result.free > 0).sum()),
-                               "points_never_seen_through": int((result.free == 0).sum())},
-              "totals": {"points": len(result.cloud), "kept": len(result.cloud) - removed,
-                         "removed": removed, "milliseconds": round(result.milliseconds, 3)},
-              "scores": _scores(result.cloud, result.smoke_mask)}
-    return write_set(paths, clouds, report)
+    return write_set(paths, partition_clouds(result, ext=ext, marked=marked),
+                     carve_report(result, source))

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from smokeclean.io.atomic import atomic_path
-from smokeclean.outputs.tables import json_safe
 from smokeclean.stages import KEPT, STAGE_NAMES
+from smokeclean.tables import json_safe
 
 REMOVED_COLUMNS = [f"removed_{name}" for code, name in sorted(STAGE_NAMES.items()) if code != KEPT]
 COLUMNS = ["scan", "index", "time_s", "status", "points", "removed", "velocity_mps",

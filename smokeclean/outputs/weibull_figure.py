@@ -117,6 +117,27 @@ def write_weibull_figure(result: Result, path: str | Path, title: str = "") -> P
     return write_figure(path, [plot] if plot is not None else [], title)
 
 
+def write_map_figure(result, path: str | Path, title: str = "") -> Path:
+    """The figure of a map run (:class:`~smokeclean.maps.clean.MapResult`): the intensities of
+    the points the fits sampled, with the I_th fitted once for the map."""
+    sample = result.sample
+    field = result.intensity_field
+    values = result.cloud.column(field)[sample].astype(np.float64) if field else None
+    return write_intensity_figure(path, values, result.smoke_mask[sample],
+                                  threshold=_map_threshold(result.fitted),
+                                  title=f"{title} ({len(sample)} sampled points)",
+                                  population=len(result.cloud))
+
+
+def _map_threshold(fitted: dict) -> float | None:
+    """The I_th a map's histogram shows: the intensity stage's, else the aerosol stage's when
+    it gates I itself (not I r^2)."""
+    if fitted.get("intensity", {}).get("threshold") is not None:
+        return fitted["intensity"]["threshold"]
+    aerosol = fitted.get("aerosol", {})
+    return aerosol.get("threshold") if aerosol.get("range_compensation") == "off" else None
+
+
 def write_intensity_figure(path: str | Path, values: np.ndarray | None, removed: np.ndarray,
                            *, threshold: float | None = None, title: str = "",
                            population: int | None = None) -> Path:
