@@ -317,7 +317,7 @@ def test_a_carved_session_map_partitions_the_map(tmp_path):
     session = write_session(simulate_session("vlp16", "tunnel", "smoke", frames=12, seed=3,
                                              speed_mps=2.0), tmp_path / "s")
     result = invoke("--session", session, "--voxel", "0.2", "--carve", "--marked", "-o",
-                    tmp_path / "maps")
+                    tmp_path / "maps", "--set", "carve.min_free=3")
     assert result.exit_code == 0, result.output
     stem = tmp_path / "maps" / "s.map"
     clean, smoke = (smokeclean.load(f"{stem}.{k}.pcd") for k in ("clean", "smoke"))
@@ -327,6 +327,11 @@ def test_a_carved_session_map_partitions_the_map(tmp_path):
     report = json.loads((tmp_path / "maps" / "s.map.report.json").read_text())
     assert report["totals"]["removed"] == len(smoke) and report["scans"] == 12
     assert report["scores"]["tp"] > 0  # some of what carving removed is the drifted smoke
+    assert report["config"]["carve"]["min_free"] == 3
+    bad = invoke("--session", session, "--carve", "-o", tmp_path / "bad", "--set",
+                 "carve.min_ratio=2")
+    assert bad.exit_code == 1 and "carve.min_ratio must be in [0, 1]" in bad.stderr
+    assert not (tmp_path / "bad").exists()
     no_session = invoke(DATA / "map.pcd", "--carve", "-o", tmp_path / "x")
     assert no_session.exit_code == 1 and "--session" in no_session.stderr
 
