@@ -7,7 +7,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from scipy import stats
 
 import smokeclean
 from smokeclean.analysis.metrics import count
@@ -312,18 +311,18 @@ def test_stage_gate_is_the_intensity_gate_with_the_stages_quantiles(options, smo
     assert details.branch == gate.branch and details.threshold == gate.threshold
 
 
-def test_reported_fit_stands_for_the_smoke_below_the_gate():
-    """The mode's Weibull, with n = the returns at or below I_th over its cdf there: about the
-    400 smoke returns of the tunnel (Weibull(2, 2) intensities)."""
+def test_reported_fit_and_mode_edge_are_the_gates():
+    """The mode's Weibull, with n = the returns in the mode's bins over its cdf at their end:
+    about the 400 smoke returns of the tunnel (Weibull(2, 2) intensities); and where the lowest
+    mode ends, which the figure draws."""
     view, index = _tunnel_view()
     d = apply(view, index, AerosolConfig(), {}).details
     gate = intensity_gate(view.intensity,
                           reference=reference_intensity(view.intensity, view.ranges_m))
-    shape, scale = gate.fit
+    assert d.fit == gate.fit and d.fit.location == 0.0
+    assert d.mode_edge == gate.mode_edge and d.threshold < d.mode_edge
     below = (view.intensity <= d.threshold).sum()
-    n = int(below / stats.weibull_min.cdf(d.threshold, shape, scale=scale))
-    assert (d.fit.shape, d.fit.scale, d.fit.location, d.fit.n) == (shape, scale, 0.0, n)
-    assert below < 350 < n < 450
+    assert below < 350 < d.fit.n < 450
 
 
 def test_range_compensation_on_gates_i_r_squared():
@@ -914,3 +913,28 @@ def test_k_context_above_k_nn_is_rejected_naming_both():
 
     with pytest.raises(ConfigError, match=r"k_context must be at most aerosol.k_nn; got 20 > 16"):
         AerosolConfig(k_context=20).check()
+
+
+@pytest.mark.parametrize("preset, overrides", [("default", {}),
+                                               ("paper", {"intensity_model": "aerosol"})])
+def test_the_weibull_figure_draws_the_lowest_modes_edge(tmp_path, monkeypatch, preset,
+                                                        overrides):
+    """For the default's aerosol gate as for the intensity stage's aerosol model: I_th and the
+    edge of the lowest mode, each a vertical line."""
+    import matplotlib.axes
+
+    from smokeclean.outputs.weibull_figure import write_weibull_figure
+
+    lines = []
+    draw = matplotlib.axes.Axes.axvline
+    monkeypatch.setattr(matplotlib.axes.Axes, "axvline",
+                        lambda self, x=0, *a, **k: lines.append((x, k.get("label", "")))
+                        or draw(self, x, *a, **k))
+    view, _ = _tunnel_view()
+    result = smokeclean.clean(view.cloud, preset, **overrides)
+    details = result.threshold_stage().details
+    assert details.mode_edge is not None
+    write_weibull_figure(result, tmp_path / "figure.png")
+    assert (tmp_path / "figure.png").stat().st_size > 0
+    assert (details.threshold, f"I_th = {details.threshold:.4g}") in lines
+    assert (details.mode_edge, f"lowest mode ends at {details.mode_edge:.4g}") in lines

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from smokeclean.config import resolve
-from smokeclean.filters.intensity_gate import quantisation_step
+from smokeclean.filters.intensity_modes import quantisation_step
 from smokeclean.outputs.weibull_figure import (
     MAX_BINS,
     SCALE_LABELS,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from smokeclean.filters.intensity import fit_weibull, intensity_threshold, weibull_quantile
-from smokeclean.filters.intensity_gate import lowest_mode_split
+from smokeclean.filters.intensity import intensity_threshold
+from smokeclean.filters.intensity_modes import lowest_mode_split
 from smokeclean.filters.radius import dror_keep, ror_keep, sparse_candidates
 from smokeclean.filters.range import (
     adaptive_min_range_m,
@@ -17,6 +17,7 @@ from smokeclean.filters.range import (
 )
 from smokeclean.filters.smoothing import rings_from_elevation, savgol_outliers
 from smokeclean.filters.statistical import doscor_keep, dsor_keep, sor_keep
+from smokeclean.filters.weibull import fit_weibull, weibull_quantile
 
 # --- range split -----------------------------------------------------------------------------
 
@@ -118,9 +119,9 @@ def test_aerosol_threshold_from_the_truncated_fit_of_the_lowest_mode():
     assert found.fit.shape == pytest.approx(2.0, rel=0.2)
     assert found.fit.scale == pytest.approx(2.0, rel=0.2)
     assert found.threshold == pytest.approx(weibull_quantile(found.fit, 0.99))
-    assert found.threshold <= 2 * found.lowest_mode_upper
+    assert found.threshold <= 2 * found.mode_edge
     fallback = intensity_threshold(rock, model="aerosol", fallback_quantile=0.1)
-    assert fallback.lowest_mode_upper is None and "no separate" in fallback.note
+    assert fallback.mode_edge is None and "no separate" in fallback.notes[0]
     assert fallback.threshold == pytest.approx(weibull_quantile(fit_weibull(rock), 0.1))
     assert intensity_threshold(np.full(100, 3.0)).threshold is None
 

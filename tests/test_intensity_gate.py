@@ -8,21 +8,22 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from smokeclean.filters.intensity import fit_weibull, weibull_quantile
+from smokeclean.filters.intensity import IntensityThreshold
 from smokeclean.filters.intensity_gate import (
-    Gate,
-    _lowest_bin_is_a_mode,
-    fit_binned_weibull,
     intensity_gate,
-    intensity_histogram,
-    lowest_mode_split,
-    lowest_mode_valley,
     photon_signal,
-    quantisation_step,
     range_falloff,
     range_profile,
     reference_intensity,
 )
+from smokeclean.filters.intensity_modes import (
+    intensity_histogram,
+    lowest_bin_is_a_mode,
+    lowest_mode_split,
+    lowest_mode_valley,
+    quantisation_step,
+)
+from smokeclean.filters.weibull import fit_binned_weibull, fit_weibull, weibull_quantile
 
 
 def _counts(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -91,15 +92,15 @@ def test_one_value_for_all_has_no_threshold():
 def test_scaled_moves_to_the_level_edge_below_on_a_grid():
     """On the integer grid, ratio x I_th drops to the edge x0 + q (k + 1/2) at or below it, never
     below I_th; an exact edge stays; off a grid it is ratio x I_th."""
-    on_grid = Gate(0.5, "spike", grid=(1.0, 0.0))
+    on_grid = IntensityThreshold(0.5, "spike", grid=(1.0, 0.0))
     assert on_grid.scaled(3.0) == 1.5  # exactly on an edge
     assert on_grid.scaled(2.9) == 0.5  # 1.45 reaches no further edge
     assert on_grid.scaled(1.0) == 0.5
     assert on_grid.scaled(10.2) == 4.5
-    offset = Gate(11.0, "discrete", grid=(2.0, 10.0))  # levels 10, 12, 14, ...
+    offset = IntensityThreshold(11.0, "discrete", grid=(2.0, 10.0))  # levels 10, 12, 14, ...
     assert offset.scaled(2.5) == 27.0  # 27.5 -> edge 27 between the levels 26 and 28
     assert offset.scaled(3.0) == 33.0
-    assert Gate(0.3, "mode").scaled(2.5) == pytest.approx(0.75)
+    assert IntensityThreshold(0.3, "mode").scaled(2.5) == pytest.approx(0.75)
 
 
 def test_range_profile_has_equal_count_bins_in_scan_order():
@@ -280,13 +281,13 @@ def test_lowest_mode_valley_on_crafted_densities():
 
 
 def test_lowest_bin_is_a_spike_above_noise_with_a_dip_after_it():
-    assert _lowest_bin_is_a_mode(np.array([100, 75, 80.0]), np.ones(3))  # 25 > 2 sqrt(100)
-    assert not _lowest_bin_is_a_mode(np.array([100, 85, 90.0]), np.ones(3))  # 15 < 20
-    assert not _lowest_bin_is_a_mode(np.array([100, 75, 70.0]), np.ones(3))  # no dip
-    assert not _lowest_bin_is_a_mode(np.array([100, 60, 0, 80.0]), np.ones(4))
-    assert not _lowest_bin_is_a_mode(np.array([100, 10.0]), np.ones(2))
+    assert lowest_bin_is_a_mode(np.array([100, 75, 80.0]), np.ones(3))  # 25 > 2 sqrt(100)
+    assert not lowest_bin_is_a_mode(np.array([100, 85, 90.0]), np.ones(3))  # 15 < 20
+    assert not lowest_bin_is_a_mode(np.array([100, 75, 70.0]), np.ones(3))  # no dip
+    assert not lowest_bin_is_a_mode(np.array([100, 60, 0, 80.0]), np.ones(4))
+    assert not lowest_bin_is_a_mode(np.array([100, 10.0]), np.ones(2))
     # densities: 100 / 0.5 - 40 = 160 > 2 sqrt(100) / 0.5 = 40, but not > 2 sqrt(100) / 0.1
-    assert _lowest_bin_is_a_mode(np.array([100, 4, 50.0]), np.array([0.5, 0.1, 1.0]))
+    assert lowest_bin_is_a_mode(np.array([100, 4, 50.0]), np.array([0.5, 0.1, 1.0]))
 
 
 def _weibull_shares(edges, shape, scale):
@@ -298,22 +299,25 @@ def test_binned_weibull_recovers_the_weibull_its_bins_came_from():
     of the part below 3 and the open-ended fit (last bin up to infinity) both give (1.5, 2)."""
     edges = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 3.0])
     shares = _weibull_shares(edges, 1.5, 2.0)
-    shape, scale = fit_binned_weibull(edges, 1e4 * shares / shares.sum())
-    assert shape == pytest.approx(1.5, rel=3e-3) and scale == pytest.approx(2.0, rel=3e-3)
+    fit = fit_binned_weibull(edges, 1e4 * shares / shares.sum())
+    assert fit.shape == pytest.approx(1.5, rel=3e-3) and fit.scale == pytest.approx(2.0, rel=3e-3)
+    # n: the sample the fit stands for, the 1e4 counts below 3 over F(3) = 0.875
+    assert fit.location == 0.0
+    assert fit.n == pytest.approx(1e4 / -np.expm1(-(1.5 ** 1.5)), rel=1e-3)
     open_shares = _weibull_shares(np.r_[edges[:-1], np.inf], 1.5, 2.0)
-    shape, scale = fit_binned_weibull(edges, 1e4 * open_shares, truncated=False)
-    assert shape == pytest.approx(1.5, rel=3e-3) and scale == pytest.approx(2.0, rel=3e-3)
+    fit = fit_binned_weibull(edges, 1e4 * open_shares, truncated=False)
+    assert fit.shape == pytest.approx(1.5, rel=3e-3) and fit.scale == pytest.approx(2.0, rel=3e-3)
+    assert fit.n == 10000
     # the same counts read as truncated at 3 are a different Weibull
-    assert fit_binned_weibull(edges, 1e4 * open_shares)[0] != pytest.approx(1.5, rel=0.05)
+    assert fit_binned_weibull(edges, 1e4 * open_shares).shape != pytest.approx(1.5, rel=0.05)
 
 
 def test_binned_weibull_of_three_equal_open_bins():
     """F(1) = 1/3, F(2) = 2/3: 2^k = ln 3 / ln 1.5, a = (1 / ln 1.5)^(1/k)."""
-    shape, scale = fit_binned_weibull(np.array([0.0, 1, 2, 3]), np.full(3, 10.0),
-                                      truncated=False)
+    fit = fit_binned_weibull(np.array([0.0, 1, 2, 3]), np.full(3, 10.0), truncated=False)
     k = np.log2(np.log(3) / np.log(1.5))
-    assert shape == pytest.approx(k, rel=3e-3)
-    assert scale == pytest.approx((1 / np.log(1.5)) ** (1 / k), rel=3e-3)
+    assert fit.shape == pytest.approx(k, rel=3e-3)
+    assert fit.scale == pytest.approx((1 / np.log(1.5)) ** (1 / k), rel=3e-3)
 
 
 def test_binned_weibull_needs_three_occupied_bins():
@@ -329,8 +333,8 @@ def test_binned_weibull_scale_is_found_beyond_the_first_bin():
     """A first bin 1000 x narrower than the rest does not bound the scale."""
     edges = np.r_[0.0, 0.002, np.linspace(0.5, 3.0, 6)]
     shares = _weibull_shares(edges, 1.5, 2.0)
-    shape, scale = fit_binned_weibull(edges, 1e5 * shares / shares.sum())
-    assert shape == pytest.approx(1.5, rel=3e-3) and scale == pytest.approx(2.0, rel=3e-3)
+    fit = fit_binned_weibull(edges, 1e5 * shares / shares.sum())
+    assert fit.shape == pytest.approx(1.5, rel=3e-3) and fit.scale == pytest.approx(2.0, rel=3e-3)
 
 
 # --- the branches of the chain ------------------------------------------------------------------
@@ -344,8 +348,8 @@ def test_the_discrete_branch_reports_its_mode_fit_and_grid():
     gate = intensity_gate(values, reference=float(np.median(values[~aerosol])),
                           no_mode="reference")
     assert (gate.branch, gate.threshold, gate.mode_levels) == ("discrete", 1.5, 6)
-    assert gate.grid == (1.0, 0.0) and gate.mode_edge == 6.5 and gate.notes == []
-    assert gate.fit == pytest.approx((1.2, 1.2), rel=0.05)
+    assert gate.grid == (1.0, 0.0) and gate.mode_edge == 6.5 and gate.notes == ()
+    assert (gate.fit.shape, gate.fit.scale) == pytest.approx((1.2, 1.2), rel=0.05)
     higher = intensity_gate(values, reference=float(np.median(values[~aerosol])),
                             quantile=0.9)
     assert higher.threshold == 2.5  # Q(0.9) = 2.39
@@ -402,7 +406,7 @@ def test_no_mode_on_a_grid_keeps_the_grid():
     gate = intensity_gate(values, reference=50.0, no_mode="reference")
     assert (gate.branch, gate.threshold, gate.mode_levels) == ("reference", 25.5, 0)
     assert gate.grid == (1.0, values.min())
-    assert gate.notes == ["no separate low-intensity mode"]
+    assert gate.notes == ("no separate low-intensity mode",)
 
 
 def test_the_paper_branch_on_a_grid_fits_the_binned_whole_histogram():
@@ -413,11 +417,12 @@ def test_the_paper_branch_on_a_grid_fits_the_binned_whole_histogram():
     gate = intensity_gate(values)
     assert (gate.branch, gate.threshold, gate.mode_levels, gate.grid) == ("paper", 16.5, 0,
                                                                         (1.0, 0.0))
-    assert gate.notes == ["no separate low-intensity mode"]
-    assert gate.fit == pytest.approx((2.0, 50.0), rel=0.02)
+    assert gate.notes == ("no separate low-intensity mode",)
+    assert (gate.fit.shape, gate.fit.scale) == pytest.approx((2.0, 50.0), rel=0.02)
     edges, counts, _, _ = intensity_histogram(values, scale=float(np.median(values)))
     assert gate.fit == fit_binned_weibull(edges, counts, truncated=False)
-    shape, scale = intensity_gate(values, fallback_quantile=0.15).fit
+    fit = intensity_gate(values, fallback_quantile=0.15).fit
+    shape, scale = fit.shape, fit.scale
     q = scale * (-np.log(0.85)) ** (1 / shape)  # 20.2, below the cap 0.5 x median = 21.5
     assert intensity_gate(values, fallback_quantile=0.15).threshold == np.floor(q) + 0.5
 
@@ -427,7 +432,7 @@ def test_the_paper_branch_off_a_grid_fits_every_value():
     values = stats.weibull_min.rvs(2.0, scale=50, size=20000, random_state=rng)
     gate = intensity_gate(values)
     fit = fit_weibull(values)
-    assert (gate.branch, gate.grid, gate.fit) == ("paper", None, (fit.shape, fit.scale))
+    assert (gate.branch, gate.grid, gate.fit) == ("paper", None, fit)
     assert gate.threshold == pytest.approx(weibull_quantile(fit, 0.1))
 
 
@@ -435,7 +440,7 @@ def test_two_values_have_no_fit_and_gate_at_the_lower_one():
     gate = intensity_gate(np.array([1.0, 5.0]))
     assert (gate.branch, gate.threshold, gate.mode_levels, gate.fit, gate.grid) == (
         "quantile", 1.0, 0, None, None)
-    assert gate.notes == ["no separate low-intensity mode", "Weibull fit undefined"]
+    assert gate.notes == ("no separate low-intensity mode", "Weibull fit undefined")
 
 
 def test_the_cap_binds_and_is_noted():
@@ -443,7 +448,7 @@ def test_the_cap_binds_and_is_noted():
     gate = intensity_gate(values, reference=2.0)  # cap 1: the mode's I_th 1.5 is above it
     assert gate.threshold == 1.5 and "capped" in gate.notes  # level 1 still taken whole
     gate = intensity_gate(values, reference=1.0)
-    assert gate.threshold == 0.5 and gate.notes == ["capped"]
+    assert gate.threshold == 0.5 and gate.notes == ("capped",)
 
 
 def test_no_intensities_or_no_finite_ones_have_no_threshold():
@@ -496,8 +501,8 @@ def test_binned_weibull_finds_shapes_below_one():
     """Exact bin shares of Weibull(0.7, 3), as the aerosol of a dust scan can have."""
     edges = np.array([0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0])
     shares = _weibull_shares(edges, 0.7, 3.0)
-    shape, scale = fit_binned_weibull(edges, 1e4 * shares / shares.sum())
-    assert shape == pytest.approx(0.7, rel=3e-3) and scale == pytest.approx(3.0, rel=3e-3)
+    fit = fit_binned_weibull(edges, 1e4 * shares / shares.sum())
+    assert fit.shape == pytest.approx(0.7, rel=3e-3) and fit.scale == pytest.approx(3.0, rel=3e-3)
 
 
 def test_lowest_mode_split_is_where_the_lowest_mode_ends():

@@ -218,7 +218,7 @@ def test_truncated_fit_of_the_aerosol_mode_reaches_past_the_valley():
     cloud = box_tunnel_scan(smoke_radius_m=1.5, smoke_points=300)
     result = smokeclean.clean(cloud, preset="paper", config=LOWEST_MODE)
     details = result.report("intensity").details
-    assert details.lowest_mode_upper is not None and details.threshold > 0
+    assert details.mode_edge is not None and details.threshold > 0
     assert details.branch == "aerosol mode"
     assert details.fit.scale == pytest.approx(2.0, rel=0.35)  # the smoke's Weibull(2, 2)
 

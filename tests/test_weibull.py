@@ -9,15 +9,10 @@ import numpy as np
 import pytest
 from scipy import optimize, stats
 
-from smokeclean.filters.intensity import (
-    MAX_FIT_VALUES,
-    WeibullFit,
-    fit_weibull,
-    intensity_threshold,
-    weibull_quantile,
-)
-from smokeclean.filters.intensity_gate import lowest_mode_split
+from smokeclean.filters.intensity import intensity_threshold
+from smokeclean.filters.intensity_modes import lowest_mode_split
 from smokeclean.filters.radius import azimuth_ratios
+from smokeclean.filters.weibull import MAX_FIT_VALUES, WeibullFit, fit_weibull, weibull_quantile
 from smokeclean.stages import ScanView
 from smokeclean.stages.base import Reach
 from smokeclean.stages.intensity import STAGE, IntensityConfig, apply
@@ -242,8 +237,8 @@ def test_threshold_defaults_are_the_papers():
     mode also falls back to Q(0.10), and caps I_th at 2 x the valley."""
     values = _aerosol_and_rock()
     found = intensity_threshold(values)
-    assert found.branch == "whole-band fit" and found.note == ""
-    assert found.lowest_mode_upper is None and found.fit == fit_weibull(values)
+    assert found.branch == "whole-band fit" and found.notes == ()
+    assert found.mode_edge is None and found.fit == fit_weibull(values)
     assert found.threshold == pytest.approx(weibull_quantile(found.fit, 0.10))
     rock = values[2000:]
     fallback = intensity_threshold(rock, model="aerosol")
@@ -252,7 +247,7 @@ def test_threshold_defaults_are_the_papers():
     split = lowest_mode_split(values)
     assert 2 * split < weibull_quantile(capped.fit, 0.9999999) < 3 * split
     assert capped.threshold == pytest.approx(2 * split)
-    assert capped.branch == "aerosol mode" and capped.note == ""
+    assert capped.branch == "aerosol mode" and capped.notes == ()
 
 
 def test_three_parameter_model_fits_a_location():
@@ -266,7 +261,7 @@ def test_aerosol_model_fits_the_mode_below_the_valley_truncated():
     values = _aerosol_and_rock()
     split = lowest_mode_split(values)
     found = intensity_threshold(values, model="aerosol", quantile=0.5)
-    assert found.lowest_mode_upper == split
+    assert found.mode_edge == split
     assert found.fit == fit_weibull(values[values <= split], truncated_above=split)
     assert found.fit.n > (values <= split).sum()
 
@@ -280,11 +275,11 @@ def test_a_constant_lowest_mode_gives_no_fit_but_reports_its_valley():
     split = lowest_mode_split(values)
     assert split is not None and 1.0 < split < 10.0
     assert found.threshold is None and found.fit is None
-    assert found.lowest_mode_upper == split and found.branch == "no fit"
+    assert found.mode_edge == split and found.branch == "no fit"
     view, index = _ring(values)
     out = apply(view, index, IntensityConfig(model="aerosol"), {})
-    assert out.keep.all() and out.skipped == found.note
-    assert out.details.branch == "no fit" and out.details.lowest_mode_upper == split
+    assert out.keep.all() and (out.skipped,) == found.notes
+    assert out.details.branch == "no fit" and out.details.mode_edge == split
 
 
 # --- the stage ---------------------------------------------------------------------------------
@@ -318,7 +313,7 @@ def test_stage_options_reach_the_threshold(options):
     found = intensity_threshold(values, **options)
     assert out.details.threshold == found.threshold and out.details.branch == found.branch
     assert out.details.dark == (values < found.threshold).sum() == (~out.keep).sum()
-    assert out.notes == ((found.note,) if found.note else ())
+    assert out.notes == found.notes
     default = intensity_threshold(values, model=cfg.model)
     assert found.threshold != pytest.approx(default.threshold)
 

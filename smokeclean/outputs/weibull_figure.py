@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from smokeclean.filters.intensity import WeibullFit
-from smokeclean.filters.intensity_gate import quantisation_step, range_compensated
+from smokeclean.filters.intensity_gate import range_compensated
+from smokeclean.filters.intensity_modes import quantisation_step
+from smokeclean.filters.weibull import WeibullFit
 from smokeclean.io.atomic import atomic_path
 from smokeclean.pipeline import Result
 
@@ -65,7 +66,8 @@ class IntensityPlot:
 
 def mode_edge_of(details) -> float | None:
     """The lowest mode's upper edge from a stage's details (an object or, read back from a
-    report, a mapping): ``mode_edge``, else ``lowest_mode_upper``; None when neither is there."""
+    report, a mapping): ``mode_edge``, else ``lowest_mode_upper`` (what reports of older
+    versions hold); None when neither is there."""
     for name in ("mode_edge", "lowest_mode_upper"):
         value = details.get(name) if isinstance(details, dict) else getattr(details, name, None)
         if value is not None:

@@ -25,9 +25,12 @@ from smokeclean.filters.aerosol import (
     seen_through,
     surface_floor_m,
 )
-from smokeclean.filters.intensity import WeibullFit
+from smokeclean.filters.intensity import IntensityThreshold
 from smokeclean.filters.intensity_gate import (
-    Gate,
+    FALLBACK_QUANTILE,
+    MAX_RATIO,
+    NO_MODE,
+    QUANTILE,
     intensity_gate,
     photon_signal,
     range_compensated,
@@ -35,6 +38,7 @@ from smokeclean.filters.intensity_gate import (
 )
 from smokeclean.filters.neighbors import kdtree, query_workers
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
+from smokeclean.filters.weibull import WeibullFit
 from smokeclean.options import Section, band_option, option, search_bound_option
 from smokeclean.stages.base import GroupTest, ScanView, Stage, StageFit, StageOutput
 
@@ -48,15 +52,15 @@ class AerosolConfig(Section):
     SECTION = "aerosol"
     enabled: bool = option(False, "run the aerosol stage (the default preset's)")
     band: str = band_option("all")
-    quantile: float = option(0.7, "I_th = Q(p) of the Weibull fitted to the lowest intensity "
+    quantile: float = option(QUANTILE, "I_th = Q(p) of the Weibull fitted to the lowest intensity "
                              "mode (interval-censored, right-truncated)", lo=0, hi=1,
                              lo_open=True, hi_open=True, eq="Eq. 4b")
-    fallback_quantile: float = option(0.10, "no separate low mode: the paper's Weibull of every "
-                                      "value, I_th = Q(p)", lo=0, hi=1, lo_open=True,
-                                      hi_open=True, eq="Eq. 4b")
-    max_ratio: float = option(0.5, "I_th is at most this times the surfaces' intensity (the "
+    fallback_quantile: float = option(FALLBACK_QUANTILE, "no separate low mode: the paper's "
+                                      "Weibull of every value, I_th = Q(p)", lo=0, hi=1,
+                                      lo_open=True, hi_open=True, eq="Eq. 4b")
+    max_ratio: float = option(MAX_RATIO, "I_th is at most this times the surfaces' intensity (the "
                               "median of the farther half of the returns)", lo=0, lo_open=True)
-    no_mode: str = option("paper", "no separate low mode: reference (I_th = max_ratio x the "
+    no_mode: str = option(NO_MODE, "no separate low mode: reference (I_th = max_ratio x the "
                           "surfaces' intensity; the geometry decides) or paper (the Weibull of "
                           "every value, fallback_quantile)", choices=("reference", "paper"))
     range_compensation: str = option("off", "I r^2 instead of I: auto (when the median "
@@ -130,14 +134,16 @@ class AerosolConfig(Section):
 @dataclass(frozen=True)
 class AerosolDetails:
     """What the stage found: the gate's branch and I_th (``sparse_threshold`` for the isolated
-    test; on the I r^2 scale when ``range_compensated``), alpha, the surface floor (the median
-    over the candidates when it depends on range), the candidates, the seeds at each step and
-    the removed points kept as surfaces seen through aerosol."""
+    test; on the I r^2 scale when ``range_compensated``), its Weibull and where the lowest
+    intensity mode ends, alpha, the surface floor (the median over the candidates when it
+    depends on range), the candidates, the seeds at each step and the removed points kept as
+    surfaces seen through aerosol."""
 
     branch: str
     threshold: float | None = None
     sparse_threshold: float | None = None
     fit: WeibullFit | None = None
+    mode_edge: float | None = None
     alpha_rad: float | None = None
     floor_m: float | None = None
     candidates: int = 0
@@ -150,27 +156,17 @@ class AerosolDetails:
 
 
 def _gate(values: np.ndarray, reference: float, cfg: AerosolConfig
-          ) -> tuple[float | None, float | None, Gate]:
+          ) -> tuple[float | None, float | None, IntensityThreshold]:
     """(I_th, the isolated test's gate, the gate) from ``values`` unless fixed."""
     if cfg.threshold is not None:
         sparse = cfg.sparse_threshold if cfg.sparse_threshold is not None \
             else cfg.sparse_ratio * cfg.threshold
-        return cfg.threshold, sparse, Gate(cfg.threshold, "fixed")
+        return cfg.threshold, sparse, IntensityThreshold(cfg.threshold, "fixed")
     gate = intensity_gate(values, quantile=cfg.quantile, fallback_quantile=cfg.fallback_quantile,
                           max_ratio=cfg.max_ratio, reference=reference, no_mode=cfg.no_mode)
     if gate.threshold is None:
         return None, None, gate
     return gate.threshold, gate.scaled(cfg.sparse_ratio), gate
-
-
-def _fit_of(gate: Gate, values: np.ndarray, threshold: float) -> WeibullFit | None:
-    """The gate's Weibull as a WeibullFit standing for the points it models: those at or below
-    I_th over the fit's cdf there."""
-    if gate.fit is None or not np.isfinite(threshold):
-        return None
-    shape, scale = gate.fit
-    seen = -np.expm1(-((threshold / scale) ** shape))
-    return WeibullFit(shape, scale, 0.0, int((values <= threshold).sum() / max(seen, 1e-9)))
 
 
 def _bound(cfg: AerosolConfig) -> float:
@@ -225,14 +221,14 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           front_k=cfg.direction_k, directions=directions)
     notes = tuple(gate.notes) + (("range-compensated: I r^2",) if compensated else ())
     details = AerosolDetails(gate.branch, threshold, sparse_threshold,
-                             _fit_of(gate, values, threshold), alpha,
+                             gate.fit if np.isfinite(threshold) else None, gate.mode_edge, alpha,
                              _floor_summary(floor, seeds.candidates), len(seeds.candidates),
                              seeds.dense, seeds.sparse, range_compensated=compensated,
                              notes=notes)
     return seeds, details
 
 
-def _context_min(gate: Gate, reference: float, cfg: AerosolConfig) -> float:
+def _context_min(gate: IntensityThreshold, reference: float, cfg: AerosolConfig) -> float:
     """With ``context_mode``: the end of the lowest intensity mode, at most max_ratio x the
     reference; neighbours within the aerosol's own mode count as dark. I_th = Q(0.7) of that
     mode leaves 30 % of the aerosol above it, and a dense candidate needs all its k_context

@@ -10,9 +10,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smokeclean.filters.intensity import IntensityThreshold, WeibullFit, intensity_threshold
+from smokeclean.filters.intensity import (
+    MODE_CAP,
+    MODEL,
+    PAPER_QUANTILE,
+    IntensityThreshold,
+    intensity_threshold,
+)
 from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad, sparse_candidates
+from smokeclean.filters.weibull import WeibullFit
 from smokeclean.options import Section, band_option, option
 from smokeclean.stages.base import Reach, ScanView, Stage, StageFit, StageOutput
 
@@ -22,17 +29,18 @@ class IntensityConfig(Section):
     SECTION = "intensity"
     enabled: bool = option(True, "run the Weibull intensity threshold")
     band: str = band_option("close")
-    model: str = option("weibull2", "what the Weibull is fitted to: weibull2 / weibull3 (all "
+    model: str = option(MODEL, "what the Weibull is fitted to: weibull2 / weibull3 (all "
                         "intensities of the band, 2- or 3-parameter MLE), aerosol (the lowest "
                         "intensity mode only, 2-parameter)",
                         choices=("weibull2", "weibull3", "aerosol"), eq="Eq. 3, 4")
-    quantile: float = option(0.10, "p of the quantile I_th = Q(p; alpha, gamma)", lo=0, hi=1,
-                             lo_open=True, hi_open=True, eq="Eq. 4b")
-    mode_cap: float = option(2.0, "model aerosol: I_th is at most mode_cap x the upper edge of "
-                             "the lowest mode", lo=0, lo_open=True)
-    fallback_quantile: float = option(0.10, "model aerosol without a separate low mode: I_th = "
-                                      "Q(p) of a fit to every intensity, as in the paper", lo=0,
-                                      hi=1, lo_open=True, hi_open=True, eq="Eq. 4b")
+    quantile: float = option(PAPER_QUANTILE, "p of the quantile I_th = Q(p; alpha, gamma)",
+                             lo=0, hi=1, lo_open=True, hi_open=True, eq="Eq. 4b")
+    mode_cap: float = option(MODE_CAP, "model aerosol: I_th is at most mode_cap x the upper "
+                             "edge of the lowest mode", lo=0, lo_open=True)
+    fallback_quantile: float = option(PAPER_QUANTILE, "model aerosol without a separate low "
+                                      "mode: I_th = Q(p) of a fit to every intensity, as in the "
+                                      "paper", lo=0, hi=1, lo_open=True, hi_open=True,
+                                      eq="Eq. 4b")
     min_points: int = option(50, "fewer intensities than this: no fit, stage skipped",
                              unit="points", lo=3)
     confirm_density: bool = option(False, "remove a low-intensity point only if it is also "
@@ -55,22 +63,23 @@ class IntensityConfig(Section):
 class IntensityDetails:
     """How I_th was found on this scan and what it did.
 
-    ``branch``: "aerosol mode", "whole-band fit" or "no fit" (see
-    :func:`~smokeclean.filters.intensity.intensity_threshold`); ``dark``: candidates below I_th;
-    ``kept_as_dense``: dark points kept because they are dense for their range.
+    ``branch``: "aerosol mode", "whole-band fit", "no fit" or "fixed" (see
+    :func:`~smokeclean.filters.intensity.intensity_threshold`); ``mode_edge``: where the lowest
+    intensity mode ends (model ``aerosol``); ``dark``: candidates below I_th; ``kept_as_dense``:
+    dark points kept because they are dense for their range.
     """
 
     branch: str
     threshold: float | None = None
     fit: WeibullFit | None = None
-    lowest_mode_upper: float | None = None
+    mode_edge: float | None = None
     dark: int = 0
     kept_as_dense: int = 0
 
 
 def _threshold(values: np.ndarray, cfg: IntensityConfig) -> IntensityThreshold:
     if cfg.threshold is not None:
-        return IntensityThreshold(cfg.threshold, None, None, "fixed")
+        return IntensityThreshold(cfg.threshold, "fixed")
     return intensity_threshold(values, model=cfg.model, quantile=cfg.quantile,
                                fallback_quantile=cfg.fallback_quantile, mode_cap=cfg.mode_cap)
 
@@ -82,16 +91,15 @@ def apply(scan: ScanView, index: np.ndarray, cfg: IntensityConfig, earlier) -> S
                                     f"{cfg.min_points}; no fit", IntensityDetails("no fit"))
     found = _threshold(values, cfg)
     if found.threshold is None:
-        return StageOutput.keep_all(len(index), found.note,
-                                    IntensityDetails("no fit",
-                                                     lowest_mode_upper=found.lowest_mode_upper))
+        return StageOutput.keep_all(len(index), "; ".join(found.notes),
+                                    IntensityDetails("no fit", mode_edge=found.mode_edge))
     dark = values < found.threshold
     dark_count = int(dark.sum())
     if cfg.confirm_density and dark_count:
         dark = _sparse_dark(scan, index, dark, cfg)
-    details = IntensityDetails(found.branch, found.threshold, found.fit, found.lowest_mode_upper,
+    details = IntensityDetails(found.branch, found.threshold, found.fit, found.mode_edge,
                                dark_count, dark_count - int(dark.sum()))
-    return StageOutput(~dark, details, (found.note,) if found.note else ())
+    return StageOutput(~dark, details, found.notes)
 
 
 def _sparse_dark(scan: ScanView, index: np.ndarray, dark: np.ndarray,
