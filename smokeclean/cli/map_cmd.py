@@ -56,7 +56,8 @@ def _print_result(name: str, result, paths: dict) -> None:
               help="With --session: keep the first point of each voxel of this size (m).")
 @click.option("--carve", is_flag=True,
               help="With --session: also remove the map points that beams of other scans "
-                   "passed through (transient: drifting smoke, dust drawn anew each frame).")
+                   "passed through (transient: drifting smoke, dust drawn anew each frame); "
+                   "options: --set carve.<option>=<value>.")
 @guarded
 def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, config_path,
                 velocity_mps, intensity_field, sets, marked, fmt, session_dir, voxel_m, carve):
@@ -76,6 +77,7 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
       smokeclean map survey.laz --trajectory poses_tum.txt -o cleaned/ --format laz --marked
       smokeclean map --session cleaned/run1 --voxel 0.1 -o maps/
       smokeclean map --session cleaned/run1 --voxel 0.1 --carve -o maps/
+      smokeclean map --session cleaned/run1 --carve --set carve.min_free=3 -o maps/
     """
     _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     if session_dir is not None:

@@ -109,10 +109,11 @@ class FitTask:
 @dataclass(frozen=True)
 class ApplyTask:
     """An apply pass on one tile: ``codes`` are those of ``tile.points`` before the pass;
-    ``stages`` the segment's, the last maybe a group stage."""
+    ``stages`` the segment's, the last maybe a group stage. ``codes`` None: none removed (the
+    first pass), which a task need not carry."""
 
     tile: Tile
-    codes: np.ndarray
+    codes: np.ndarray | None
     stages: tuple[str, ...]
 
 
@@ -320,7 +321,8 @@ def _apply_pass(run: MapRun, tiles: list[Tile], codes: np.ndarray, segment: list
                 ) -> np.ndarray:
     """One apply pass: the codes after it; each stage's totals and the notes are added to."""
     names = tuple(stage.name for stage in segment)
-    tasks = [ApplyTask(tile, codes[tile.points], names) for tile in tiles]
+    removed = bool(codes.any())
+    tasks = [ApplyTask(tile, codes[tile.points] if removed else None, names) for tile in tiles]
     after = codes.copy()
     seeds = []
     for tile, outcome in zip(tiles, runner.map(apply_tile, run, tasks)):
