@@ -407,3 +407,23 @@ def test_scan_map_and_carve_reports_share_one_core(session_map):
         assert report["scores"]["tp"] + report["scores"]["fp"] == totals["removed"]
         assert json.loads(json.dumps(report)) == report
     assert reports[2]["config"] == {"carve": dataclasses.asdict(CarveConfig(min_free=1))}
+
+
+def test_tiles_read_the_field_the_run_reads_as_intensity(session_map):
+    """A map whose intensity is named otherwise (an Ouster map's reflectivity) cleans tiled on
+    two processes as the same map with the field named intensity; an explicit field the map
+    lacks is refused before any work, naming the map."""
+    from smokeclean.config import resolve
+    from smokeclean.errors import MissingFieldError
+    from smokeclean.maps.clean import check_map
+
+    cloud, trajectory = session_map
+    fields = {("reflectivity" if n == "intensity" else n): v for n, v in cloud.fields.items()}
+    renamed = Cloud(fields)
+    plain = clean_map(cloud, preset_config("default"), trajectory, tile_size_m=3.0)
+    tiled = clean_map(renamed, preset_config("default"), trajectory, tile_size_m=3.0, jobs=2)
+    assert np.array_equal(plain.stage, tiled.stage) and plain.smoke_mask.any()
+    assert (plain.intensity_field, tiled.intensity_field) == ("intensity", "reflectivity")
+    config = resolve("default", None, {"input_intensity_field": "signal"})[1]
+    with pytest.raises(MissingFieldError, match="in map.pcd: name the map's intensity field"):
+        check_map(cloud, config, "map.pcd")
