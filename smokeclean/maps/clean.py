@@ -26,6 +26,11 @@ store a worker opens, the config, the sample stride and the halo) and the task (
 codes of its points, the stages to run), so the workers may be started by ``fork`` or ``spawn``.
 With more than one job the arrays go once into a scratch file the workers map
 (:mod:`smokeclean.shared_arrays`), and each task carries only the tile's indices and codes.
+
+No stage is named here: a stage takes part in a map run through its declaration
+(:class:`~smokeclean.stages.base.Stage`): ``needs`` (without a trajectory a map meets
+``intensity`` only), ``fit`` (the global parameters fixed once), ``reach`` (its share of the
+halo) and ``groups`` (a decision over connected groups, which closes a pass).
 """
 
 from __future__ import annotations
