@@ -191,7 +191,7 @@ def test_never_overwrites_an_input(tmp_path):
     smokeclean.save(box_tunnel_scan(seed=2), b)
     before = b.read_bytes()
     result = invoke("filter", a, b, "-o", tmp_path)
-    assert_one_line_error(result, "overwrite an input")
+    assert_one_line_error(result, "is the input")
     assert b.read_bytes() == before
 
 

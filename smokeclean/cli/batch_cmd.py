@@ -110,6 +110,7 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     """
     from smokeclean.cli.common import progress
     from smokeclean.outputs.files import Pictures
+    from smokeclean.outputs.overlap import check_apart
     from smokeclean.sessions.batch import clean_session
     from smokeclean.sessions.discovery import discover_session
 
@@ -125,6 +126,8 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     if len(set(names)) != len(names):
         raise SmokecleanError(f"two sessions share a name ({', '.join(names)}); they would "
                               "write the same OUTDIR/<session>; clean them into separate folders")
+    check_apart([place for session in found for place in session.inputs],
+                [("output folder", out_dir / session.name) for session in found])
     velocity = velocity_mps if velocity_mps is not None else config.range.velocity_mps
     failures = 0
     with _executor(jobs or default_jobs(), dask) as executor:

@@ -100,7 +100,7 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
         raise SmokecleanError("--voxel applies to --session maps only")
     ext = fmt or (map_path.suffix.lower().lstrip(".") if map_path.suffix.lower().lstrip(".")
                   in MAP_FORMATS else "pcd")
-    check_outputs([map_path], out_dir)
+    check_outputs([map_path], out_dir, [trajectory_path] if trajectory_path else [])
     trajectory = read_trajectory(trajectory_path) if trajectory_path is not None else None
     cloud = load(map_path)
     check_map(cloud, config, str(map_path))
@@ -126,13 +126,17 @@ def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: s
     from smokeclean.io import check_writable, save
     from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.maps.accumulate import accumulate, session_scans
+    from smokeclean.outputs.files import output_paths
+    from smokeclean.outputs.overlap import check_apart
 
     name = Path(session_dir).name
     scans = session_scans(session_dir)
+    target = out_dir / f"{name}.map.{ext}"
+    outputs = [target, *output_paths(target, out_dir, True, ext=ext).values()]
+    check_apart(scans.inputs, output_files=[("output", path) for path in outputs])
     cloud = accumulate(scans.map_files, scans.poses, voxel_m)
     kind = "cleaned" if scans.cleaned else "raw"
     if not carve:
-        target = out_dir / f"{name}.map.{ext}"
         check_writable(cloud, target)
         remove_stale_temporaries(out_dir)
         save(cloud, target)

@@ -33,6 +33,7 @@ class SessionScans:
     beams: list[list[Path]]
     poses: np.ndarray
     cleaned: bool
+    inputs: tuple[tuple[str, Path], ...]  # (role, path) of everything read
 
     @property
     def returns(self) -> Sequence[Cloud]:
@@ -59,7 +60,10 @@ def session_scans(session_dir: Path) -> SessionScans:
     if (session_dir / "summary.json").is_file():
         files, trajectory = _batch_scans(session_dir)
         beams = [[f, f.with_name(f.name.replace(".clean.", ".smoke."))] for f in files]
-        return SessionScans(files, beams, trajectory.poses, True)
+        inputs = [("the session folder", session_dir), ("the scans folder", session_dir / "scans"),
+                  ("the poses file", session_dir / "poses.txt")]
+        inputs += [("the scan", path) for beam in beams for path in beam]
+        return SessionScans(files, beams, trajectory.poses, True, tuple(inputs))
     from smokeclean.sessions.discovery import discover_session
 
     session = discover_session(session_dir)
@@ -67,7 +71,8 @@ def session_scans(session_dir: Path) -> SessionScans:
         raise InputError(f"{session_dir}: a map needs scan files and their poses (poses.txt), "
                          "or a session cleaned by `smokeclean batch`")
     files = [ref.path for ref in session.scans]
-    return SessionScans(files, [[f] for f in files], session.trajectory.poses, False)
+    return SessionScans(files, [[f] for f in files], session.trajectory.poses, False,
+                        session.inputs)
 
 
 def _batch_scans(session_dir: Path) -> tuple[list[Path], Trajectory]:

@@ -44,23 +44,25 @@ def output_paths(input_path: Path, out_dir: Path, marked: bool = False,
     return {kind: out_dir / f"{stem}{suffix.format(ext=ext)}" for kind, suffix in wanted.items()}
 
 
-def check_outputs(inputs: list[Path], out_dir: Path) -> None:
+def check_outputs(inputs: list[Path], out_dir: Path, also_read: list[Path] = ()) -> None:
     """Refuse before any work: an output folder that is a file, outputs that would overwrite an
-    input, and two inputs that would write the same outputs."""
+    input (or ``also_read``, e.g. a trajectory), and two inputs that would write the same
+    outputs."""
+    from smokeclean.outputs.overlap import check_apart
+
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"output folder {out_dir} is a file; pass a folder with -o")
-    resolved_inputs = {p.resolve() for p in inputs}
     seen: dict[Path, Path] = {}
+    targets = []
     for path in inputs:
         for target in output_paths(path, out_dir, True, True).values():
+            targets.append(("output", target))
             target = target.resolve()
-            if target in resolved_inputs:
-                raise OutputError(f"{path}: output {target} would overwrite an input; choose "
-                                  "another -o folder")
             if target in seen and seen[target] != path.resolve():
                 raise OutputError(f"{seen[target]} and {path} would both write {target.name}; "
                                   "clean them into different folders")
             seen[target] = path.resolve()
+    check_apart([("the input", Path(p)) for p in [*inputs, *also_read]], output_files=targets)
 
 
 def file_record(path: Path) -> dict:

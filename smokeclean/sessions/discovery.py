@@ -75,6 +75,9 @@ class Session:
     trajectory: Trajectory | None = None
     topic: str | None = None
     notes: tuple[str, ...] = field(default=())
+    # (role, path) of everything the session is read from, for the check that no output
+    # lands on or inside it
+    inputs: tuple[tuple[str, Path], ...] = field(default=())
 
 
 def is_bag(path: Path) -> bool:
@@ -120,7 +123,12 @@ def _folder_session(folder: Path, poses: Path | None, rate_hz: float | None) -> 
             for i, path in enumerate(files)]
     notes = () if times is not None else (
         "no scan times (no times.txt, TUM poses or --rate): r_min is chosen per scan",)
-    return Session(folder.name, "folder", folder, refs, trajectory, notes=notes)
+    inputs = [("the session folder", folder), ("the scans folder", scans_dir)]
+    inputs += [(role, path) for role, path in (("the poses file", poses),
+                                                ("the times file", times_path)) if path]
+    inputs += [("the scan", path) for path in files]
+    return Session(folder.name, "folder", folder, refs, trajectory, notes=notes,
+                   inputs=tuple(inputs))
 
 
 def _bag_session(path: Path, poses: Path | None, topic: str | None) -> Session:
@@ -138,7 +146,8 @@ def _bag_session(path: Path, poses: Path | None, topic: str | None) -> Session:
         trajectory = None if odometry is None else Trajectory(odometry[1], odometry[0])
     refs = [ScanRef(i, f"{i:06d}", float(t) * 1e-9) for i, t in enumerate(stamps_ns)]
     name = path.name[:-len(path.suffix)] if path.suffix else path.name
-    return Session(name, "bag", path, refs, trajectory, topic)
+    inputs = [("the bag", path)] + ([("the poses file", poses)] if poses else [])
+    return Session(name, "bag", path, refs, trajectory, topic, inputs=tuple(inputs))
 
 
 def discover_session(path: str | Path, *, poses: str | Path | None = None,
@@ -171,5 +180,6 @@ def find_sessions(paths) -> list[Session]:
     if loose:
         refs = [ScanRef(i, p.stem, None, p) for i, p in enumerate(loose)]
         sessions.append(Session("scans" if len(loose) > 1 else loose[0].stem, "folder",
-                                loose[0].parent, refs))
+                                loose[0].parent, refs,
+                                inputs=tuple(("the scan", p) for p in loose)))
     return sessions
