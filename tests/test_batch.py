@@ -255,3 +255,43 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
     again = invoke(src, "-o", out, "-j", "1")
     assert again.exit_code == 0 and f"up to date {SCANS}" in again.output
     assert {p: p.stat().st_mtime_ns for p in session_out.rglob("*")} == mtimes
+
+
+def test_a_session_that_cannot_be_read_fails_alone(tmp_path):
+    good = _session(tmp_path / "good", None)
+    bad_poses = _session(tmp_path / "bad_poses")
+    (bad_poses / "poses.txt").write_text("0 1 2\n")
+    broken = tmp_path / "broken.bag"
+    broken.write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)) * 4)
+    out = tmp_path / "out"
+    result = invoke(bad_poses, broken, good, "-o", out, "-j", "1")
+    assert result.exit_code == 1
+    errors = [line for line in result.stderr.splitlines() if "error:" in line]
+    assert len(errors) == 3 and "Traceback" not in result.output
+    assert f"{bad_poses / 'poses.txt'}: expected 8 numbers" in errors[0]
+    assert str(broken) in errors[1]
+    assert errors[2].endswith("2 of 3 sessions failed; see the lines above and summary.csv")
+    summary = json.loads((out / "good" / "summary.json").read_text())
+    assert summary["totals"]["ok"] == SCANS
+    assert not (out / "bad_poses").exists() and not (out / "broken").exists()
+
+
+def test_a_session_that_fails_while_cleaning_fails_alone(tmp_path, monkeypatch):
+    from smokeclean.errors import OutputError
+    from smokeclean.sessions import batch
+
+    first, second = _session(tmp_path / "first", None), _session(tmp_path / "second", None)
+    write_summary = batch._write_summary
+
+    def failing(run, *args):
+        if run.session.name == "first":
+            raise OutputError(f"{run.out_dir / 'summary.json'}: cannot be written (disk full)")
+        return write_summary(run, *args)
+
+    monkeypatch.setattr(batch, "_write_summary", failing)
+    result = invoke(first, second, "-o", tmp_path / "out", "-j", "1")
+    assert result.exit_code == 1
+    errors = [line for line in result.stderr.splitlines() if "error:" in line]
+    assert "first/summary.json: cannot be written (disk full)" in errors[0]
+    assert "1 of 2 sessions failed" in errors[-1]
+    assert (tmp_path / "out" / "second" / "summary.json").is_file()

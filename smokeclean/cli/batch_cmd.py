@@ -120,8 +120,13 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     pictures = Pictures(figures, screenshots, whole_view)
     if poses_path is not None and len(sessions) > 1:
         raise SmokecleanError("--poses names the poses of one session; give one session")
-    found = [discover_session(s, poses=poses_path, topic=topic, rate_hz=rate_hz)
-             for s in sessions]
+    found, failed = [], []
+    for path in sessions:  # a session that cannot be read fails alone
+        try:
+            found.append(discover_session(path, poses=poses_path, topic=topic, rate_hz=rate_hz))
+        except SmokecleanError as error:
+            error_line(_naming(str(error), path))
+            failed.append(path)
     names = [s.name for s in found]
     if len(set(names)) != len(names):
         raise SmokecleanError(f"two sessions share a name ({', '.join(names)}); they would "
@@ -129,24 +134,44 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     check_apart([place for session in found for place in session.inputs],
                 [("output folder", out_dir / session.name) for session in found])
     velocity = velocity_mps if velocity_mps is not None else config.range.velocity_mps
-    failures = 0
+    failed_scans = 0
     with _executor(jobs or default_jobs(), dask) as executor:
         for session in progress(found, unit=" sessions", total=len(found)):
             for note in session.notes:
                 warning_line(f"{session.name}: {note}")
-            with progress(range(len(session.scans)), unit=" scans", total=len(session.scans),
-                          position=1) as bar:
-                run = clean_session(session, config, out_dir, velocity_mps=velocity,
-                                    pictures=pictures, force=force, executor=executor,
-                                    advance=bar.update)
+            try:
+                with progress(range(len(session.scans)), unit=" scans",
+                              total=len(session.scans), position=1) as bar:
+                    run = clean_session(session, config, out_dir, velocity_mps=velocity,
+                                        pictures=pictures, force=force, executor=executor,
+                                        advance=bar.update)
+            except SmokecleanError as error:
+                error_line(_naming(str(error), session.name))
+                failed.append(session.source)
+                continue
             for name, error in sorted(run.failed.items()):
                 error_line(f"{session.name}/{name}: {error}")
-            failures += len(run.failed)
+            failed_scans += len(run.failed)
             info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
                       f"up to date {len(run.up_to_date)}, failed {len(run.failed)} -> "
                       f"{run.out_dir}")
-    if failures:
-        raise SmokecleanError(f"{failures} scans failed; see the lines above and summary.csv")
+    _fail_with_counts(len(failed), len(sessions), failed_scans)
+
+
+def _naming(message: str, session) -> str:
+    """``message``, prefixed with the session unless it names it already."""
+    return message if str(session) in message else f"{session}: {message}"
+
+
+def _fail_with_counts(failed_sessions: int, sessions: int, failed_scans: int) -> None:
+    """Exit 1 with one line counting what failed (the failures' own lines are above)."""
+    parts = []
+    if failed_sessions:
+        parts.append(f"{failed_sessions} of {sessions} sessions failed")
+    if failed_scans:
+        parts.append(f"{failed_scans} scans failed")
+    if parts:
+        raise SmokecleanError(f"{', '.join(parts)}; see the lines above and summary.csv")
 
 
 COMMANDS = [batch_command]
