@@ -12,9 +12,10 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 import smokeclean
-from smokeclean.io.atomic import atomic_path, remove_stale_temporaries
+from smokeclean.io.atomic import atomic_path, atomic_tree, remove_stale_temporaries
 from smokeclean.outputs.files import complete_report
 
 from conftest import box_tunnel_scan
@@ -183,3 +184,99 @@ def test_a_report_that_cannot_be_removed_is_an_output_error(tmp_path, monkeypatc
     cloud = Cloud.from_arrays([[1.0, 2.0, 3.0]])
     with pytest.raises(OutputError, match="scan.report.json: cannot be replaced .Read-only"):
         write_set(paths, {"clean": cloud}, {})
+
+
+def test_atomic_tree_replaces_a_folder_and_a_failure_keeps_the_old_one(tmp_path):
+    target = tmp_path / "bag"
+    for content in ("old", "new"):
+        with atomic_tree(target) as path:
+            path.mkdir()
+            (path / "data.db3").write_text(content)
+    assert (target / "data.db3").read_text() == "new"
+    with pytest.raises(RuntimeError), atomic_tree(target) as path:
+        path.mkdir()
+        (path / "data.db3").write_text("half")
+        raise RuntimeError("writer died")
+    assert (target / "data.db3").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
+
+
+def test_stale_scratch_folders_of_dead_processes_go_and_live_ones_stay(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    with atomic_tree(tmp_path / "mine") as live:
+        live.mkdir()
+        host = live.parent.name.split(".tmp-")[1].rsplit("-", 2)[0]
+        stale = tmp_path / f".run.bag.tmp-{host}-{dead.pid}-abcd1234"
+        (stale / "run.bag").mkdir(parents=True)
+        (stale / "run.bag" / "run.bag.db3").write_bytes(b"half a bag")
+        legacy = tmp_path / "..run.bag.new.bag.tmp-que7kjzf"  # what older versions left
+        legacy.mkdir()
+        os.utime(legacy, (time.time() - 3600, time.time() - 3600))
+        assert set(remove_stale_temporaries(tmp_path)) == {stale, legacy}
+        assert live.parent.is_dir()
+    assert not _temporaries(tmp_path)
+
+
+def _bag_session(tmp_path: Path, fmt: str) -> Path:
+    import numpy as np
+
+    from test_rosbag import POINTS, T0_NS, Bag
+
+    bag = Bag(fmt)
+    for i in range(4):
+        cloud = box_tunnel_scan(seed=i, beams=8, columns=256)
+        points = np.zeros(len(cloud), [(n, cloud.fields[n].dtype) for n in ("x", "y", "z",
+                                                                            "intensity")])
+        for name in points.dtype.names:
+            points[name] = cloud.fields[name]
+        bag.add(POINTS, T0_NS + i * 10**8, bag.cloud(points, T0_NS + i * 10**8))
+    return bag.write(tmp_path / "in", name="run")
+
+
+# Runs batch with the bag writer stopped for good at its third message, after saying so.
+_STOPPED_BAG_WRITE = """
+import sys, time
+from smokeclean.sessions import rosbag
+encode, calls = rosbag._message_with, []
+def stopped(*args):
+    calls.append(1)
+    if len(calls) == 3:
+        print("writing", flush=True)
+        time.sleep(600)
+    return encode(*args)
+rosbag._message_with = stopped
+from smokeclean.cli import main
+sys.argv = ["smokeclean", "batch", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize(("fmt", "kills"), [("rosbag1", 1), ("rosbag2-sqlite3", 2)])
+def test_kill_9_of_a_bag_write_leaves_nothing_that_piles_up(tmp_path, fmt, kills):
+    from smokeclean.sessions import rosbag
+
+    src = _bag_session(tmp_path, fmt)
+    out = tmp_path / "out"
+    args = [str(src), "-o", str(out), "-j", "1"]
+    for _ in range(kills):  # killed runs, each mid-write; each removes what the last left
+        process = subprocess.Popen([sys.executable, "-c", _STOPPED_BAG_WRITE, *args],
+                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        try:
+            assert process.stdout.readline().strip() == "writing"
+            scratch = [p for p in (out / "run").iterdir() if ".tmp-" in p.name]
+            assert process.poll() is None and len(scratch) == 1 and scratch[0].is_dir()
+            process.send_signal(signal.SIGKILL)
+            process.wait()
+        finally:
+            process.kill()
+        assert scratch[0].is_dir()  # what a killed write leaves, until the next run
+    done = subprocess.run([*SMOKECLEAN, "batch", *args], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert not [p for p in out.rglob("*") if ".tmp-" in p.name]
+    cleaned = out / "run" / src.name
+    assert len(list(rosbag.read_scans(cleaned, "/points"))) == 4
+    if fmt != "rosbag1":  # the metadata names the storage file the folder holds, not hidden
+        info = yaml.safe_load((cleaned / "metadata.yaml").read_text())
+        assert info["rosbag2_bagfile_information"]["relative_file_paths"] == ["run.db3"]
+        assert sorted(p.name for p in cleaned.iterdir()) == ["metadata.yaml", "run.db3"]

@@ -1,9 +1,12 @@
-"""Atomic output: write to a temporary file beside the target, then rename over it.
+"""Atomic output: write under a temporary name beside the target, then rename over it.
 
-A crash or Ctrl-C leaves at most a ``.<name>.tmp-<host>-<pid>-<random><suffix>`` file, never a
-half-written file under the final name. :func:`remove_stale_temporaries` deletes such files
-whose writing process is gone (same host, that process id no longer running), so a later run
-cleans up after a killed one without touching another run that is writing into the same folder.
+Every temporary name any command writes is ``.<name>.tmp-<host>-<pid>-<random><suffix>``: the
+files of :func:`atomic_path` and the scratch folders of :func:`atomic_tree` (in which a tool
+that creates its own files, such as a bag writer, builds a file or a folder). A crash, Ctrl-C
+or ``kill -9`` leaves at most such a file or folder, never a half-written output under its
+final name. :func:`remove_stale_temporaries` deletes those whose writing process is gone (same
+host, that process id no longer running), so the next run into a folder cleans up after a
+killed one without touching another run that is writing into the same folder.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import shutil
 import socket
 import tempfile
 import time
@@ -41,12 +45,7 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     target = Path(target)
     if target.is_dir():
         raise OutputError(f"{target}: is a directory; give a file path")
-    for parent in target.parents:  # the nearest existing ancestor must be a folder
-        if parent.exists():
-            if not parent.is_dir():
-                raise OutputError(f"{target}: cannot create it because {parent} is a file; "
-                                  "choose another output folder")
-            break
+    _check_parents(target)
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
     with temporary_file(folder, target.stem, target.suffix) as tmp:
@@ -71,6 +70,41 @@ def temporary_file(folder: str | os.PathLike, stem: str, suffix: str = "") -> It
     finally:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
+
+
+def _check_parents(target: Path) -> None:
+    """OutputError when the nearest existing ancestor of ``target`` is not a folder."""
+    for parent in target.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"{target}: cannot create it because {parent} is a file; "
+                                  "choose another output folder")
+            return
+
+
+@contextlib.contextmanager
+def atomic_tree(target: str | os.PathLike) -> Iterator[Path]:
+    """Yield a path named like ``target``, not yet created, inside a new scratch folder beside
+    it; the file or folder the body creates there then replaces ``target``.
+
+    A folder replaces an older ``target`` in two renames (the old one moved into the scratch
+    folder first), so a kill between them leaves no ``target`` and a scratch folder, never a
+    mix of old and new. The scratch folder is removed in any case.
+    """
+    target = Path(target)
+    _check_parents(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with _signals_held():
+        scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-{_HOST}-{os.getpid()}-",
+                                        dir=target.parent))
+    try:
+        yield scratch / target.name
+        built = scratch / target.name
+        if built.is_dir() and target.is_dir():
+            os.rename(target, scratch / f"{target.name}.old")
+        os.replace(built, target)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -100,8 +134,9 @@ def _running(pid: int) -> bool:
 
 
 def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
-    """Delete the temporary files :func:`atomic_path` left in ``folder`` when its process was
-    killed; returns what was deleted. Only files of this naming pattern are touched."""
+    """Delete the temporary files and scratch folders (:func:`atomic_path`,
+    :func:`atomic_tree`) left in ``folder`` by a killed process; returns what was deleted. Only
+    names of this pattern are touched."""
     folder = Path(folder)
     removed = []
     if not folder.is_dir():
@@ -109,13 +144,16 @@ def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
     now = time.time()
     for path in folder.iterdir():
         match = _TEMPORARY.match(path.name)
-        if match is None or not path.is_file():
+        if match is None or path.is_symlink() or not (path.is_file() or path.is_dir()):
             continue
         if match["pid"] is None:
             stale = now - path.stat().st_mtime > _UNOWNED_STALE_S
         else:
             stale = match["host"] == _HOST and not _running(int(match["pid"]))
         if stale:
-            path.unlink(missing_ok=True)
+            if path.is_dir():
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                path.unlink(missing_ok=True)
             removed.append(path)
     return removed

@@ -373,20 +373,5 @@ def _write_bag(run: SessionRun) -> None:
         return (load(scans_dir / f"{names[index]}.clean.pcd"),
                 load(scans_dir / f"{names[index]}.smoke.pcd"))
 
-    _replace_bag(session, target, parts, write_cleaned_bag)
+    write_cleaned_bag(session.source, target, session.topic, parts, replace=True)
     write_if_changed(ledger, json.dumps(made, indent=2) + "\n")
-
-
-def _replace_bag(session: Session, target: Path, parts, write_cleaned_bag) -> None:
-    """Write the cleaned bag under a new name, then swap it in for an older one."""
-    import shutil
-
-    fresh = target.with_name(f".{target.name}.new{target.suffix}")
-    if fresh.is_dir():
-        shutil.rmtree(fresh)
-    fresh.unlink(missing_ok=True)
-    write_cleaned_bag(session.source, fresh, session.topic, parts)
-    if target.is_dir():
-        shutil.rmtree(target)
-    target.unlink(missing_ok=True)
-    fresh.rename(target)

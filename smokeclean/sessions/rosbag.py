@@ -37,9 +37,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
-import shutil
 import struct
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,7 +67,7 @@ from smokeclean.errors import (
     OutputError,
     UnsupportedFormatError,
 )
-from smokeclean.io.atomic import atomic_path
+from smokeclean.io.atomic import atomic_tree
 
 ROSBAG1 = "rosbag1"
 ROSBAG2_SQLITE3 = "rosbag2-sqlite3"
@@ -475,12 +473,12 @@ def read_scans(path: str | os.PathLike, topic: str | None = None, start: int | N
 # Writing a cleaned bag
 # --------------------------------------------------------------------------------------------
 
-def _check_output(src: Path, dst: Path) -> None:
+def _check_output(src: Path, dst: Path, replace: bool) -> None:
     if dst.resolve() == src.resolve() or src.resolve() in dst.resolve().parents:
         raise OutputError(f"{dst}: is the input bag or inside it; write the cleaned bag "
                           f"elsewhere")
     if src.is_dir():
-        if dst.exists():
+        if dst.exists() and not replace:
             raise OutputError(f"{dst}: exists; a ROS2 bag is a folder, written only where "
                               f"nothing is: remove it or choose another name")
         if dst.suffix == ".bag":
@@ -492,40 +490,25 @@ def _check_output(src: Path, dst: Path) -> None:
 
 
 @contextlib.contextmanager
-def _scratch_folder(dst: Path) -> Iterator[Path]:
-    """A new empty folder beside ``dst``, removed with what is left in it at the end."""
-    try:
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        scratch = Path(tempfile.mkdtemp(prefix=f".{dst.name}.tmp-", dir=dst.parent))
-    except OSError as error:
-        raise OutputError(f"{dst}: cannot be written ({error.strerror or error}); choose "
-                          f"another output folder") from None
-    try:
-        yield scratch
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
-
-
-@contextlib.contextmanager
-def _bag_output(src: Path, dst: Path, fmt: str) -> Iterator[Path]:
+def _bag_output(src: Path, dst: Path, fmt: str, replace: bool) -> Iterator[Path]:
     """Yield the path where the writer creates the bag; on success it appears at ``dst``.
 
-    The bag is written into a scratch folder beside ``dst`` and renamed into place: a ROS2 bag
-    folder as a whole; a bag file onto ``atomic_path``'s temporary file, renamed last.
+    The bag is written in a scratch folder beside ``dst`` (:func:`atomic_tree`) under the name
+    it will have, so a ROS2 bag's metadata names its own storage file; a bare ROS2 storage file
+    is taken out of the folder the writer makes around it.
     """
-    _check_output(src, dst)
-    if src.is_dir():
-        with _scratch_folder(dst) as scratch:
-            yield scratch / dst.name
-            os.rename(scratch / dst.name, dst)
-        return
-    with atomic_path(dst) as temporary, _scratch_folder(dst) as scratch:
-        if fmt == ROSBAG1:
-            yield scratch / dst.name
-            os.replace(scratch / dst.name, temporary)
-        else:  # rosbags writes a ROS2 folder <stem>/ holding <stem><suffix>
-            yield scratch / dst.stem
-            os.replace(scratch / dst.stem / dst.name, temporary)
+    _check_output(src, dst, replace)
+    try:
+        with atomic_tree(dst) as path:
+            if src.is_dir() or fmt == ROSBAG1:
+                yield path
+            else:  # rosbags writes a ROS2 folder <stem>/ holding <stem><suffix>
+                folder = path.with_name(dst.stem)
+                yield folder
+                os.replace(folder / dst.name, path)
+    except OSError as error:
+        raise OutputError(f"{dst}: cannot be written ({error.strerror or error}); check the "
+                          f"folder's permissions and free space") from None
 
 
 def _ros1_writer(reader: AnyReader, path: Path) -> Ros1Writer:
@@ -575,15 +558,15 @@ def _add_connection(writer: Ros1Writer | Ros2Writer, reader: AnyReader, source: 
 
 
 def write_cleaned_bag(src: str | os.PathLike, dst: str | os.PathLike, topic: str | None,
-                      parts: Callable[[int], tuple[Cloud, Cloud]]) -> Path:
+                      parts: Callable[[int], tuple[Cloud, Cloud]], replace: bool = False) -> Path:
     """Copy the bag ``src`` to ``dst`` (same format) with the scans of ``topic`` cleaned.
 
     Every message of every other topic is copied unchanged (raw bytes, connection, type,
     definition, log time). PointCloud2 message i of ``topic`` becomes ``clean`` and a message on
     ``<topic>/smoke`` holds ``smoke``, where ``(clean, smoke) = parts(i)`` must partition the
-    scan's points; both keep the message's log time, header and field layout. Written into a
-    temporary name beside ``dst`` and renamed at the end; an existing ROS2 bag folder is never
-    replaced. Returns ``dst``.
+    scan's points; both keep the message's log time, header and field layout. Written in a
+    scratch folder beside ``dst`` and renamed at the end; an existing ROS2 bag folder is
+    replaced only with ``replace``. Returns ``dst``.
     """
     src, dst = Path(src), Path(dst)
     fmt = bag_format(src)
@@ -596,7 +579,7 @@ def write_cleaned_bag(src: str | os.PathLike, dst: str | os.PathLike, topic: str
                              f"bag, not a cleaned one")
         types = reader.typestore
         serialize = types.serialize_cdr if reader.is2 else types.serialize_ros1
-        with _bag_output(src, dst, fmt) as path:
+        with _bag_output(src, dst, fmt, replace) as path:
             writer = (_ros2_writer(reader, src, path, fmt) if reader.is2
                       else _ros1_writer(reader, path))
             with writer:
