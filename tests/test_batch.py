@@ -295,3 +295,36 @@ def test_a_session_that_fails_while_cleaning_fails_alone(tmp_path, monkeypatch):
     assert "first/summary.json: cannot be written (disk full)" in errors[0]
     assert "1 of 2 sessions failed" in errors[-1]
     assert (tmp_path / "out" / "second" / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("drop_failed", [False, True])
+def test_a_damaged_message_fails_alone_and_the_cleaned_bag_keeps_its_length(tmp_path,
+                                                                           drop_failed):
+    """A truncated data field in message 5 failed messages 0-7 (all blamed on 5), and no
+    cleaned bag was written while any scan failed."""
+    from smokeclean.sessions import rosbag
+
+    from test_rosbag import POINTS, T0_NS, Bag, raw_messages
+
+    bag = Bag("rosbag2-sqlite3")
+    for i in range(8):
+        stamp = T0_NS + int(i * 1e9 / RATE_HZ)
+        message = bag.cloud(_structured(box_tunnel_scan(seed=i, beams=8, columns=256)), stamp)
+        if i == 5:
+            message.data = message.data[:-10]
+        bag.add(POINTS, stamp, message)
+    src = bag.write(tmp_path / "in")
+    out = tmp_path / "out"
+    result = invoke(src, "-o", out, "-j", "1", *(["--drop-failed"] if drop_failed else []))
+    assert result.exit_code == 1
+    errors = [line for line in result.stderr.splitlines() if "error:" in line]
+    assert len(errors) == 2 and "session/000005: " in errors[0] and "message 5:" in errors[0]
+    assert "truncated" in errors[0] and "1 scans failed" in errors[1]
+    summary = json.loads((out / "session" / "summary.json").read_text())
+    assert [row["status"] == "ok" for row in summary["scans"]] == [i != 5 for i in range(8)]
+    assert summary["failed_scans"] == ("dropped" if drop_failed else "passed through")
+    cleaned = out / "session" / src.name
+    source = [m for m in raw_messages(src) if m[0] == POINTS]
+    written = [m for m in raw_messages(cleaned) if m[0] == POINTS]
+    assert len(written) == 7 if drop_failed else len(written) == 8 and written[5] == source[5]
+    assert len(list(rosbag.read_scans(cleaned, POINTS + "/smoke"))) == 7

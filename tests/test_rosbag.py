@@ -579,3 +579,32 @@ def test_no_pose_source_gives_none(tmp_path):
     bag.add("/tf_static", T0_NS, bag.tf((T0_NS, "base_link", "velodyne", (0, 0, 1),
                                          (0, 0, 0, 1))))
     assert rosbag.read_odometry(bag.write(tmp_path)) is None
+
+
+def test_each_message_is_read_and_decoded_on_its_own(tmp_path):
+    """A message that cannot be decoded and a damaged chunk fail only their own messages."""
+    from rosbags.rosbag1 import Reader as Ros1Reader
+
+    bag = Bag(ROSBAG1)
+    scans = [rich_points(12000, seed) for seed in range(6)]
+    for index, points in enumerate(scans):
+        message = bag.cloud(points, T0_NS + index)
+        if index == 5:
+            message.data = message.data[:-10]
+        bag.add(POINTS, T0_NS + index, message)
+    path = bag.write(tmp_path, compression="BZ2")
+    with Ros1Reader(path) as reader:  # chunks of two messages
+        second_chunk = reader.chunk_infos[1].pos
+    data = bytearray(path.read_bytes())
+    data[second_chunk + 20000:second_chunk + 20100] = bytes(100)  # inside its compressed data
+    path.write_bytes(bytes(data))
+    read = dict(rosbag.read_each(path, POINTS))
+    assert sorted(read) == list(range(6))
+    for index in (0, 1, 4):
+        assert_points_equal(read[index].cloud, scans[index])
+    for index in (2, 3):
+        assert isinstance(read[index], InputError)
+        assert str(read[index]).startswith(f"{path}: {POINTS} message {index}: cannot read")
+    assert isinstance(read[5], InputError) and "message 5: " in str(read[5])
+    assert "truncated" in str(read[5])
+    assert [index for index, _ in rosbag.read_each(path, POINTS, 3, 5)] == [3, 4]

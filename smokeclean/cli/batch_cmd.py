@@ -80,6 +80,9 @@ def _executor(jobs: int, dask: str | None):
 @click.option("--rate", "rate_hz", type=click.FloatRange(0, 1000, min_open=True),
               help="Scan rate (Hz) for sessions whose scans carry no times.")
 @click.option("--force", is_flag=True, help="Redo every scan, even those up to date.")
+@click.option("--drop-failed", is_flag=True,
+              help="Leave a scan that failed out of the cleaned bag [default: passed through "
+                   "unchanged].")
 @click.option("--dask", metavar="ADDRESS|local",
               help="Run the scans on a Dask cluster (scheduler address, or 'local').")
 @figures_option(default=False)
@@ -87,8 +90,8 @@ def _executor(jobs: int, dask: str | None):
 @whole_view_option
 @guarded
 def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, intensity_field,
-                  sets, topic, poses_path, rate_hz, force, dask, figures, screenshots,
-                  whole_view):
+                  sets, topic, poses_path, rate_hz, force, drop_failed, dask, figures,
+                  screenshots, whole_view):
     """Clean whole mapping sessions: folders of scans (with poses.txt / times.txt), the KITTI
     odometry layout, or ROS bags (.bag, ROS2 folder, .mcap).
 
@@ -98,7 +101,9 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     summary.json, summary.csv and weibull.png (the scans' intensities, one row per intensity
     scale); with --figures also each scan's .weibull.png, with --screenshots its .png; for a bag,
     the cleaned bag (removed points on <topic>/smoke). A rerun skips scans that are up to date;
-    a killed run resumes. A failed scan is reported and skipped; the command then exits 1.
+    a killed run resumes. A failed scan is reported and skipped (a bag's failed message is
+    passed through unchanged into the cleaned bag, or left out with --drop-failed); the command
+    then exits 1.
 
     \b
     Examples:
@@ -143,7 +148,8 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
                 with progress(range(len(session.scans)), unit=" scans",
                               total=len(session.scans), position=1) as bar:
                     run = clean_session(session, config, out_dir, velocity_mps=velocity,
-                                        pictures=pictures, force=force, executor=executor,
+                                        pictures=pictures, force=force,
+                                        drop_failed=drop_failed, executor=executor,
                                         advance=bar.update)
             except SmokecleanError as error:
                 error_line(_naming(str(error), session.name))

@@ -73,6 +73,7 @@ class SessionRun:
     done: list[str] = field(default_factory=list)
     up_to_date: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
+    drop_failed: bool = False  # leave failed scans out of the cleaned bag
 
 
 def config_digest(config: Config | dict) -> str:
@@ -211,11 +212,11 @@ def _clouds(task: ScanTask):
             except SmokecleanError as error:
                 yield plan, error
         return
-    from smokeclean.sessions.rosbag import read_scans
+    from smokeclean.sessions.rosbag import read_each
 
-    first, last = task.plans[0].ref.index, task.plans[-1].ref.index
-    for plan, scan in zip(task.plans, read_scans(task.source, task.topic, first, last + 1)):
-        yield plan, scan.cloud
+    plans = {plan.ref.index: plan for plan in task.plans}
+    for index, scan in read_each(task.source, task.topic, min(plans), max(plans) + 1):
+        yield plans[index], scan if isinstance(scan, SmokecleanError) else scan.cloud
 
 
 def run_task(task: ScanTask) -> list[Outcome]:
@@ -251,10 +252,12 @@ def _read_report(path: Path) -> dict | None:
 
 
 def clean_session(session: Session, config: Config, out_root: Path, *, velocity_mps: float,
-                  pictures: Pictures = NO_FIGURE, force: bool = False, executor=None,
+                  pictures: Pictures = NO_FIGURE, force: bool = False,
+                  drop_failed: bool = False, executor=None,
                   advance=lambda count: None) -> SessionRun:
     """Clean every scan of ``session`` that is not up to date into ``out_root/<name>/``, then
-    write its summary, histogram and (for a bag) the cleaned bag. ``advance(n)`` is called as
+    write its summary, histogram and (for a bag) the cleaned bag, in which a scan that failed
+    is passed through unchanged (left out with ``drop_failed``). ``advance(n)`` is called as
     scans finish (for a progress bar)."""
     from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.sessions.runner import run_each
@@ -264,7 +267,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     for folder in (out, scans_dir):
         remove_stale_temporaries(folder)
     plans = plan_session(session, config, velocity_mps, pictures)
-    run = SessionRun(session, out, plans)
+    run = SessionRun(session, out, plans, drop_failed=drop_failed)
     finished = {} if force else {p.ref.name: r for p in plans
                                  if (r := up_to_date_report(p, scans_dir)) is not None}
     wanted = [i for i, p in enumerate(plans) if p.ref.name not in finished]
@@ -286,7 +289,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
         advance(len(task.plans))
     _write_summary(run, config, finished)
     _write_scan_poses(run)
-    if session.kind == "bag" and not run.failed:
+    if session.kind == "bag":
         _write_bag(run)
     return run
 
@@ -341,7 +344,8 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
                                 run.failed.get(ref.name, "no report")))
     header = {"session": session.name, "source": str(session.source), "kind": session.kind,
               "topic": session.topic, "preset": config.base,
-              "config_sha256": config_digest(config), "notes": list(session.notes)}
+              "config_sha256": config_digest(config), "notes": list(session.notes),
+              "failed_scans": "dropped" if run.drop_failed else "passed through"}
     json_text, csv_text = summary_texts(header, rows)
     changed = write_if_changed(run.out_dir / "summary.json", json_text)
     changed |= write_if_changed(run.out_dir / "summary.csv", csv_text)
@@ -351,16 +355,19 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
 
 
 def _write_bag(run: SessionRun) -> None:
-    """The cleaned bag beside the scans, rebuilt only when a scan's report changed."""
+    """The cleaned bag beside the scans, rebuilt only when a scan's report changed; a failed
+    scan's message is passed through unchanged (or left out)."""
     from smokeclean.io import load
     from smokeclean.outputs.files import file_record
     from smokeclean.outputs.session_summary import write_if_changed
     from smokeclean.sessions.rosbag import write_cleaned_bag
 
     session, scans_dir = run.session, run.out_dir / "scans"
+    reports = [None if p.ref.name in run.failed else scans_dir / f"{p.ref.name}.report.json"
+               for p in run.plans]
     made = {"bag": input_identity(session, session.scans[0]) if session.scans else {},
-            "reports": [file_record(scans_dir / f"{p.ref.name}.report.json")["sha256"]
-                        for p in run.plans]}
+            "reports": [file_record(r)["sha256"] if r else None for r in reports],
+            "failed_scans": "dropped" if run.drop_failed else "passed through"}
     made["bag"].pop("index", None)
     made["bag"].pop("time_s", None)
     ledger = run.out_dir / "bag.json"
@@ -370,8 +377,11 @@ def _write_bag(run: SessionRun) -> None:
     names = [p.ref.name for p in run.plans]
 
     def parts(index: int):
+        if reports[index] is None:
+            return None
         return (load(scans_dir / f"{names[index]}.clean.pcd"),
                 load(scans_dir / f"{names[index]}.smoke.pcd"))
 
-    write_cleaned_bag(session.source, target, session.topic, parts, replace=True)
+    write_cleaned_bag(session.source, target, session.topic, parts, replace=True,
+                      drop_failed=run.drop_failed)
     write_if_changed(ledger, json.dumps(made, indent=2) + "\n")

@@ -439,34 +439,79 @@ def _message_with(template: object, cloud: Cloud, where: str) -> object:
 
 def read_scans(path: str | os.PathLike, topic: str | None = None, start: int | None = None,
                stop: int | None = None) -> Iterator[BagScan]:
-    """The PointCloud2 messages [start, stop) of ``topic`` (indices in bag order, a slice).
+    """The PointCloud2 messages [start, stop) of ``topic`` (indices in bag order, a slice); the
+    first message that cannot be read or decoded raises its InputError (:func:`read_each`)."""
+    for _, scan in read_each(path, topic, start, stop):
+        if isinstance(scan, InputError):
+            raise scan
+        yield scan
+
+
+def read_each(path: str | os.PathLike, topic: str | None = None, start: int | None = None,
+              stop: int | None = None) -> Iterator[tuple[int, BagScan | InputError]]:
+    """(index, scan or the InputError reading it) for each PointCloud2 message [start, stop) of
+    ``topic``: each message is read and decoded on its own, so a damaged one fails alone.
 
     Reads only the log-time window that holds those messages and deserialises only them, so
-    workers can read chunks of one bag independently. Errors surface on first iteration.
+    workers can read chunks of one bag independently. Where the bag's storage breaks down
+    inside the window (a damaged chunk), the messages not yet read are read one by one. A bag
+    that cannot be opened, or a bad topic, raises on first iteration.
     """
     path = Path(path)
     with _open(path) as reader:
         connections = _cloud_connections(reader, path, topic)
         stamps = _log_times(reader, path, connections)
         wanted = range(len(stamps))[start:stop]
-        if not wanted:
+        pending = list(wanted)
+        try:
+            for index, item in _window(reader, path, connections, stamps, wanted):
+                pending.remove(index)
+                yield index, _decoded(reader, path, index, stamps[index], *item)
+        except InputError:
+            pass
+        for index in pending:  # one at a time, past the damage
+            where = f"{path}: {connections[0].topic} message {index}"
+            try:
+                found = list(_window(reader, path, connections, stamps, range(index, index + 1)))
+                if not found:
+                    raise InputError(f"{where}: missing from the bag; it is damaged: repair it")
+                yield index, _decoded(reader, path, index, stamps[index], *found[0][1])
+            except InputError as error:
+                reason = str(error).removeprefix(f"{path}: ")
+                yield index, InputError(reason if reason.startswith(str(path)) or
+                                        str(error).startswith(where) else f"{where}: {reason}")
+
+
+def _window(reader: AnyReader, path: Path, connections: list[Connection], stamps: np.ndarray,
+            wanted: range) -> Iterator[tuple[int, tuple[Connection, int, bytes]]]:
+    """(index, (connection, log time ns, raw bytes)) of the messages ``wanted``, read as one
+    log-time window; damage to the storage raises InputError."""
+    if not wanted:
+        return
+    chosen = stamps[wanted.start:wanted.stop]
+    first_ns, end_ns = int(chosen.min()), int(chosen.max()) + 1
+    in_window = np.flatnonzero((stamps >= first_ns) & (stamps < end_ns)).tolist()
+    window = _messages(reader, path, connections, first_ns, end_ns)
+    for index, item in zip(in_window, window):
+        if index >= wanted.stop:
             return
-        chosen = stamps[wanted.start:wanted.stop]
-        first_ns, end_ns = int(chosen.min()), int(chosen.max()) + 1
-        in_window = np.flatnonzero((stamps >= first_ns) & (stamps < end_ns)).tolist()
-        window = _messages(reader, path, connections, first_ns, end_ns)
-        for index, (connection, log_time_ns, raw) in zip(in_window, window):
-            if index >= wanted.stop:
-                break
-            if index < wanted.start:
-                continue
-            where = f"{path}: {connection.topic} message {index}"
-            if log_time_ns != stamps[index]:
-                raise InputError(f"{where}: log time {log_time_ns} ns disagrees with the bag's "
-                                 f"index ({stamps[index]} ns); the bag is damaged: repair it")
-            message = _deserialize(reader, raw, connection, where)
-            yield BagScan(index, log_time_ns, _stamp_ns(message.header.stamp),
-                          message.header.frame_id, _cloud(message, where))
+        if index >= wanted.start:
+            yield index, item
+
+
+def _decoded(reader: AnyReader, path: Path, index: int, stamp_ns: int, connection: Connection,
+             log_time_ns: int, raw: bytes) -> BagScan | InputError:
+    """The scan of one raw message, or the InputError decoding it."""
+    where = f"{path}: {connection.topic} message {index}"
+    try:
+        if log_time_ns != stamp_ns:
+            raise InputError(f"{where}: log time {log_time_ns} ns disagrees with the bag's "
+                             f"index ({stamp_ns} ns); the bag is damaged: repair it")
+        message = _deserialize(reader, raw, connection, where)
+        return BagScan(index, log_time_ns, _stamp_ns(message.header.stamp),
+                       message.header.frame_id, _cloud(message, where))
+    except InputError as error:
+        return error
 
 
 # --------------------------------------------------------------------------------------------
@@ -558,13 +603,16 @@ def _add_connection(writer: Ros1Writer | Ros2Writer, reader: AnyReader, source: 
 
 
 def write_cleaned_bag(src: str | os.PathLike, dst: str | os.PathLike, topic: str | None,
-                      parts: Callable[[int], tuple[Cloud, Cloud]], replace: bool = False) -> Path:
+                      parts: Callable[[int], tuple[Cloud, Cloud] | None], replace: bool = False,
+                      drop_failed: bool = False) -> Path:
     """Copy the bag ``src`` to ``dst`` (same format) with the scans of ``topic`` cleaned.
 
     Every message of every other topic is copied unchanged (raw bytes, connection, type,
     definition, log time). PointCloud2 message i of ``topic`` becomes ``clean`` and a message on
     ``<topic>/smoke`` holds ``smoke``, where ``(clean, smoke) = parts(i)`` must partition the
-    scan's points; both keep the message's log time, header and field layout. Written in a
+    scan's points; both keep the message's log time, header and field layout. ``parts(i)``
+    None (a scan that failed) passes message i through unchanged, or leaves it out with
+    ``drop_failed``. Written in a
     scratch folder beside ``dst`` and renamed at the end; an existing ROS2 bag folder is
     replaced only with ``replace``. Returns ``dst``.
     """
@@ -599,11 +647,17 @@ def write_cleaned_bag(src: str | os.PathLike, dst: str | os.PathLike, topic: str
                     if connection.id not in clouds:
                         writer.write(copies[connection.id], log_time_ns, raw)
                         continue
-                    where = f"{src}: {topic} message {index}"
+                    number, index = index, index + 1
+                    where = f"{src}: {topic} message {number}"
+                    cleaned = parts(number)
+                    if cleaned is None:
+                        if not drop_failed:
+                            writer.write(copies[connection.id], log_time_ns, raw)
+                        continue
+                    clean, smoke = cleaned
                     message = _deserialize(reader, raw, connection, where)
-                    clean, smoke = parts(index)
                     if len(clean) + len(smoke) != message.width * message.height:
-                        raise OutputError(f"{where}: parts({index}) gave {len(clean)} clean and "
+                        raise OutputError(f"{where}: parts({number}) gave {len(clean)} clean and "
                                           f"{len(smoke)} smoke points for a scan of "
                                           f"{message.width * message.height}; they must "
                                           f"partition it")
@@ -611,7 +665,6 @@ def write_cleaned_bag(src: str | os.PathLike, dst: str | os.PathLike, topic: str
                         written = _message_with(message, cloud, where)
                         writer.write(connections[connection.id], log_time_ns,
                                      serialize(written, connection.msgtype))
-                    index += 1
     return dst
 
 
