@@ -268,7 +268,7 @@ def test_a_session_that_cannot_be_read_fails_alone(tmp_path):
     assert result.exit_code == 1
     errors = [line for line in result.stderr.splitlines() if "error:" in line]
     assert len(errors) == 3 and "Traceback" not in result.output
-    assert f"{bad_poses / 'poses.txt'}: expected 8 numbers" in errors[0]
+    assert f"{bad_poses / 'poses.txt'}: line 1: expected 8 numbers" in errors[0]
     assert str(broken) in errors[1]
     assert errors[2].endswith("2 of 3 sessions failed; see the lines above and summary.csv")
     summary = json.loads((out / "good" / "summary.json").read_text())

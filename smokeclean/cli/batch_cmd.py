@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -114,6 +115,7 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
       smokeclean batch run1/ -o /shared/cleaned --dask tcp://scheduler:8786
     """
     from smokeclean.cli.common import progress
+    from smokeclean.io.atomic import check_folder_writable
     from smokeclean.outputs.files import Pictures
     from smokeclean.outputs.overlap import check_apart
     from smokeclean.sessions.batch import clean_session
@@ -138,6 +140,8 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
                               "write the same OUTDIR/<session>; clean them into separate folders")
     check_apart([place for session in found for place in session.inputs],
                 [("output folder", out_dir / session.name) for session in found])
+    if found:
+        check_folder_writable(out_dir)
     velocity = velocity_mps if velocity_mps is not None else config.range.velocity_mps
     failed_scans = 0
     with _executor(jobs or default_jobs(), dask) as executor:
@@ -155,13 +159,39 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
                 error_line(_naming(str(error), session.name))
                 failed.append(session.source)
                 continue
-            for name, error in sorted(run.failed.items()):
-                error_line(f"{session.name}/{name}: {error}")
+            for line in _grouped(session.name, _each(run.warnings)):
+                warning_line(line)
+            for line in _grouped(session.name, run.failed):
+                error_line(line)
             failed_scans += len(run.failed)
+            if run.error is not None:
+                error_line(_naming(run.error, session.name))
+                failed.append(session.source)
             info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
                       f"up to date {len(run.up_to_date)}, failed {len(run.failed)} -> "
                       f"{run.out_dir}")
     _fail_with_counts(len(failed), len(sessions), failed_scans)
+
+
+def _each(warnings: dict[str, list[str]]) -> list[tuple[str, str]]:
+    return [(name, text) for name, texts in warnings.items() for text in texts]
+
+
+def _grouped(session: str, messages) -> list[str]:
+    """One line per kind of message, ``messages`` being (scan, text) pairs or a mapping scan ->
+    text: ``session/scan: text`` when one scan has it, else ``session: N scans: text (first
+    scan)``; texts that differ only in their numbers are one kind."""
+    pairs = sorted(messages.items() if isinstance(messages, dict) else messages)
+    kinds: dict[str, list[tuple[str, str]]] = {}
+    for name, text in pairs:
+        kinds.setdefault(re.sub(r"\d+", "#", text.replace(name, "{scan}")), []).append(
+            (name, text))
+    lines = []
+    for group in kinds.values():
+        name, text = group[0]
+        lines.append(f"{session}/{name}: {text}" if len(group) == 1 else
+                     f"{session}: {len(group)} scans: {text} (first {name})")
+    return lines
 
 
 def _naming(message: str, session) -> str:

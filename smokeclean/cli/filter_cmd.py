@@ -78,13 +78,14 @@ def filter_command(inputs, out_dir, preset, config_path, velocity_mps, intensity
       smokeclean filter scans/*.pcd -o out/ --preset paper --velocity 2.0
       smokeclean filter scan.bin -o out/ --set doscor.radius_m=0.1 --screenshots
     """
-    from smokeclean.io.atomic import remove_stale_temporaries
+    from smokeclean.io.atomic import check_folder_writable, remove_stale_temporaries
     from smokeclean.outputs.files import Pictures, check_outputs
     from smokeclean.sessions.runner import run_each
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
     _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     check_outputs(list(inputs), out_dir)
+    check_folder_writable(out_dir)
     remove_stale_temporaries(out_dir)
     if screenshots:
         require_rendering("--screenshots")

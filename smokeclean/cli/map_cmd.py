@@ -14,7 +14,7 @@ from smokeclean.cli.common import (
     resolve_config,
     warning_line,
 )
-from smokeclean.errors import SmokecleanError
+from smokeclean.errors import InputError, SmokecleanError
 from smokeclean.workers import default_jobs
 
 MAP_FORMATS = ("pcd", "ply", "las", "laz")
@@ -58,9 +58,13 @@ def _print_result(name: str, result, paths: dict) -> None:
               help="With --session: also remove the map points that beams of other scans "
                    "passed through (transient: drifting smoke, dust drawn anew each frame); "
                    "options: --set carve.<option>=<value>.")
+@click.option("--force", is_flag=True,
+              help="With --session: build the map even when scans of the session failed "
+                   "(without them).")
 @guarded
 def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, config_path,
-                velocity_mps, intensity_field, sets, marked, fmt, session_dir, voxel_m, carve):
+                velocity_mps, intensity_field, sets, marked, fmt, session_dir, voxel_m, carve,
+                force):
     """Clean an accumulated SLAM map (DLO's dlo_map.pcd, DLIO's dlio_map.pcd, LIO-SAM's
     GlobalMap.pcd, FAST-LIO's scans.pcd, any PCD/PLY/LAS/LAZ), or build the map of a cleaned
     session.
@@ -84,13 +88,13 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
         if map_path is not None:
             raise SmokecleanError("give either MAP or --session, not both")
         return _session_map(session_dir, out_dir, voxel_m, fmt or "pcd", carve, marked,
-                            config)
+                            config, force)
     if carve:
         raise SmokecleanError("--carve needs the scans and poses: use --session")
     if map_path is None:
         raise SmokecleanError("give the MAP to clean (or --session OUTDIR/<session>)")
     from smokeclean.io import load
-    from smokeclean.io.atomic import remove_stale_temporaries
+    from smokeclean.io.atomic import check_folder_writable, remove_stale_temporaries
     from smokeclean.maps.clean import check_map, clean_map
     from smokeclean.maps.origins import check_trajectory_covers
     from smokeclean.maps.trajectory import read_trajectory
@@ -101,6 +105,7 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
     ext = fmt or (map_path.suffix.lower().lstrip(".") if map_path.suffix.lower().lstrip(".")
                   in MAP_FORMATS else "pcd")
     check_outputs([map_path], out_dir, [trajectory_path] if trajectory_path else [])
+    check_folder_writable(out_dir)
     trajectory = read_trajectory(trajectory_path) if trajectory_path is not None else None
     cloud = load(map_path)
     check_map(cloud, config, str(map_path))
@@ -114,26 +119,35 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
         trajectory_info = {"path": str(trajectory_path), "poses": len(trajectory)}
     remove_stale_temporaries(out_dir)
     with progress(range(1), unit=" tiles", total=None) as bar:
-        result = clean_map(cloud, config, positions, tile_size_m=tile_size_m,
-                           jobs=jobs or default_jobs(), advance=bar.update)
+        try:
+            result = clean_map(cloud, config, positions, tile_size_m=tile_size_m,
+                               jobs=jobs or default_jobs(), advance=bar.update)
+        except InputError as error:  # a refusal of what the map holds: name the map
+            if str(map_path) in str(error):
+                raise
+            raise InputError(f"{map_path}: {error}") from None
     paths = write_map_outputs(result, map_path, out_dir, ext=ext, marked=marked,
                               trajectory=trajectory_info)
     _print_result(map_path.name, result, paths)
 
 
 def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: str,
-                 carve: bool, marked: bool, config) -> None:
+                 carve: bool, marked: bool, config, force: bool) -> None:
     from smokeclean.io import check_writable, save
-    from smokeclean.io.atomic import remove_stale_temporaries
+    from smokeclean.io.atomic import check_folder_writable, remove_stale_temporaries
     from smokeclean.maps.accumulate import accumulate, session_scans
     from smokeclean.outputs.files import output_paths
     from smokeclean.outputs.overlap import check_apart
 
     name = Path(session_dir).name
-    scans = session_scans(session_dir)
+    scans = session_scans(session_dir, force)
+    if scans.left_out:
+        warning_line(f"{session_dir}: the map leaves out the {len(scans.left_out)} scans that "
+                     f"failed: {', '.join(scans.left_out)}")
     target = out_dir / f"{name}.map.{ext}"
     outputs = [target, *output_paths(target, out_dir, True, ext=ext).values()]
     check_apart(scans.inputs, output_files=[("output", path) for path in outputs])
+    check_folder_writable(out_dir)
     cloud = accumulate(scans.map_files, scans.poses, voxel_m)
     kind = "cleaned" if scans.cleaned else "raw"
     if not carve:

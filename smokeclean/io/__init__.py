@@ -20,8 +20,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from smokeclean.cloud import Cloud
-from smokeclean.errors import InputError, OutputError, UnsupportedFormatError
+from smokeclean.errors import InputError, UnsupportedFormatError
 from smokeclean.io import kitti, las, pcd, ply
+from smokeclean.io.atomic import unwritable
 
 READERS: dict[str, Callable[[Path], Cloud]] = {
     "pcd": pcd.read,
@@ -76,6 +77,9 @@ def load(path: str | os.PathLike, format: str | None = None) -> Cloud:
     path = Path(path)
     fmt = guess_format(path, format)
     if not path.exists():
+        if path.is_symlink():
+            raise InputError(f"{path}: a broken symbolic link (to {os.readlink(path)}); "
+                             "restore what it points to or remove it")
         raise InputError(f"{path}: no such file; check the path")
     if path.is_dir():
         raise InputError(f"{path}: is a directory; give a point cloud file")
@@ -103,8 +107,7 @@ def save(cloud: Cloud, path: str | os.PathLike, format: str | None = None, **opt
     try:
         return WRITERS[fmt](cloud, path, **options)
     except OSError as error:
-        raise OutputError(f"{path}: cannot be written ({error.strerror or error}); "
-                          f"check the folder's permissions and free space") from None
+        raise unwritable(path, error) from None
 
 
 def check_writable(cloud: Cloud, path: str | os.PathLike, format: str | None = None) -> None:

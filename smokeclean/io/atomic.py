@@ -36,22 +36,53 @@ def _umask() -> int:
     return mask
 
 
+def unwritable(target: str | os.PathLike, error: OSError) -> OutputError:
+    """The one-line error for an output the system refuses (read-only, full, no permission)."""
+    return OutputError(f"{target}: cannot be written ({error.strerror or error}); check the "
+                       "folder's permissions and free space")
+
+
+def check_folder_writable(folder: str | os.PathLike) -> Path:
+    """Create ``folder`` if needed and write (and remove) a temporary file in it: one
+    OutputError line up front for a folder that is a file, read-only or full."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"output folder {folder} is a file; pass a folder with -o")
+    _check_parents(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with _signals_held():
+            fd, name = tempfile.mkstemp(prefix=f".write-test.tmp-{_HOST}-{os.getpid()}-",
+                                        dir=folder)
+        try:
+            os.write(fd, bytes(4096))
+        finally:
+            os.close(fd)
+            os.unlink(name)
+    except OSError as error:
+        raise unwritable(folder, error) from None
+    return folder
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in ``target``'s folder; on success rename it to ``target``.
 
-    The temporary name keeps ``target``'s suffix, so writers that pick a format by extension work.
+    The temporary name keeps ``target``'s suffix, so writers that pick a format by extension
+    work. An OSError on the way (a read-only or full disk) becomes one OutputError line.
     """
     target = Path(target)
     if target.is_dir():
         raise OutputError(f"{target}: is a directory; give a file path")
     _check_parents(target)
-    folder = target.parent
-    folder.mkdir(parents=True, exist_ok=True)
-    with temporary_file(folder, target.stem, target.suffix) as tmp:
-        yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
-        os.replace(tmp, target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with temporary_file(target.parent, target.stem, target.suffix) as tmp:
+            yield tmp
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
+            os.replace(tmp, target)
+    except OSError as error:
+        raise unwritable(target, error) from None
 
 
 @contextlib.contextmanager
@@ -69,7 +100,8 @@ def temporary_file(folder: str | os.PathLike, stem: str, suffix: str = "") -> It
         yield tmp
     finally:
         if tmp is not None:
-            tmp.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # a read-only folder: nothing was written
+                tmp.unlink(missing_ok=True)
 
 
 def _check_parents(target: Path) -> None:
@@ -89,22 +121,27 @@ def atomic_tree(target: str | os.PathLike) -> Iterator[Path]:
 
     A folder replaces an older ``target`` in two renames (the old one moved into the scratch
     folder first), so a kill between them leaves no ``target`` and a scratch folder, never a
-    mix of old and new. The scratch folder is removed in any case.
+    mix of old and new. The scratch folder is removed in any case; an OSError on the way
+    becomes one OutputError line.
     """
     target = Path(target)
     _check_parents(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with _signals_held():
-        scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-{_HOST}-{os.getpid()}-",
-                                        dir=target.parent))
+    scratch = None
     try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with _signals_held():
+            scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-{_HOST}-{os.getpid()}-",
+                                            dir=target.parent))
         yield scratch / target.name
         built = scratch / target.name
         if built.is_dir() and target.is_dir():
             os.rename(target, scratch / f"{target.name}.old")
         os.replace(built, target)
+    except OSError as error:
+        raise unwritable(target, error) from None
     finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -154,6 +191,7 @@ def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
             if path.is_dir():
                 shutil.rmtree(path, ignore_errors=True)
             else:
-                path.unlink(missing_ok=True)
+                with contextlib.suppress(OSError):  # a read-only folder: it stays
+                    path.unlink(missing_ok=True)
             removed.append(path)
     return removed

@@ -34,6 +34,7 @@ class SessionScans:
     poses: np.ndarray
     cleaned: bool
     inputs: tuple[tuple[str, Path], ...]  # (role, path) of everything read
+    left_out: tuple[str, ...] = ()  # scans that failed in batch, left out with force
 
     @property
     def returns(self) -> Sequence[Cloud]:
@@ -52,18 +53,19 @@ class _ScanReturns(Sequence):
         return load_scan(self.beams[i])
 
 
-def session_scans(session_dir: Path) -> SessionScans:
+def session_scans(session_dir: Path, force: bool = False) -> SessionScans:
     """A session cleaned by ``smokeclean batch`` (its cleaned scans make the map; cleaned and
     removed points together are the returns), or a raw session (``scans/`` and ``poses.txt``:
-    its scans are both)."""
+    its scans are both). A cleaned session with failed scans is refused, naming them, unless
+    ``force`` (the map is then built without them)."""
     session_dir = Path(session_dir)
     if (session_dir / "summary.json").is_file():
-        files, trajectory = _batch_scans(session_dir)
+        files, trajectory, left_out = _batch_scans(session_dir, force)
         beams = [[f, f.with_name(f.name.replace(".clean.", ".smoke."))] for f in files]
         inputs = [("the session folder", session_dir), ("the scans folder", session_dir / "scans"),
                   ("the poses file", session_dir / "poses.txt")]
         inputs += [("the scan", path) for beam in beams for path in beam]
-        return SessionScans(files, beams, trajectory.poses, True, tuple(inputs))
+        return SessionScans(files, beams, trajectory.poses, True, tuple(inputs), left_out)
     from smokeclean.sessions.discovery import discover_session
 
     session = discover_session(session_dir)
@@ -75,9 +77,10 @@ def session_scans(session_dir: Path) -> SessionScans:
                         session.inputs)
 
 
-def _batch_scans(session_dir: Path) -> tuple[list[Path], Trajectory]:
+def _batch_scans(session_dir: Path,
+                 force: bool) -> tuple[list[Path], Trajectory, tuple[str, ...]]:
     """The ``<stem>.clean.pcd`` files of a batch output session, in its summary's order, with
-    the poses batch wrote for them."""
+    the poses batch wrote for them, and the scans that failed."""
     summary, poses = session_dir / "summary.json", session_dir / "poses.txt"
     if not poses.is_file():
         raise InputError(f"{session_dir} has no poses.txt: the session was cleaned without "
@@ -89,9 +92,15 @@ def _batch_scans(session_dir: Path) -> tuple[list[Path], Trajectory]:
     ok = [i for i, row in enumerate(rows) if row["status"] == "ok"]
     if not ok:
         raise InputError(f"{session_dir}: no scan was cleaned")
+    failed = [row["scan"] for row in rows if row["status"] != "ok"]
+    if failed and not force:
+        raise InputError(f"{session_dir}: {len(failed)} of {len(rows)} scans failed "
+                         f"({', '.join(failed[:5])}{', ...' if len(failed) > 5 else ''}; see "
+                         "its summary.csv), so the map would lack them; clean them again with "
+                         "`smokeclean batch`, or pass --force to build the map without them")
     files = [session_dir / "scans" / f"{rows[i]['scan']}.clean.pcd" for i in ok]
-    return files, Trajectory(trajectory.poses[ok],
-                             None if trajectory.times_s is None else trajectory.times_s[ok])
+    return files, Trajectory(trajectory.poses[ok], None if trajectory.times_s is None else
+                             trajectory.times_s[ok]), tuple(failed)
 
 
 def to_world(cloud: Cloud, pose: np.ndarray) -> np.ndarray:

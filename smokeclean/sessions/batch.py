@@ -73,7 +73,9 @@ class SessionRun:
     done: list[str] = field(default_factory=list)
     up_to_date: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
+    warnings: dict[str, list[str]] = field(default_factory=dict)  # scan -> its report's
     drop_failed: bool = False  # leave failed scans out of the cleaned bag
+    error: str | None = None  # why the session's summary, poses or bag could not be written
 
 
 def config_digest(config: Config | dict) -> str:
@@ -87,7 +89,10 @@ def input_identity(session: Session, ref: ScanRef) -> dict:
     """What identifies a scan's input without reading it: file name, size and mtime; for a bag
     message, the bag's and the message's index and time."""
     path = ref.path if ref.path is not None else session.source
-    stat = path.stat()
+    try:
+        stat = path.stat()
+    except OSError:  # gone or a broken link: reading it fails with its own error
+        return {"file": path.name, "bytes": None, "mtime_ns": None}
     identity = {"file": path.name, "bytes": stat.st_size, "mtime_ns": stat.st_mtime_ns}
     if ref.path is None:
         if path.is_dir():  # a ROS2 bag folder: its storage files
@@ -258,7 +263,8 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     """Clean every scan of ``session`` that is not up to date into ``out_root/<name>/``, then
     write its summary, histogram and (for a bag) the cleaned bag, in which a scan that failed
     is passed through unchanged (left out with ``drop_failed``). ``advance(n)`` is called as
-    scans finish (for a progress bar)."""
+    scans finish (for a progress bar). A scan that fails is in ``run.failed``; when the
+    session's own files cannot be written, ``run.error`` says why."""
     from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.sessions.runner import run_each
 
@@ -287,10 +293,13 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
             else:
                 run.failed[scan.item] = scan.error
         advance(len(task.plans))
-    _write_summary(run, config, finished)
-    _write_scan_poses(run)
-    if session.kind == "bag":
-        _write_bag(run)
+    try:
+        _write_summary(run, config, finished)
+        _write_scan_poses(run)
+        if session.kind == "bag":
+            _write_bag(run)
+    except SmokecleanError as error:
+        run.error = str(error)
     return run
 
 
@@ -340,6 +349,8 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
             _read_report(scans_dir / f"{ref.name}.report.json")
         if report is not None:
             reports.append(report)
+            if report.get("warnings"):
+                run.warnings[ref.name] = list(report["warnings"])
         rows.append(summary_row(ref.name, ref.index, ref.time_s, report,
                                 run.failed.get(ref.name, "no report")))
     header = {"session": session.name, "source": str(session.source), "kind": session.kind,

@@ -23,8 +23,10 @@ from smokeclean.sessions.poses import Trajectory, read_poses, read_times
 
 
 def cloud_files(folder: Path) -> list[Path]:
-    """The point-cloud files directly in ``folder`` (by extension), in name order."""
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in EXTENSIONS)
+    """The point-cloud files directly in ``folder`` (by extension), in name order; a broken
+    symbolic link among them is kept, so reading it fails with its own error."""
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in EXTENSIONS and
+                  (p.is_file() or (p.is_symlink() and not p.exists())))
 
 
 def expand_inputs(paths) -> list[Path]:
@@ -142,12 +144,28 @@ def _bag_session(path: Path, poses: Path | None, topic: str | None) -> Session:
         if trajectory.times_s is None:
             raise InputError(f"{poses}: poses for a bag need times (TUM format)")
     else:
-        odometry = rosbag.read_odometry(path)
+        odometry = rosbag.read_odometry(path, cloud_topic=topic)
         trajectory = None if odometry is None else Trajectory(odometry[1], odometry[0])
     refs = [ScanRef(i, f"{i:06d}", float(t) * 1e-9) for i, t in enumerate(stamps_ns)]
+    notes = _bag_pose_notes(path, trajectory, stamps_ns * 1e-9)
     name = path.name[:-len(path.suffix)] if path.suffix else path.name
     inputs = [("the bag", path)] + ([("the poses file", poses)] if poses else [])
-    return Session(name, "bag", path, refs, trajectory, topic, inputs=tuple(inputs))
+    return Session(name, "bag", path, refs, trajectory, topic, notes, tuple(inputs))
+
+
+def _bag_pose_notes(path: Path, trajectory: Trajectory | None,
+                    scan_times_s: np.ndarray) -> tuple[str, ...]:
+    """What the user should know about a bag's poses: none at all, or scans outside them."""
+    if trajectory is None:
+        return (f"{path} has no nav_msgs/Odometry topic and no TF that moves the cloud's frame: "
+                "every scan gets --velocity and no poses.txt is written; give the poses with "
+                "--poses FILE (TUM: t x y z qx qy qz qw)",)
+    times = trajectory.times_s
+    outside = int(((scan_times_s < times[0]) | (scan_times_s > times[-1])).sum())
+    if not outside:
+        return ()
+    return (f"{path}: {outside} of {len(scan_times_s)} scans lie outside the poses' times "
+            f"({times[0]:.3f} to {times[-1]:.3f} s); they get the first or last pose",)
 
 
 def discover_session(path: str | Path, *, poses: str | Path | None = None,
@@ -163,6 +181,9 @@ def discover_session(path: str | Path, *, poses: str | Path | None = None,
     if not path.is_dir():
         raise InputError(f"{path} is neither a session folder nor a bag (.bag, .mcap, or a ROS2 "
                          "bag folder)")
+    if topic is not None:
+        raise InputError(f"{path}: --topic {topic} names a topic of a bag, and this is a folder "
+                         "of scans; leave --topic out")
     return _folder_session(path, poses, rate_hz)
 
 

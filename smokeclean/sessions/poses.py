@@ -59,7 +59,7 @@ class Trajectory:
         times_s = np.asarray(times_s, dtype=np.float64)
         if times_s.shape != (len(self),):
             raise InputError(f"{len(times_s)} times for {len(self)} poses")
-        _check_times(times_s, "times")
+        _check_times(times_s, "the trajectory's times")
         return Trajectory(self.poses, times_s)
 
 
@@ -94,17 +94,26 @@ def matrix_quaternion(rotation: np.ndarray) -> np.ndarray:
     return -q if q[3] < 0 else q
 
 
-def _check_times(times_s: np.ndarray, source: str) -> None:
-    if not np.isfinite(times_s).all():
-        raise InputError(f"{source}: a time is NaN or infinite")
+def _check_times(times_s: np.ndarray, source: str, lines: list[int] | None = None) -> None:
+    """InputError naming ``source`` (and the line, with ``lines``, each time's line number)
+    unless the times are finite and increase."""
+    def where(i: int) -> str:
+        return f"line {lines[i]}" if lines is not None else f"time {i + 1}"
+
+    finite = np.isfinite(times_s)
+    if not finite.all():
+        raise InputError(f"{source}: {where(int(np.flatnonzero(~finite)[0]))}: a time is NaN "
+                         "or infinite")
     if len(times_s) > 1 and not (np.diff(times_s) > 0).all():
-        line = int(np.flatnonzero(np.diff(times_s) <= 0)[0]) + 2
-        raise InputError(f"{source}: times must increase; pose {line} is not later than the one "
-                         "before it")
+        i = int(np.flatnonzero(np.diff(times_s) <= 0)[0]) + 1
+        raise InputError(f"{source}: {where(i)}: times must increase; {float(times_s[i])!r} "
+                         f"is not later than {float(times_s[i - 1])!r} ({where(i - 1)})")
 
 
-def _numbers(text: str, source: str) -> list[list[float]]:
-    rows = []
+def _numbers(text: str, source: str) -> tuple[list[list[float]], list[int]]:
+    """The numbers of each data line and the line numbers (1-based); ``#`` comments and blank
+    lines skipped."""
+    rows, lines = [], []
     for number, line in enumerate(text.splitlines(), 1):
         line = line.strip()
         if not line or line.startswith("#"):
@@ -113,39 +122,48 @@ def _numbers(text: str, source: str) -> list[list[float]]:
             rows.append([float(v) for v in line.replace(",", " ").split()])
         except ValueError:
             raise InputError(f"{source}: line {number} is not numbers") from None
-    return rows
+        lines.append(number)
+    return rows, lines
 
 
 def parse_poses(text: str, source: str = "poses") -> Trajectory:
     """A trajectory from TUM (8 numbers per line) or KITTI (12) text; ``#`` comments and blank
-    lines skipped. NaN values, a zero quaternion and times that do not increase are errors."""
-    rows = _numbers(text, source)
+    lines skipped. NaN values, a zero quaternion and times that do not increase are errors
+    naming the line."""
+    rows, lines = _numbers(text, source)
     if not rows:
         raise InputError(f"{source}: holds no poses")
-    width = {len(r) for r in rows}
-    data = np.array(rows) if len(width) == 1 else None
-    if data is not None and not np.isfinite(data).all():
-        raise InputError(f"{source}: a pose holds NaN or infinite values")
+    widths = [len(r) for r in rows]
+    if widths[0] not in (8, 12) or len(set(widths)) > 1:
+        odd = next((i for i, w in enumerate(widths) if w != widths[0]), 0)
+        raise InputError(f"{source}: line {lines[odd]}: expected 8 numbers per line (TUM) or 12 "
+                         f"(KITTI), got {widths[odd]}")
+    data = np.array(rows)
+    finite = np.isfinite(data).all(axis=1)
+    if not finite.all():
+        raise InputError(f"{source}: line {lines[int(np.flatnonzero(~finite)[0])]}: a pose "
+                         "holds NaN or infinite values")
     poses = np.tile(np.eye(4), (len(rows), 1, 1))
-    if width == {8}:
-        _check_times(data[:, 0], source)
+    if widths[0] == 8:
+        _check_times(data[:, 0], source, lines)
         poses[:, :3, 3] = data[:, 1:4]
-        poses[:, :3, :3] = [quaternion_matrix(*r[4:8]) for r in data]
+        for pose, row, line in zip(poses, data, lines):
+            try:
+                pose[:3, :3] = quaternion_matrix(*row[4:8])
+            except InputError as error:
+                raise InputError(f"{source}: line {line}: {error}") from None
         return Trajectory(poses, data[:, 0].copy())
-    if width == {12}:
-        poses[:, :3, :] = data.reshape(-1, 3, 4)
-        return Trajectory(poses)
-    raise InputError(f"{source}: expected 8 numbers per line (TUM) or 12 (KITTI), got "
-                     f"{sorted(width)}")
+    poses[:, :3, :] = data.reshape(-1, 3, 4)
+    return Trajectory(poses)
 
 
 def read_times(path: str | Path) -> np.ndarray:
     """One time (seconds) per line, as KITTI's ``times.txt``."""
-    rows = _numbers(_read_text(path), str(path))
+    rows, lines = _numbers(_read_text(path), str(path))
     if not rows or {len(r) for r in rows} != {1}:
         raise InputError(f"{path}: expected one number (seconds) per line")
     times = np.array([r[0] for r in rows])
-    _check_times(times, str(path))
+    _check_times(times, str(path), lines)
     return times
 
 

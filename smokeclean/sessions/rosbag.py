@@ -236,8 +236,13 @@ def _pointcloud_topics(reader: AnyReader) -> list[tuple[str, int]]:
 def _choose_topic(reader: AnyReader, path: Path, topic: str | None) -> str:
     clouds = _pointcloud_topics(reader)
     if topic is not None:
-        if topic in dict(clouds):
+        if dict(clouds).get(topic, 0) > 0:
             return topic
+        if topic in dict(clouds):
+            others = [(name, count) for name, count in clouds if count]
+            raise InputError(f"{path}: its topic {topic} holds no messages; "
+                             + (f"its PointCloud2 topics with messages are {_listing(others)}"
+                                if others else "no PointCloud2 topic of it holds any"))
         types = {name: info.msgtype for name, info in reader.topics.items()}
         what = (f"its topic {topic} holds {types[topic]}, not PointCloud2" if topic in types
                 else f"it has no topic {topic}")
@@ -245,6 +250,9 @@ def _choose_topic(reader: AnyReader, path: Path, topic: str | None) -> str:
                   else "it has no PointCloud2 topic")
         raise InputError(f"{path}: {what}; {others}")
     if len(clouds) == 1:
+        if clouds[0][1] == 0:
+            raise InputError(f"{path}: its PointCloud2 topic {clouds[0][0]} holds no messages; "
+                             "there is nothing to clean")
         return clouds[0][0]
     if not clouds:
         topics = ", ".join(f"{name} ({info.msgtype})"
@@ -543,17 +551,13 @@ def _bag_output(src: Path, dst: Path, fmt: str, replace: bool) -> Iterator[Path]
     is taken out of the folder the writer makes around it.
     """
     _check_output(src, dst, replace)
-    try:
-        with atomic_tree(dst) as path:
-            if src.is_dir() or fmt == ROSBAG1:
-                yield path
-            else:  # rosbags writes a ROS2 folder <stem>/ holding <stem><suffix>
-                folder = path.with_name(dst.stem)
-                yield folder
-                os.replace(folder / dst.name, path)
-    except OSError as error:
-        raise OutputError(f"{dst}: cannot be written ({error.strerror or error}); check the "
-                          f"folder's permissions and free space") from None
+    with atomic_tree(dst) as path:
+        if src.is_dir() or fmt == ROSBAG1:
+            yield path
+        else:  # rosbags writes a ROS2 folder <stem>/ holding <stem><suffix>
+            folder = path.with_name(dst.stem)
+            yield folder
+            os.replace(folder / dst.name, path)
 
 
 def _ros1_writer(reader: AnyReader, path: Path) -> Ros1Writer:
