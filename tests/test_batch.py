@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 import time
@@ -255,6 +257,11 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
     again = invoke(src, "-o", out, "-j", "1")
     assert again.exit_code == 0 and f"up to date {SCANS}" in again.output
     assert {p: p.stat().st_mtime_ns for p in session_out.rglob("*")} == mtimes
+    copy = tmp_path / "copy" / src.name  # the same bag, copied: its messages hold the same
+    copy.parent.mkdir()
+    _copy_tree(src, copy) if src.is_dir() else shutil.copyfile(src, copy)
+    copied = invoke(copy, "-o", out, "-j", "1")
+    assert copied.exit_code == 0 and f"cleaned 0, up to date {SCANS}" in copied.output
 
 
 def test_a_session_that_cannot_be_read_fails_alone(tmp_path):
@@ -328,3 +335,81 @@ def test_a_damaged_message_fails_alone_and_the_cleaned_bag_keeps_its_length(tmp_
     written = [m for m in raw_messages(cleaned) if m[0] == POINTS]
     assert len(written) == 7 if drop_failed else len(written) == 8 and written[5] == source[5]
     assert len(list(rosbag.read_scans(cleaned, POINTS + "/smoke"))) == 7
+
+
+def _copy_tree(src: Path, dst: Path) -> None:
+    """``cp -r``: the bytes, not the times."""
+    shutil.copytree(src, dst, copy_function=shutil.copyfile)
+
+
+def _no_hashing(monkeypatch) -> None:
+    from smokeclean.io import content
+
+    monkeypatch.setattr(content, "sha256_file", lambda path: pytest.fail(f"read {path}"))
+
+
+def test_a_copied_output_folder_is_up_to_date_by_content(tmp_path, monkeypatch):
+    """cp -r of an output folder redid every scan (their times had moved)."""
+    folder = _session(tmp_path / "run1")
+    assert invoke(folder, "-o", tmp_path / "out", "-j", "1", "--preset", "paper").exit_code == 0
+    _copy_tree(tmp_path / "out", tmp_path / "copy")
+    clouds = {p: p.read_bytes() for p in (tmp_path / "copy").rglob("*.pcd")}
+    again = invoke(folder, "-o", tmp_path / "copy", "-j", "1", "--preset", "paper")
+    assert again.exit_code == 0 and f"cleaned 0, up to date {SCANS}" in again.output
+    assert {p: p.read_bytes() for p in clouds} == clouds
+    with monkeypatch.context() as patch:  # the reports now hold the copies' times
+        _no_hashing(patch)
+        third = invoke(folder, "-o", tmp_path / "copy", "-j", "1", "--preset", "paper")
+    assert f"cleaned 0, up to date {SCANS}" in third.output
+
+
+def test_a_copied_session_is_up_to_date_and_a_changed_scan_is_redone(tmp_path):
+    folder = _session(tmp_path / "a" / "run1")
+    out = tmp_path / "out"
+    assert invoke(folder, "-o", out, "-j", "1", "--preset", "paper").exit_code == 0
+    copy = tmp_path / "b" / "run1"
+    _copy_tree(folder, copy)
+    again = invoke(copy, "-o", out, "-j", "1", "--preset", "paper")
+    assert f"cleaned 0, up to date {SCANS}" in again.output
+    # other bytes of the same size, a new time: found by content; scan 4 opens the second
+    # one-second window, so both scans of that window are redone
+    scan = copy / "scans" / "000004.pcd"
+    data = bytearray(scan.read_bytes())
+    data[-4:] = bytes(4)
+    scan.write_bytes(bytes(data))
+    changed = invoke(copy, "-o", out, "-j", "1", "--preset", "paper")
+    assert f"cleaned 2, up to date {SCANS - 2}" in changed.output
+    data = bytearray((copy / "scans" / "000001.pcd").read_bytes())
+    data[-4:] = bytes(4)
+    (copy / "scans" / "000001.pcd").write_bytes(bytes(data))
+    inside = invoke(copy, "-o", out, "-j", "1", "--preset", "paper")
+    assert f"cleaned 1, up to date {SCANS - 1}" in inside.output
+
+
+def test_outputs_rewritten_with_the_same_bytes_are_up_to_date(tmp_path):
+    """Two runs into one folder: a set whose files the other run rewrote (same bytes, later
+    times) was redone by the next rerun."""
+    folder = _session(tmp_path / "run1")
+    out = tmp_path / "out"
+    assert invoke(folder, "-o", out, "-j", "1", "--histograms").exit_code == 0
+    later = time.time() + 5
+    for path in (out / "run1" / "scans").iterdir():
+        if not path.name.endswith(".report.json"):
+            os.utime(path, (later, later))
+    again = invoke(folder, "-o", out, "-j", "1", "--histograms")
+    assert f"cleaned 0, up to date {SCANS}" in again.output
+
+
+def test_two_concurrent_runs_leave_a_session_that_is_up_to_date(tmp_path):
+    """The race itself (the test above makes its outcome happen every time)."""
+    folder = _session(tmp_path / "run1", None)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "smokeclean", "batch", str(folder), "-o", str(out), "-j",
+               "1"]
+    runs = [subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for _ in range(2)]
+    for run in runs:
+        _, stderr = run.communicate(timeout=300)
+        assert run.returncode == 0, stderr
+    again = invoke(folder, "-o", out, "-j", "1")
+    assert f"cleaned 0, up to date {SCANS}" in again.output

@@ -8,7 +8,6 @@ This is the single place that decides output names: ``<stem>.clean.<ext>``,
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -65,31 +64,22 @@ def check_outputs(inputs: list[Path], out_dir: Path, also_read: list[Path] = ())
     check_apart([("the input", Path(p)) for p in [*inputs, *also_read]], output_files=targets)
 
 
-def file_record(path: Path) -> dict:
-    """What identifies a written file: its name, size, modification time and SHA-256."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    stat = path.stat()
-    return {"file": path.name, "bytes": stat.st_size, "mtime_ns": stat.st_mtime_ns,
-            "sha256": digest.hexdigest()}
-
-
 def complete_report(report_path: Path, checksums: bool = True) -> dict | None:
     """The report at ``report_path`` when its set of outputs is complete: the report exists and
     every file it lists is beside it with the recorded size and checksum (``checksums=False``:
-    size and modification time, which is enough to resume a run); else None."""
+    the recorded size, then modification time, the checksum read only where the time moved:
+    :func:`smokeclean.io.content.compare`, enough to resume a run); else None."""
+    from smokeclean.io.content import CHANGED, compare, sha256_file
+
     try:
         report = json.loads(Path(report_path).read_text())
         for record in report["outputs"].values():
             path = Path(report_path).with_name(record["file"])
-            stat = path.stat()
-            if stat.st_size != record["bytes"]:
-                return None
-            if checksums and file_record(path)["sha256"] != record["sha256"]:
-                return None
-            if not checksums and stat.st_mtime_ns != record["mtime_ns"]:
+            if checksums:
+                if path.stat().st_size != record["bytes"] or \
+                        sha256_file(path) != record["sha256"]:
+                    return None
+            elif compare(record, path) == CHANGED:
                 return None
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
@@ -107,6 +97,7 @@ def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
     """
     from smokeclean.io import save
     from smokeclean.io.atomic import atomic_path
+    from smokeclean.io.content import file_record
     from smokeclean.tables import json_safe
 
     try:

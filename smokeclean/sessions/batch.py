@@ -146,13 +146,23 @@ def plan_session(session: Session, config: Config, velocity_mps: float,
     return plans
 
 
-def up_to_date_report(plan: ScanPlan, out_dir: Path) -> dict | None:
-    """The scan's report when its output set is complete (sizes and times as the report
-    records) and was made from what the plan says; else None."""
-    from smokeclean.outputs.files import complete_report
+def input_sha256s(session: Session, plans: list[ScanPlan]) -> dict[str, str]:
+    """Name -> SHA-256 of each planned scan's input as it is now (a file's bytes; a bag
+    message as stored); an input that cannot be read is left out."""
+    from smokeclean.io.content import sha256_file
 
-    report = complete_report(out_dir / f"{plan.ref.name}.report.json", checksums=False)
-    return report if report is not None and report.get("made_from") == plan.made_from else None
+    if session.kind == "bag":
+        from smokeclean.sessions.rosbag import message_sha256s
+
+        by_index = message_sha256s(session.source, session.topic, [p.ref.index for p in plans])
+        return {p.ref.name: by_index[p.ref.index] for p in plans if p.ref.index in by_index}
+    hashes = {}
+    for plan in plans:
+        try:
+            hashes[plan.ref.name] = sha256_file(plan.ref.path)
+        except OSError:
+            continue
+    return hashes
 
 
 def choose_r_min(session: Session, plans: list[ScanPlan], wanted: list[int]) -> list[ScanPlan]:
@@ -207,21 +217,26 @@ def tasks_for(session: Session, plans: list[ScanPlan], wanted: list[int], out_di
 
 
 def _clouds(task: ScanTask):
-    """(plan, Cloud or the SmokecleanError reading it) for each scan of the task."""
+    """(plan, Cloud or the SmokecleanError reading it, SHA-256 of what was read) for each scan
+    of the task."""
     if task.kind == "folder":
         from smokeclean.io import load
+        from smokeclean.io.content import sha256_file
 
         for plan in task.plans:
             try:
-                yield plan, load(plan.ref.path)
+                yield plan, load(plan.ref.path), sha256_file(plan.ref.path)
             except SmokecleanError as error:
-                yield plan, error
+                yield plan, error, None
         return
     from smokeclean.sessions.rosbag import read_each
 
     plans = {plan.ref.index: plan for plan in task.plans}
     for index, scan in read_each(task.source, task.topic, min(plans), max(plans) + 1):
-        yield plans[index], scan if isinstance(scan, SmokecleanError) else scan.cloud
+        if isinstance(scan, SmokecleanError):
+            yield plans[index], scan, None
+        else:
+            yield plans[index], scan.cloud, scan.sha256
 
 
 def run_task(task: ScanTask) -> list[Outcome]:
@@ -231,15 +246,16 @@ def run_task(task: ScanTask) -> list[Outcome]:
     from smokeclean.pipeline import run
 
     outcomes = []
-    for plan, cloud in _clouds(task):
+    for plan, cloud, sha256 in _clouds(task):
         name = plan.ref.name
         if isinstance(cloud, SmokecleanError):
             outcomes.append(Outcome(name, error=str(cloud)))
             continue
+        made_from = {**plan.made_from, "input": {**plan.made_from["input"], "sha256": sha256}}
         try:
             result = run(cloud, plan.config, empty_ok=True)
             write_outputs(result, Path(f"{name}.pcd"), task.out_dir, pictures=task.pictures,
-                          made_from=plan.made_from,
+                          made_from=made_from,
                           extra={"velocity_from": plan.velocity_from,
                                  "intensity_sample": intensity_sample(result)})
         except SmokecleanError as error:
@@ -266,6 +282,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     scans finish (for a progress bar). A scan that fails is in ``run.failed``; when the
     session's own files cannot be written, ``run.error`` says why."""
     from smokeclean.io.atomic import remove_stale_temporaries
+    from smokeclean.sessions.resume import finished_reports
     from smokeclean.sessions.runner import run_each
 
     out = out_root / session.name
@@ -274,8 +291,9 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
         remove_stale_temporaries(folder)
     plans = plan_session(session, config, velocity_mps, pictures)
     run = SessionRun(session, out, plans, drop_failed=drop_failed)
-    finished = {} if force else {p.ref.name: r for p in plans
-                                 if (r := up_to_date_report(p, scans_dir)) is not None}
+    finished = {} if force else finished_reports(
+        plans, lambda plan: scans_dir / f"{plan.ref.name}.report.json",
+        lambda stale: input_sha256s(session, stale))
     wanted = [i for i, p in enumerate(plans) if p.ref.name not in finished]
     run.up_to_date = list(finished)
     advance(len(run.up_to_date))
@@ -369,15 +387,15 @@ def _write_bag(run: SessionRun) -> None:
     """The cleaned bag beside the scans, rebuilt only when a scan's report changed; a failed
     scan's message is passed through unchanged (or left out)."""
     from smokeclean.io import load
-    from smokeclean.outputs.files import file_record
     from smokeclean.outputs.session_summary import write_if_changed
     from smokeclean.sessions.rosbag import write_cleaned_bag
 
     session, scans_dir = run.session, run.out_dir / "scans"
-    reports = [None if p.ref.name in run.failed else scans_dir / f"{p.ref.name}.report.json"
-               for p in run.plans]
+    reports = [None if p.ref.name in run.failed else _read_report(
+        scans_dir / f"{p.ref.name}.report.json") for p in run.plans]
     made = {"bag": input_identity(session, session.scans[0]) if session.scans else {},
-            "reports": [file_record(r)["sha256"] if r else None for r in reports],
+            "scans": [None if r is None else {kind: record["sha256"] for kind, record in
+                                              r["outputs"].items()} for r in reports],
             "failed_scans": "dropped" if run.drop_failed else "passed through"}
     made["bag"].pop("index", None)
     made["bag"].pop("time_s", None)

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import os
 import struct
 from collections.abc import Callable, Iterator
@@ -105,13 +106,15 @@ _MCAP_MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, chan
 
 @dataclass(frozen=True)
 class BagScan:
-    """One PointCloud2 message: index in bag order, log and header times (ns), frame, points."""
+    """One PointCloud2 message: index in bag order, log and header times (ns), frame, points,
+    and the SHA-256 of the message as stored (what identifies its content)."""
 
     index: int
     log_time_ns: int
     header_stamp_ns: int
     frame_id: str
     cloud: Cloud
+    sha256: str = ""
 
 
 # --------------------------------------------------------------------------------------------
@@ -517,9 +520,29 @@ def _decoded(reader: AnyReader, path: Path, index: int, stamp_ns: int, connectio
                              f"index ({stamp_ns} ns); the bag is damaged: repair it")
         message = _deserialize(reader, raw, connection, where)
         return BagScan(index, log_time_ns, _stamp_ns(message.header.stamp),
-                       message.header.frame_id, _cloud(message, where))
+                       message.header.frame_id, _cloud(message, where),
+                       hashlib.sha256(raw).hexdigest())
     except InputError as error:
         return error
+
+
+def message_sha256s(path: str | os.PathLike, topic: str | None,
+                    indices: list[int]) -> dict[int, str]:
+    """The SHA-256 of the PointCloud2 messages ``indices`` of ``topic`` as stored, without
+    decoding them; a message that cannot be read is left out."""
+    path, wanted = Path(path), set(indices)
+    if not wanted:
+        return {}
+    hashes = {}
+    with _open(path) as reader:
+        connections = _cloud_connections(reader, path, topic)
+        stamps = _log_times(reader, path, connections)
+        span = range(min(wanted), min(max(wanted) + 1, len(stamps)))
+        with contextlib.suppress(InputError):
+            for index, (_, _, raw) in _window(reader, path, connections, stamps, span):
+                if index in wanted:
+                    hashes[index] = hashlib.sha256(raw).hexdigest()
+    return hashes
 
 
 # --------------------------------------------------------------------------------------------
