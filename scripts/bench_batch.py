@@ -47,8 +47,8 @@ for path in sorted(pathlib.Path(sys.argv[1]).glob("*.pcd")):
 def build_session(folder: Path, sensor: str, scans: int, distinct: int,
                   aerosol: str = "smoke+dust") -> Path:
     import smokeclean
-    from smokeclean.sessions.poses import Trajectory, write_poses
     from smokeclean.sim import simulate_scan
+    from smokeclean.trajectories import Trajectory, write_poses
 
     (folder / "scans").mkdir(parents=True)
     sources = []

@@ -54,14 +54,14 @@ def session_name(sensor, scene, aerosol, seed, frames) -> str:
 def load_session(item, cache: Path | None):
     """(scans, poses) of a simulated session, from the cache folder when it holds it."""
     from smokeclean.io import load
-    from smokeclean.sessions.poses import read_poses
     from smokeclean.sim import simulate_session
     from smokeclean.sim.session import write_session
+    from smokeclean.trajectories import read_trajectory
 
     sensor, scene, aerosol, seed, frames = item
     folder = cache / session_name(*item) if cache else None
     if folder is not None and (folder / "poses.txt").is_file():
-        poses = read_poses(folder / "poses.txt").poses
+        poses = read_trajectory(folder / "poses.txt").poses
         scans = [load(folder / "scans" / f"{i:06d}.pcd") for i in range(len(poses))]
         return scans, poses
     session = simulate_session(sensor, scene, aerosol, frames=frames, seed=seed)

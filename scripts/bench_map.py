@@ -62,7 +62,7 @@ def session_map(frames: int, seed: int = 0, voxel_m: float = VOXEL_M, sensor: st
 def big_map(folder: Path, points: int, frames: int) -> tuple[Path, Path]:
     import smokeclean
     from smokeclean.cloud import Cloud
-    from smokeclean.sessions.poses import Trajectory, write_poses
+    from smokeclean.trajectories import Trajectory, write_poses
 
     cloud, trajectory = session_map(frames)
     copies = int(np.ceil(points / len(cloud)))

@@ -106,3 +106,29 @@ def test_apf_cli_pose_count_mismatch(tmp_path):
     (session / "poses.txt").write_text("0 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 1\n")
     out = CliRunner().invoke(apf_command, [str(session)])
     assert out.exit_code == 1 and "2 poses for 1 scans" in out.output
+
+
+def test_apf_reads_a_bag_like_the_same_scans_in_a_folder(tmp_path):
+    """apf refused bags ("apf reads scan files"); it reads any session its scans are in."""
+    from test_rosbag import POINTS, T0_NS, Bag
+
+    bag = Bag("rosbag2-mcap")
+    session = tmp_path / "session"
+    (session / "scans").mkdir(parents=True)
+    for i in range(3):
+        _scan(session / "scans" / f"{i:06d}.pcd", i)
+        cloud = smokeclean.load(session / "scans" / f"{i:06d}.pcd")
+        points = np.zeros(len(cloud), [(n, cloud.fields[n].dtype) for n in cloud.fields])
+        for name in cloud.fields:
+            points[name] = cloud.fields[name]
+        bag.add(POINTS, T0_NS + i * 10**8, bag.cloud(points, T0_NS + i * 10**8))
+    path = bag.write(tmp_path / "bag")
+    outputs = {}
+    for name, given in (("folder", session), ("bag", path)):
+        out = CliRunner().invoke(apf_command, [str(given), "--preset", "lior", "--format",
+                                               "json", "-o", str(tmp_path / f"{name}.json")],
+                                 catch_exceptions=False)
+        assert out.exit_code == 0, out.output
+        outputs[name] = json.loads((tmp_path / f"{name}.json").read_text())["sequences"][0]
+    for folder_scan, bag_scan in zip(outputs["folder"]["scans"], outputs["bag"]["scans"]):
+        assert folder_scan["raw"] == bag_scan["raw"] and folder_scan["clean"] == bag_scan["clean"]

@@ -15,12 +15,14 @@ import pytest
 from click.testing import CliRunner
 
 import smokeclean
+from smokeclean import bags
 from smokeclean.cli import cli
 from smokeclean.config import preset_config
 from smokeclean.sessions.batch import plan_session
 from smokeclean.sessions.discovery import discover_session
-from smokeclean.sessions.poses import Trajectory, read_poses, write_poses
 from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
+from smokeclean.trajectories import Trajectory, write_poses
+from smokeclean.trajectories.text import read_poses
 
 from conftest import box_tunnel_scan
 
@@ -213,8 +215,6 @@ def _structured(cloud) -> np.ndarray:
 
 @pytest.mark.parametrize("fmt", ["rosbag1", "rosbag2-sqlite3", "rosbag2-mcap"])
 def test_a_bag_round_trips_through_batch(tmp_path, fmt):
-    from smokeclean.sessions import rosbag
-
     from test_rosbag import POINTS, T0_NS, Bag, raw_messages
 
     bag = Bag(fmt)
@@ -235,10 +235,10 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
     rows = json.loads((session_out / "summary.json").read_text())["scans"]
     np.testing.assert_allclose([r["velocity_mps"] for r in rows], 2.0, atol=1e-3)
     dst = session_out / src.name
-    assert rosbag.bag_format(dst) == fmt
-    before = list(rosbag.read_scans(src, POINTS))
-    clean = list(rosbag.read_scans(dst, POINTS))
-    smoke = list(rosbag.read_scans(dst, POINTS + "/smoke"))
+    assert bags.bag_format(dst) == fmt
+    before = list(bags.read_scans(src, POINTS))
+    clean = list(bags.read_scans(dst, POINTS))
+    smoke = list(bags.read_scans(dst, POINTS + "/smoke"))
     for original, kept, removed, row in zip(before, clean, smoke, rows):
         for part in (kept, removed):
             assert (part.log_time_ns, part.header_stamp_ns, part.frame_id) == (
@@ -309,8 +309,6 @@ def test_a_damaged_message_fails_alone_and_the_cleaned_bag_keeps_its_length(tmp_
                                                                            drop_failed):
     """A truncated data field in message 5 failed messages 0-7 (all blamed on 5), and no
     cleaned bag was written while any scan failed."""
-    from smokeclean.sessions import rosbag
-
     from test_rosbag import POINTS, T0_NS, Bag, raw_messages
 
     bag = Bag("rosbag2-sqlite3")
@@ -334,7 +332,7 @@ def test_a_damaged_message_fails_alone_and_the_cleaned_bag_keeps_its_length(tmp_
     source = [m for m in raw_messages(src) if m[0] == POINTS]
     written = [m for m in raw_messages(cleaned) if m[0] == POINTS]
     assert len(written) == 7 if drop_failed else len(written) == 8 and written[5] == source[5]
-    assert len(list(rosbag.read_scans(cleaned, POINTS + "/smoke"))) == 7
+    assert len(list(bags.read_scans(cleaned, POINTS + "/smoke"))) == 7
 
 
 def _copy_tree(src: Path, dst: Path) -> None:
@@ -413,3 +411,66 @@ def test_two_concurrent_runs_leave_a_session_that_is_up_to_date(tmp_path):
         assert run.returncode == 0, stderr
     again = invoke(folder, "-o", out, "-j", "1")
     assert f"cleaned 0, up to date {SCANS}" in again.output
+
+
+def _split_recording(folder: Path, files: int = 3, per_file: int = 2, overlap: bool = False):
+    """One ROS1 recording split into ``files`` bags (``rec_<n>.bag``), with odometry."""
+    from test_rosbag import POINTS, T0_NS, Bag
+
+    paths = []
+    for k in range(files):
+        bag = Bag("rosbag1")
+        for j in range(per_file):
+            i = k * per_file + j - (k if overlap else 0)
+            stamp = T0_NS + int(i * 1e9 / RATE_HZ)
+            bag.add(POINTS, stamp, bag.cloud(_structured(box_tunnel_scan(
+                seed=i, beams=8, columns=256)), stamp))
+            bag.add("/odom", stamp + 1, bag.odometry(stamp + 1, (2.0 * i / RATE_HZ, 0, 0),
+                                                       (0, 0, 0, 1), child="velodyne"))
+        paths.append(bag.write(folder, name=f"rec_{k}"))
+    return paths
+
+
+def test_split_ros1_bags_are_one_session(tmp_path):
+    """Split ROS1 bags were not read as one session."""
+    from test_rosbag import POINTS
+
+    paths = _split_recording(tmp_path / "in")
+    for given, out in ((paths[::-1], tmp_path / "out"), ([tmp_path / "in"], tmp_path / "dir")):
+        result = invoke(*given, "-o", out, "-j", "1")
+        assert result.exit_code == 0, result.output
+        assert "rec: 6 scans, cleaned 6" in result.stdout
+        rows = json.loads((out / "rec" / "summary.json").read_text())["scans"]
+        np.testing.assert_allclose([r["velocity_mps"] for r in rows], 2.0, atol=1e-3)
+        for path in paths:  # each file cleaned into its own file
+            cleaned = [scan.log_time_ns for scan in bags.read_scans(out / "rec" / path.name,
+                                                                    POINTS)]
+            assert cleaned == [scan.log_time_ns for scan in bags.read_scans(path, POINTS)]
+            assert len(cleaned) == 2
+    overlapping = _split_recording(tmp_path / "overlap", overlap=True)
+    result = invoke(*overlapping, "-o", tmp_path / "x", "-j", "1")
+    assert result.exit_code == 1 and "overlap in time" in result.stderr
+
+
+@pytest.mark.parametrize("fmt", ["kiss-icp", "liosam", "kitti"])
+def test_kitti_layout_with_poses_of_any_trajectory_format(tmp_path, fmt):
+    """batch --poses read TUM and KITTI only; it reads what map --trajectory reads."""
+    from test_maps import write_trajectory
+
+    from smokeclean.cloud import Cloud
+
+    folder = tmp_path / "00"
+    (folder / "velodyne").mkdir(parents=True)
+    for i in range(SCANS):
+        cloud = box_tunnel_scan(seed=i, beams=16, columns=512)
+        smokeclean.save(Cloud({n: cloud.fields[n] for n in ("x", "y", "z", "intensity")}),
+                        folder / "velodyne" / f"{i:06d}.bin")
+    times = np.arange(SCANS) / RATE_HZ
+    (folder / "times.txt").write_text("".join(f"{t}\n" for t in times))
+    poses = np.tile(np.eye(4), (SCANS, 1, 1))
+    poses[:, 0, 3] = 2.0 * times
+    trajectory = write_trajectory(tmp_path, fmt, poses, times)
+    result = invoke(folder, "--poses", trajectory, "-o", tmp_path / "out", "-j", "1")
+    assert result.exit_code == 0, result.output
+    rows = json.loads((tmp_path / "out" / "00" / "summary.json").read_text())["scans"]
+    np.testing.assert_allclose([r["velocity_mps"] for r in rows], 2.0, atol=1e-3)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from scipy.spatial.transform import Rotation
 
 import smokeclean
 from smokeclean.cli import cli
@@ -18,8 +19,8 @@ from smokeclean.errors import InputError
 from smokeclean.maps.clean import clean_map
 from smokeclean.maps.origins import nearest_origins
 from smokeclean.maps.tiles import make_tiles
-from smokeclean.maps.trajectory import read_trajectory, rpy_matrices
-from smokeclean.sessions.poses import Trajectory, write_poses
+from smokeclean.trajectories import Trajectory, read_trajectory, write_poses
+from smokeclean.trajectories.liosam import rpy_matrices
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "session_vlp16_tunnel_smoke"
 
@@ -165,24 +166,61 @@ def _poses(n=4):
     return poses
 
 
-@pytest.mark.parametrize("fmt", ["tum", "kitti", "liosam"])
+def write_trajectory(folder: Path, fmt: str, poses: np.ndarray, times: np.ndarray) -> Path:
+    """``poses`` in one of the formats SLAM systems save (KITTI and .npy without times)."""
+    if fmt == "liosam":
+        path = folder / "transformations.pcd"
+        roll, pitch, yaw = Rotation.from_matrix(poses[:, :3, :3]).as_euler("xyz").T
+        smokeclean.save(Cloud.from_arrays(poses[:, :3, 3].astype(np.float32),
+                                          intensity=np.arange(len(poses), dtype=np.float32),
+                                          roll=roll.astype(np.float32),
+                                          pitch=pitch.astype(np.float32),
+                                          yaw=yaw.astype(np.float32), time=times), path)
+    elif fmt == "kiss-icp":
+        path = folder / "00_poses.npy"
+        np.save(path, poses)
+    else:
+        path = folder / f"traj.{fmt}.txt"
+        write_poses(Trajectory(poses, times), path, fmt)
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["tum", "kitti", "liosam", "kiss-icp"])
 def test_every_trajectory_format(tmp_path, fmt):
     poses = _poses()
-    path = tmp_path / ("transformations.pcd" if fmt == "liosam" else f"traj.{fmt}.txt")
-    if fmt == "liosam":
-        yaw = np.linspace(0, 1, 4)
-        smokeclean.save(Cloud.from_arrays(poses[:, :3, 3].astype(np.float32),
-                                          intensity=np.arange(4, dtype=np.float32),
-                                          roll=np.zeros(4, np.float32),
-                                          pitch=np.zeros(4, np.float32),
-                                          yaw=yaw.astype(np.float32),
-                                          time=np.arange(4, dtype=np.float64) * 0.1), path)
-    else:
-        write_poses(Trajectory(poses, np.arange(4) * 0.1), path, fmt)
+    path = write_trajectory(tmp_path, fmt, poses, np.arange(4) * 0.1)
     trajectory = read_trajectory(path)
     np.testing.assert_allclose(trajectory.poses, poses, atol=1e-6)
-    if fmt != "kitti":
-        np.testing.assert_allclose(trajectory.times_s, np.arange(4) * 0.1)
+    if fmt in ("kitti", "kiss-icp"):
+        assert trajectory.times_s is None
+        (tmp_path / "times.txt").write_text("".join(f"{t}\n" for t in np.arange(4) * 0.1))
+        trajectory = read_trajectory(path, tmp_path / "times.txt")
+    np.testing.assert_allclose(trajectory.times_s, np.arange(4) * 0.1)
+
+
+@pytest.mark.parametrize(("content", "fragment"), [
+    (np.zeros((3, 4)), r"shape \(3, 4\)"),
+    (np.full((2, 4, 4), np.nan), "pose 0 is not finite"),
+])
+def test_bad_npy_trajectories(tmp_path, content, fragment):
+    np.save(tmp_path / "p.npy", content)
+    with pytest.raises(InputError, match=fragment):
+        read_trajectory(tmp_path / "p.npy")
+    (tmp_path / "t.txt").write_text("0\n")
+    np.save(tmp_path / "q.npy", _poses())
+    with pytest.raises(InputError, match=r"t.txt: 1 times for the 4 poses of .*q.npy"):
+        read_trajectory(tmp_path / "q.npy", tmp_path / "t.txt")
+
+
+def test_trajectories_maps_and_simulation_need_no_sessions():
+    """maps/ and sim/ imported sessions for Trajectory; the readers live on their own."""
+    import subprocess
+    import sys
+
+    script = ("import sys, smokeclean.trajectories, smokeclean.maps.clean, smokeclean.sim; "
+              "print(sorted(m for m in sys.modules if m.startswith('smokeclean.sessions')))")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stderr
 
 
 def invoke(*args):

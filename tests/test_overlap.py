@@ -14,7 +14,7 @@ import smokeclean
 from smokeclean.cli import cli
 from smokeclean.errors import OutputError
 from smokeclean.outputs.overlap import check_apart
-from smokeclean.sessions.poses import Trajectory, write_poses
+from smokeclean.trajectories import Trajectory, write_poses
 
 from conftest import box_tunnel_scan
 

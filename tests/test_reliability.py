@@ -237,15 +237,15 @@ def _bag_session(tmp_path: Path, fmt: str) -> Path:
 # Runs batch with the bag writer stopped for good at its third message, after saying so.
 _STOPPED_BAG_WRITE = """
 import sys, time
-from smokeclean.sessions import rosbag
-encode, calls = rosbag._message_with, []
+from smokeclean.bags import writer
+encode, calls = writer.encode, []
 def stopped(*args):
     calls.append(1)
     if len(calls) == 3:
         print("writing", flush=True)
         time.sleep(600)
     return encode(*args)
-rosbag._message_with = stopped
+writer.encode = stopped
 from smokeclean.cli import main
 sys.argv = ["smokeclean", "batch", *sys.argv[1:]]
 main()
@@ -254,7 +254,7 @@ main()
 
 @pytest.mark.parametrize(("fmt", "kills"), [("rosbag1", 1), ("rosbag2-sqlite3", 2)])
 def test_kill_9_of_a_bag_write_leaves_nothing_that_piles_up(tmp_path, fmt, kills):
-    from smokeclean.sessions import rosbag
+    from smokeclean import bags
 
     src = _bag_session(tmp_path, fmt)
     out = tmp_path / "out"
@@ -275,7 +275,7 @@ def test_kill_9_of_a_bag_write_leaves_nothing_that_piles_up(tmp_path, fmt, kills
     assert done.returncode == 0, done.stderr
     assert not [p for p in out.rglob("*") if ".tmp-" in p.name]
     cleaned = out / "run" / src.name
-    assert len(list(rosbag.read_scans(cleaned, "/points"))) == 4
+    assert len(list(bags.read_scans(cleaned, "/points"))) == 4
     if fmt != "rosbag1":  # the metadata names the storage file the folder holds, not hidden
         info = yaml.safe_load((cleaned / "metadata.yaml").read_text())
         assert info["rosbag2_bagfile_information"]["relative_file_paths"] == ["run.db3"]

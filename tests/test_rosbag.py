@@ -25,10 +25,10 @@ from rosbags.rosbag2 import Reader as Ros2Reader
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from smokeclean import bags
+from smokeclean.bags import ROSBAG1, ROSBAG2_MCAP, ROSBAG2_SQLITE3
 from smokeclean.cloud import Cloud
 from smokeclean.errors import InputError, MissingFieldError, OutputError
-from smokeclean.sessions import rosbag
-from smokeclean.sessions.rosbag import ROSBAG1, ROSBAG2_MCAP, ROSBAG2_SQLITE3
 
 FORMATS = [ROSBAG1, ROSBAG2_SQLITE3, ROSBAG2_MCAP]
 T0_NS = 1_700_000_000 * 10**9
@@ -216,7 +216,7 @@ def fmt(request) -> str:
 def test_bag_format_and_non_bags(tmp_path, fmt):
     bag, _ = sample_session(fmt)
     path = bag.write(tmp_path)
-    assert rosbag.bag_format(path) == fmt
+    assert bags.bag_format(path) == fmt
     not_a_bag = tmp_path / "folder"
     not_a_bag.mkdir()
     (tmp_path / "folder.bag").mkdir()
@@ -229,7 +229,7 @@ def test_bag_format_and_non_bags(tmp_path, fmt):
                          (tmp_path / "missing.bag", "no such file"),
                          (tmp_path / "folder.bag", "folder named .bag")]:
         with pytest.raises(InputError, match=message) as error:
-            rosbag.pointcloud_topics(bad)
+            bags.pointcloud_topics(bad)
         assert "\n" not in str(error.value)
 
 
@@ -237,8 +237,8 @@ def test_bag_format_and_non_bags(tmp_path, fmt):
 def test_read_scans_every_field_layout_and_grid(tmp_path, fmt, order):
     bag, scans = sample_session(fmt, order)
     path = bag.write(tmp_path)
-    assert rosbag.pointcloud_topics(path) == [(POINTS, 5)]
-    read = list(rosbag.read_scans(path, POINTS))
+    assert bags.pointcloud_topics(path) == [(POINTS, 5)]
+    read = list(bags.read_scans(path, POINTS))
     assert [scan.index for scan in read] == [0, 1, 2, 3, 4]
     for scan, points, (_, _, log_time, _) in zip(read, scans, bag.messages[::3]):
         assert_points_equal(scan.cloud, points)
@@ -257,35 +257,43 @@ def test_chunks_concatenate_to_the_whole_and_stamps_come_from_the_index(tmp_path
     bag, _ = sample_session(fmt)
     bag.messages.reverse()  # written last to first: the bags' indexes are not in log order
     path = bag.write(tmp_path)
-    stamps = rosbag.scan_stamps(path, POINTS)
+    stamps = bags.scan_stamps(path, POINTS)
     assert stamps.dtype == np.int64
     assert stamps.tolist() == [t for topic, _, _, _, t, _ in raw_messages(path) if topic == POINTS]
-    whole = list(rosbag.read_scans(path, POINTS))
+    whole = list(bags.read_scans(path, POINTS))
     for bounds in ([(0, 2), (2, 3), (3, None)], [(None, 1), (1, 10)]):  # 2 | 3: a tie
         chunks = [scan for start, stop in bounds
-                  for scan in rosbag.read_scans(path, POINTS, start, stop)]
+                  for scan in bags.read_scans(path, POINTS, start, stop)]
         assert [scan.index for scan in chunks] == [0, 1, 2, 3, 4]
         for a, b in zip(chunks, whole):
             assert (a.log_time_ns, a.header_stamp_ns) == (b.log_time_ns, b.header_stamp_ns)
             for name in b.cloud.fields:
                 np.testing.assert_array_equal(a.cloud.fields[name], b.cloud.fields[name])
-    assert list(rosbag.read_scans(path, POINTS, 5, 9)) == []
+    assert list(bags.read_scans(path, POINTS, 5, 9)) == []
 
 
-def test_stamps_read_no_message_and_chunks_decode_only_their_messages(tmp_path, fmt,
-                                                                       monkeypatch):
+def test_chunks_given_the_stamps_read_and_decode_only_their_messages(tmp_path, fmt,
+                                                                     monkeypatch):
     bag, _ = sample_session(fmt)
     path = bag.write(tmp_path)
-    expected = [t for topic, _, _, _, t, _ in raw_messages(path) if topic == POINTS]
-    with monkeypatch.context() as patch:
-        patch.setattr(AnyReader, "messages", lambda *args, **kwargs: pytest.fail("read data"))
-        assert rosbag.scan_stamps(path, POINTS).tolist() == expected
-    decoded = []
-    deserialize = AnyReader.deserialize
+    stamps = bags.scan_stamps(path, POINTS)
+    assert stamps.tolist() == [t for topic, _, _, _, t, _ in raw_messages(path)
+                               if topic == POINTS]
+    read, decoded = [], []
+    messages, deserialize = AnyReader.messages, AnyReader.deserialize
+
+    def reading(reader, connections=(), start=None, stop=None):
+        for item in messages(reader, connections, start=start, stop=stop):
+            read.append(item[1])
+            yield item
+
+    monkeypatch.setattr(AnyReader, "messages", reading)
     monkeypatch.setattr(AnyReader, "deserialize", lambda reader, raw, msgtype: decoded.append(
         msgtype) or deserialize(reader, raw, msgtype))
-    assert [scan.index for scan in rosbag.read_scans(path, POINTS, 3, 5)] == [3, 4]
-    assert decoded == [rosbag.POINTCLOUD2] * 2
+    assert [scan.index for scan in bags.read_scans(path, POINTS, 3, 5, stamps)] == [3, 4]
+    assert decoded == [bags.POINTCLOUD2] * 2
+    # the window of scans 3 and 4 (scan 2 shares scan 3's log time)
+    assert read == [stamps[2], stamps[3], stamps[4]]
 
 
 def split_by_intensity(scans: list[Cloud]):
@@ -303,16 +311,16 @@ def test_write_cleaned_bag_round_trip(tmp_path, fmt):
     qos = [Qos(QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT, QosDurability.VOLATILE,
                QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)]
     src = bag.write(tmp_path / "in", qos=qos)
-    original = list(rosbag.read_scans(src, POINTS))
+    original = list(bags.read_scans(src, POINTS))
     parts = split_by_intensity([scan.cloud for scan in original])
     dst = tmp_path / "out" / src.name
-    assert rosbag.write_cleaned_bag(src, dst, POINTS, parts) == dst
-    assert rosbag.bag_format(dst) == fmt
+    assert bags.write_cleaned_bag(src, dst, POINTS, parts) == [dst]
+    assert bags.bag_format(dst) == fmt
     assert sorted(p.name for p in dst.parent.iterdir()) == [dst.name]  # no temporary left
 
-    assert rosbag.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
-    clean = list(rosbag.read_scans(dst, POINTS))
-    smoke = list(rosbag.read_scans(dst, POINTS + "/smoke"))
+    assert bags.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
+    clean = list(bags.read_scans(dst, POINTS))
+    smoke = list(bags.read_scans(dst, POINTS + "/smoke"))
     for index, (kept, removed, before) in enumerate(zip(clean, smoke, original)):
         expected_clean, expected_smoke = parts(index)
         for got, expected in ((kept, expected_clean), (removed, expected_smoke)):
@@ -360,8 +368,8 @@ def test_write_cleaned_bag_round_trip(tmp_path, fmt):
 def test_compression_version_and_custom_data_carried_over(tmp_path, fmt, compression):
     bag, _ = sample_session(fmt)
     src = bag.write(tmp_path, compression=compression, version=8)
-    scans = [scan.cloud for scan in rosbag.read_scans(src, POINTS)]
-    dst = rosbag.write_cleaned_bag(src, tmp_path / "out" / src.name, POINTS,
+    scans = [scan.cloud for scan in bags.read_scans(src, POINTS)]
+    (dst,) = bags.write_cleaned_bag(src, tmp_path / "out" / src.name, POINTS,
                                    split_by_intensity(scans))
     assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(src, {"/odom", "/chatter"})
     if fmt == ROSBAG1:
@@ -384,25 +392,25 @@ def test_bare_ros2_storage_file(tmp_path, suffix):
     bag, scans = sample_session(ROSBAG2_MCAP if suffix == ".mcap" else ROSBAG2_SQLITE3)
     bare = tmp_path / f"drive{suffix}"
     (bag.write(tmp_path) / f"session{suffix}").rename(bare)
-    assert rosbag.bag_format(bare) == bag.fmt
-    assert_points_equal(next(rosbag.read_scans(bare, POINTS, 4)).cloud, scans[4])
-    clouds = [scan.cloud for scan in rosbag.read_scans(bare, POINTS)]
-    dst = rosbag.write_cleaned_bag(bare, tmp_path / "out" / f"clean{suffix}", POINTS,
+    assert bags.bag_format(bare) == bag.fmt
+    assert_points_equal(next(bags.read_scans(bare, POINTS, 4)).cloud, scans[4])
+    clouds = [scan.cloud for scan in bags.read_scans(bare, POINTS)]
+    (dst,) = bags.write_cleaned_bag(bare, tmp_path / "out" / f"clean{suffix}", POINTS,
                                    split_by_intensity(clouds))
     assert dst.is_file() and sorted(p.name for p in dst.parent.iterdir()) == [dst.name]
-    assert rosbag.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
+    assert bags.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
     assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(bare, {"/odom", "/chatter"})
 
 
 def test_write_cleaned_bag_refuses_and_leaves_nothing(tmp_path, fmt):
     bag, _ = sample_session(fmt)
     src = bag.write(tmp_path)
-    scans = [scan.cloud for scan in rosbag.read_scans(src, POINTS)]
+    scans = [scan.cloud for scan in bags.read_scans(src, POINTS)]
     with pytest.raises(OutputError, match="input bag"):
-        rosbag.write_cleaned_bag(src, src, POINTS, split_by_intensity(scans))
+        bags.write_cleaned_bag(src, src, POINTS, split_by_intensity(scans))
     wrong = tmp_path / ("clean.mcap" if fmt == ROSBAG1 else "clean.bag")
     with pytest.raises(OutputError):
-        rosbag.write_cleaned_bag(src, wrong, POINTS, split_by_intensity(scans))
+        bags.write_cleaned_bag(src, wrong, POINTS, split_by_intensity(scans))
 
     def failing(index: int):
         if index == 3:
@@ -411,19 +419,19 @@ def test_write_cleaned_bag_refuses_and_leaves_nothing(tmp_path, fmt):
 
     dst = tmp_path / "out" / src.name
     with pytest.raises(RuntimeError, match="worker died"):
-        rosbag.write_cleaned_bag(src, dst, POINTS, failing)
+        bags.write_cleaned_bag(src, dst, POINTS, failing)
     assert list((tmp_path / "out").iterdir()) == []
 
     with pytest.raises(OutputError, match="partition"):
-        rosbag.write_cleaned_bag(src, dst, POINTS, lambda i: (scans[i], scans[i]))
+        bags.write_cleaned_bag(src, dst, POINTS, lambda i: (scans[i], scans[i]))
     assert list((tmp_path / "out").iterdir()) == []
 
-    rosbag.write_cleaned_bag(src, dst, POINTS, split_by_intensity(scans))
+    bags.write_cleaned_bag(src, dst, POINTS, split_by_intensity(scans))
     with pytest.raises(InputError, match="already has a topic /points/smoke"):
-        rosbag.write_cleaned_bag(dst, tmp_path / "again" / dst.name, POINTS, failing)
+        bags.write_cleaned_bag(dst, tmp_path / "again" / dst.name, POINTS, failing)
     if fmt != ROSBAG1:
         with pytest.raises(OutputError, match="exists"):
-            rosbag.write_cleaned_bag(src, dst, POINTS, split_by_intensity(scans))
+            bags.write_cleaned_bag(src, dst, POINTS, split_by_intensity(scans))
 
 
 def test_ros1_topic_with_two_publishers(tmp_path):
@@ -431,20 +439,20 @@ def test_ros1_topic_with_two_publishers(tmp_path):
     scans = [rich_points(6, seed) for seed in range(4)]
     path = tmp_path / "two.bag"
     with Ros1Writer(path) as writer:
-        publishers = [writer.add_connection(POINTS, rosbag.POINTCLOUD2, typestore=bag.types,
+        publishers = [writer.add_connection(POINTS, bags.POINTCLOUD2, typestore=bag.types,
                                             callerid=name) for name in ("/a", "/b")]
         for index in (1, 0, 3, 2):  # /a logs scans 1 and 3, /b scans 0 and 2
             message = bag.cloud(scans[index], T0_NS + index)
             writer.write(publishers[index % 2 == 0], T0_NS + index,
-                         bag.types.serialize_ros1(message, rosbag.POINTCLOUD2))
-    assert rosbag.scan_stamps(path, POINTS).tolist() == [T0_NS + i for i in range(4)]
+                         bag.types.serialize_ros1(message, bags.POINTCLOUD2))
+    assert bags.scan_stamps(path, POINTS).tolist() == [T0_NS + i for i in range(4)]
     for index, points in enumerate(scans):
-        assert_points_equal(next(rosbag.read_scans(path, POINTS, index)).cloud, points)
-    clouds = [scan.cloud for scan in rosbag.read_scans(path, POINTS)]
-    dst = rosbag.write_cleaned_bag(path, tmp_path / "out" / "two.bag", POINTS,
+        assert_points_equal(next(bags.read_scans(path, POINTS, index)).cloud, points)
+    clouds = [scan.cloud for scan in bags.read_scans(path, POINTS)]
+    (dst,) = bags.write_cleaned_bag(path, tmp_path / "out" / "two.bag", POINTS,
                                    lambda i: (clouds[i].select(np.arange(6) < i),
                                               clouds[i].select(np.arange(6) >= i)))
-    assert [len(scan.cloud) for scan in rosbag.read_scans(dst, POINTS)] == [0, 1, 2, 3]
+    assert [len(scan.cloud) for scan in bags.read_scans(dst, POINTS)] == [0, 1, 2, 3]
     with AnyReader([dst]) as reader:
         callers = sorted((c.topic, c.ext.callerid) for c in reader.connections)
     assert callers == [(POINTS, "/a"), (POINTS, "/b"), (POINTS + "/smoke", "/a"),
@@ -458,22 +466,22 @@ def test_topic_choice(tmp_path):
         bag.add(topic, T0_NS, bag.cloud(points, T0_NS))
     bag.add("/odom", T0_NS, bag.odometry(T0_NS, (0, 0, 0), (0, 0, 0, 1)))
     path = bag.write(tmp_path)
-    assert rosbag.pointcloud_topics(path) == [("/front", 1), ("/rear", 2)]
-    assert rosbag.choose_topic(path, "/rear") == "/rear"
+    assert bags.pointcloud_topics(path) == [("/front", 1), ("/rear", 2)]
+    assert bags.choose_topic(path, "/rear") == "/rear"
     cases = [(None, (r"2 PointCloud2 topics, /front \(1 message\), /rear \(2 messages\); "
                      r"choose one with --topic")),
              ("/side", "no topic /side; its PointCloud2 topics are /front"),
              ("/odom", "holds nav_msgs/msg/Odometry, not PointCloud2")]
     for topic, message in cases:
         with pytest.raises(InputError, match=message):
-            rosbag.choose_topic(path, topic)
+            bags.choose_topic(path, topic)
     with pytest.raises(InputError, match="2 PointCloud2 topics"):
-        list(rosbag.read_scans(path))
+        list(bags.read_scans(path))
 
     only_odometry = Bag(ROSBAG1)
     only_odometry.add("/odom", T0_NS, only_odometry.odometry(T0_NS, (0, 0, 0), (0, 0, 0, 1)))
     with pytest.raises(InputError, match="has no sensor_msgs/PointCloud2 topic"):
-        rosbag.choose_topic(only_odometry.write(tmp_path))
+        bags.choose_topic(only_odometry.write(tmp_path))
 
 
 def test_message_without_xyz_and_malformed_layout(tmp_path):
@@ -485,9 +493,9 @@ def test_message_without_xyz_and_malformed_layout(tmp_path):
     bag.add(POINTS, T0_NS + 1, truncated)
     path = bag.write(tmp_path)
     with pytest.raises(MissingFieldError, match="no 'z' field .* /points message 0"):
-        list(rosbag.read_scans(path, POINTS, 0, 1))
+        list(bags.read_scans(path, POINTS, 0, 1))
     with pytest.raises(InputError, match="message 1: 278 data bytes .* truncated"):
-        list(rosbag.read_scans(path, POINTS, 1))
+        list(bags.read_scans(path, POINTS, 1))
 
 
 @pytest.mark.parametrize("how", ["truncate", "scribble"])
@@ -503,7 +511,7 @@ def test_damaged_bag_gives_one_line(tmp_path, fmt, how):
         data[16:] = bytes(len(data) - 16)
     storage.write_bytes(bytes(data))
     with pytest.raises(InputError) as error:
-        list(rosbag.read_scans(path, POINTS))
+        list(bags.read_scans(path, POINTS))
     assert "\n" not in str(error.value)
     assert str(path) in str(error.value)
 
@@ -528,7 +536,8 @@ def test_odometry_topic_with_static_mount(tmp_path, fmt):
     bag.add("/odom", T0_NS + 10**9, bag.odometry(T0_NS + 2 * 10**9, (0, 0, 0), (0, 0, 0, 1)))
     bag.add("/odom", T0_NS + 2 * 10**9, bag.odometry(T0_NS + 10**9, (1, 2, 3), quaternion_z(90)))
     bag.add(POINTS, T0_NS, bag.cloud(rich_points(3, 0), T0_NS, frame="velodyne"))
-    times_s, poses = rosbag.read_odometry(bag.write(tmp_path / "plain"))
+    trajectory = bags.read_odometry(bag.write(tmp_path / "plain"))
+    times_s, poses = trajectory.times_s, trajectory.poses
     np.testing.assert_allclose(times_s, T0_NS / 1e9 + np.array([1.0, 2.0]))
     expected = [[[0, -1, 0, 1], [1, 0, 0, 2], [0, 0, 1, 3], [0, 0, 0, 1]], np.eye(4)]
     np.testing.assert_allclose(poses, expected, atol=1e-12)
@@ -539,12 +548,12 @@ def test_odometry_topic_with_static_mount(tmp_path, fmt):
                                          (1, 0, 0, 0))))
     for stamp_ns in (T0_NS, T0_NS + 3 * 10**9):
         bag.add("/tf", stamp_ns, bag.tf((stamp_ns, "odom", "base_link", (9, 9, 9), (0, 0, 0, 1))))
-    times_s, poses = rosbag.read_odometry(bag.write(tmp_path / "mounted"), "/odom")
+    poses = bags.read_odometry(bag.write(tmp_path / "mounted"), "/odom").poses
     expected = [[[0, 1, 0, 1], [1, 0, 0, 2.5], [0, 0, -1, 3.25], [0, 0, 0, 1]],
                 [[1, 0, 0, 0.5], [0, -1, 0, 0], [0, 0, -1, 0.25], [0, 0, 0, 1]]]
     np.testing.assert_allclose(poses, expected, atol=1e-12)
     with pytest.raises(InputError, match="no nav_msgs/Odometry topic /gps"):
-        rosbag.read_odometry(tmp_path / "mounted" / ("session.bag" if fmt == ROSBAG1
+        bags.read_odometry(tmp_path / "mounted" / ("session.bag" if fmt == ROSBAG1
                                                      else "session"), "/gps")
 
 
@@ -563,7 +572,8 @@ def test_odometry_from_tf_chain(tmp_path, fmt):
         (T0_NS + 2 * second, "map", "odom", (2, 0, 0), quaternion_z(90)),
         (T0_NS + 2 * second, "odom", "base_link", (2, 0, 0), (0, 0, 0, 1))))
     bag.add(POINTS, T0_NS, bag.cloud(rich_points(3, 0), T0_NS, frame="/velodyne"))
-    times_s, poses = rosbag.read_odometry(bag.write(tmp_path))
+    trajectory = bags.read_odometry(bag.write(tmp_path))
+    times_s, poses = trajectory.times_s, trajectory.poses
     np.testing.assert_allclose(times_s, T0_NS / 1e9 + np.array([0.0, 1.0, 2.0]))
     half = np.sqrt(0.5)
     expected = [pose(np.eye(3), (0, 0, 1)),
@@ -578,7 +588,7 @@ def test_no_pose_source_gives_none(tmp_path):
     bag.add(POINTS, T0_NS, bag.cloud(rich_points(3, 0), T0_NS))
     bag.add("/tf_static", T0_NS, bag.tf((T0_NS, "base_link", "velodyne", (0, 0, 1),
                                          (0, 0, 0, 1))))
-    assert rosbag.read_odometry(bag.write(tmp_path)) is None
+    assert bags.read_odometry(bag.write(tmp_path)) is None
 
 
 def test_each_message_is_read_and_decoded_on_its_own(tmp_path):
@@ -593,12 +603,13 @@ def test_each_message_is_read_and_decoded_on_its_own(tmp_path):
             message.data = message.data[:-10]
         bag.add(POINTS, T0_NS + index, message)
     path = bag.write(tmp_path, compression="BZ2")
+    stamps = bags.scan_stamps(path, POINTS)  # as a session found them, before the damage
     with Ros1Reader(path) as reader:  # chunks of two messages
         second_chunk = reader.chunk_infos[1].pos
     data = bytearray(path.read_bytes())
     data[second_chunk + 20000:second_chunk + 20100] = bytes(100)  # inside its compressed data
     path.write_bytes(bytes(data))
-    read = dict(rosbag.read_each(path, POINTS))
+    read = dict(bags.read_each(path, POINTS, stamps=stamps))
     assert sorted(read) == list(range(6))
     for index in (0, 1, 4):
         assert_points_equal(read[index].cloud, scans[index])
@@ -607,4 +618,7 @@ def test_each_message_is_read_and_decoded_on_its_own(tmp_path):
         assert str(read[index]).startswith(f"{path}: {POINTS} message {index}: cannot read")
     assert isinstance(read[5], InputError) and "message 5: " in str(read[5])
     assert "truncated" in str(read[5])
-    assert [index for index, _ in rosbag.read_each(path, POINTS, 3, 5)] == [3, 4]
+    assert [index for index, _ in bags.read_each(path, POINTS, 3, 5, stamps)] == [3, 4]
+    with pytest.raises(InputError, match="damaged or truncated: repair it") as error:
+        bags.scan_stamps(path, POINTS)  # the log times come with the messages
+    assert "\n" not in str(error.value)

@@ -10,15 +10,10 @@ import pytest
 
 from smokeclean.errors import InputError
 from smokeclean.sessions.discovery import expand_inputs, find_sessions
-from smokeclean.sessions.poses import (
-    Trajectory,
-    matrix_quaternion,
-    parse_poses,
-    quaternion_matrix,
-    read_poses,
-    write_poses,
-)
 from smokeclean.sessions.runner import run_each
+from smokeclean.trajectories import Trajectory, write_poses
+from smokeclean.trajectories.text import parse_poses, read_poses
+from smokeclean.trajectories.trajectory import matrix_quaternion, quaternion_matrix
 
 
 def test_tum_poses_keep_rotation_and_translation():

@@ -437,7 +437,7 @@ def test_write_session_layout_and_refusal(session, tmp_path):
 
 
 def test_session_poses_file_holds_the_poses(session, tmp_path):
-    from smokeclean.sessions.poses import read_poses
+    from smokeclean.trajectories.text import read_poses
 
     back = read_poses(write_session(session, tmp_path / "s") / "poses.txt")
     np.testing.assert_allclose(back.poses, session.poses, atol=1e-9)

@@ -17,7 +17,8 @@ import smokeclean
 from smokeclean.cli import cli
 from smokeclean.cloud import Cloud
 from smokeclean.errors import InputError
-from smokeclean.sessions.poses import Trajectory, read_poses, write_poses
+from smokeclean.trajectories import Trajectory, write_poses
+from smokeclean.trajectories.text import read_poses
 
 from conftest import box_tunnel_scan
 from test_rosbag import POINTS, T0_NS, Bag, rich_points

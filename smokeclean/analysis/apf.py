@@ -188,13 +188,6 @@ def scan_forces(cloud, config, params: ApfParams, *, label_field: str = "label",
                       reference, reference_points)
 
 
-def file_forces(path, config, params: ApfParams, **options) -> ScanForces:
-    """:func:`scan_forces` of the cloud file ``path`` (a task for the runner)."""
-    from smokeclean.io import load
-
-    return scan_forces(load(path), config, params, **options)
-
-
 def force_series(name: str, scans: Sequence[tuple[str, ScanForces]], *,
                  times: np.ndarray | None = None,
                  rotations: np.ndarray | None = None) -> ForceSeries:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from functools import partial
 from pathlib import Path
 
 import click
@@ -41,19 +40,22 @@ from smokeclean.cli.picture_options import figure_option
               show_default=True)
 @click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path),
               help="Write the table / JSON here instead of stdout.")
+@click.option("--poses", "poses_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Trajectory of a single session (TUM, KITTI with the session's times.txt, "
+                   "LIO-SAM transformations.pcd, KISS-ICP _poses.npy).")
 @guarded
 def apf_command(inputs, preset, config_path, velocity_mps, intensity_field, sets, radius_m,
                 gain, form, min_range_m, frame, label_field, aerosol_labels, figure_path, fmt,
-                out):
+                out, poses_path):
     """Repulsive potential-field force per scan from the raw and the cleaned cloud (the paper's
     APF evaluation, Figs. 6-7): per-scan components, their mean and variance, and, for labelled
     clouds, the error against the force of the aerosol-free points.
 
-    INPUTS: scan files (one sequence), folders of scans, or sessions (a folder with scans/ and
-    an optional poses.txt, TUM or KITTI; TUM times become the figure's time axis). A scan that
-    cannot be read is reported and left out of its sequence (with its pose). --figure draws the
-    force components over the scans in the form's unit, on a symmetric log axis where the raw
-    force would flatten the cleaned one.
+    INPUTS: scan files (one sequence), folders of scans, sessions (a folder with scans/ and an
+    optional poses.txt, TUM or KITTI; TUM times become the figure's time axis) or bags. A scan
+    that cannot be read is reported and left out of its sequence (with its pose). --figure
+    draws the force components over the scans in the form's unit, on a symmetric log axis where
+    the raw force would flatten the cleaned one.
 
     \b
     Examples:
@@ -61,39 +63,39 @@ def apf_command(inputs, preset, config_path, velocity_mps, intensity_field, sets
       smokeclean apf data/os1-64_tunnel_smoke.pcd --radius 1.5 --form khatib
       smokeclean apf session/ --preset paper --format json -o apf.json
     """
-    from smokeclean.analysis.apf import ApfParams, file_forces, force_series
+    from smokeclean.analysis.apf import ApfParams, force_series
     from smokeclean.analysis.apf_text import apf_json, apf_markdown
     from smokeclean.errors import InputError
     from smokeclean.sessions.discovery import find_sessions
-    from smokeclean.sessions.runner import run_each
 
     params = ApfParams(radius_m, gain, form, min_range_m)
     preset, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
-    task = partial(file_forces, config=config, params=params, label_field=label_field,
-                   aerosol_labels=aerosol_labels)
     series, outcomes = [], []
-    for session in find_sessions(inputs):
-        if session.kind != "folder":
-            raise InputError(f"{session.source}: apf reads scan files; clean the bag with "
-                             "`smokeclean batch` or pass its scans")
-        trajectory = session.trajectory
+    sessions = find_sessions(inputs, poses=poses_path)
+    if poses_path is not None and len(sessions) > 1:
+        raise InputError("--poses names the poses of one session; give one session")
+    for session in sessions:
+        trajectory = session.scan_poses()
         if frame == "world" and trajectory is None:
-            raise InputError(f"{session.name}: --frame world needs a session with poses.txt")
-        files = [ref.path for ref in session.scans]
+            raise InputError(f"{session.name}: --frame world needs a session with poses "
+                             "(poses.txt, or --poses FILE)")
         done = {}
-        for outcome in progress(run_each(files, task), unit=" scans", total=len(files)):
+        scans = progress(session.read(session.scans), unit=" scans", total=len(session.scans))
+        for ref, cloud, _ in scans:
+            outcome = _forces(ref, cloud, config, params, label_field, aerosol_labels)
             outcomes.append(outcome)
             if outcome.ok:
-                done[outcome.item] = outcome.value
+                done[ref.index] = outcome.value
             else:
                 error_line(outcome.error)
-        ok = [i for i, path in enumerate(files) if path in done]
+        ok = sorted(done)
         if not ok:
             continue
         times = trajectory.times_s[ok] if trajectory is not None and \
             trajectory.times_s is not None else None
         rotations = trajectory.rotations[ok] if frame == "world" else None
-        series.append(force_series(session.name, [(str(files[i]), done[files[i]]) for i in ok],
+        names = [str(session.scans[i].path or f"{session.root} scan {i}") for i in ok]
+        series.append(force_series(session.name, [(name, done[i]) for name, i in zip(names, ok)],
                                    times=times, rotations=rotations))
     if series:
         text = (apf_markdown if fmt == "md" else apf_json)(series, preset, params.as_dict())
@@ -104,6 +106,22 @@ def apf_command(inputs, preset, config_path, velocity_mps, intensity_field, sets
             write_force_plot(series, figure_path, preset, params.as_dict())
             click.echo(f"wrote {figure_path}", err=True)
     report_failures(outcomes, len(outcomes), "scans")
+
+
+def _forces(ref, cloud, config, params, label_field, aerosol_labels):
+    """The scan's forces as an Outcome, or its error (reading or cleaning it)."""
+    from smokeclean.analysis.apf import scan_forces
+    from smokeclean.errors import SmokecleanError
+    from smokeclean.sessions.runner import Outcome
+
+    name = str(ref.path) if ref.path is not None else ref.name
+    if isinstance(cloud, SmokecleanError):
+        return Outcome(name, error=str(cloud))
+    try:
+        return Outcome(name, scan_forces(cloud, config, params, label_field=label_field,
+                                         aerosol_labels=aerosol_labels))
+    except SmokecleanError as error:
+        return Outcome(name, error=str(error) if name in str(error) else f"{name}: {error}")
 
 
 COMMANDS = [apf_command]

@@ -119,26 +119,28 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     from smokeclean.outputs.files import Pictures
     from smokeclean.outputs.overlap import check_apart
     from smokeclean.sessions.batch import clean_session
-    from smokeclean.sessions.discovery import discover_session
+    from smokeclean.sessions.discovery import discover_session, session_groups
 
     _, config = resolve_config(preset, config_path, None, sets, intensity_field)
     if screenshots:
         require_rendering("--screenshots")
     pictures = Pictures(figures, screenshots, whole_view)
-    if poses_path is not None and len(sessions) > 1:
+    groups = session_groups(sessions)
+    if poses_path is not None and len(groups) > 1:
         raise SmokecleanError("--poses names the poses of one session; give one session")
     found, failed = [], []
-    for path in sessions:  # a session that cannot be read fails alone
+    for group in groups:  # a session that cannot be read fails alone
         try:
-            found.append(discover_session(path, poses=poses_path, topic=topic, rate_hz=rate_hz))
+            found.append(discover_session(group, poses=poses_path, topic=topic,
+                                          rate_hz=rate_hz))
         except SmokecleanError as error:
-            error_line(_naming(str(error), path))
-            failed.append(path)
+            error_line(_naming(str(error), group[0]))
+            failed.append(group[0])
     names = [s.name for s in found]
     if len(set(names)) != len(names):
         raise SmokecleanError(f"two sessions share a name ({', '.join(names)}); they would "
                               "write the same OUTDIR/<session>; clean them into separate folders")
-    check_apart([place for session in found for place in session.inputs],
+    check_apart([place for session in found for place in session.inputs()],
                 [("output folder", out_dir / session.name) for session in found])
     if found:
         check_folder_writable(out_dir)
@@ -157,7 +159,7 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
                                         advance=bar.update)
             except SmokecleanError as error:
                 error_line(_naming(str(error), session.name))
-                failed.append(session.source)
+                failed.append(session.root)
                 continue
             for line in _grouped(session.name, _each(run.warnings)):
                 warning_line(line)
@@ -166,11 +168,11 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
             failed_scans += len(run.failed)
             if run.error is not None:
                 error_line(_naming(run.error, session.name))
-                failed.append(session.source)
+                failed.append(session.root)
             info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
                       f"up to date {len(run.up_to_date)}, failed {len(run.failed)} -> "
                       f"{run.out_dir}")
-    _fail_with_counts(len(failed), len(sessions), failed_scans)
+    _fail_with_counts(len(failed), len(groups), failed_scans)
 
 
 def _each(warnings: dict[str, list[str]]) -> list[tuple[str, str]]:

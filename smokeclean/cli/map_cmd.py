@@ -97,8 +97,8 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
     from smokeclean.io.atomic import check_folder_writable, remove_stale_temporaries
     from smokeclean.maps.clean import check_map, clean_map
     from smokeclean.maps.origins import check_trajectory_covers
-    from smokeclean.maps.trajectory import read_trajectory
     from smokeclean.outputs.files import check_outputs, check_partition_writable, write_map_outputs
+    from smokeclean.trajectories import read_trajectory
 
     if voxel_m is not None:
         raise SmokecleanError("--voxel applies to --session maps only")
@@ -148,13 +148,13 @@ def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: s
     outputs = [target, *output_paths(target, out_dir, True, ext=ext).values()]
     check_apart(scans.inputs, output_files=[("output", path) for path in outputs])
     check_folder_writable(out_dir)
-    cloud = accumulate(scans.map_files, scans.poses, voxel_m)
+    cloud = accumulate(scans, voxel_m)
     kind = "cleaned" if scans.cleaned else "raw"
     if not carve:
         check_writable(cloud, target)
         remove_stale_temporaries(out_dir)
         save(cloud, target)
-        info_line(f"{name}: {len(scans.map_files)} {kind} scans -> {len(cloud)} map points -> "
+        info_line(f"{name}: {len(scans.refs)} {kind} scans -> {len(cloud)} map points -> "
                   f"{target}")
         return
     from smokeclean.maps.carve import carve_map
@@ -166,7 +166,7 @@ def _session_map(session_dir: Path, out_dir: Path, voxel_m: float | None, ext: s
     paths = write_carve_outputs(result, Path(f"{name}.map.{ext}"), out_dir, ext=ext,
                                 marked=marked, source=str(session_dir))
     removed = int(result.smoke_mask.sum())
-    info_line(f"{name}: {len(scans.map_files)} {kind} scans -> {len(cloud)} map points, carved "
+    info_line(f"{name}: {len(scans.refs)} {kind} scans -> {len(cloud)} map points, carved "
               f"{removed} ({100 * removed / max(len(cloud), 1):.2f} %) in "
               f"{result.milliseconds / 1000:.1f} s -> {paths['clean']}")
     for warning in result.warnings:

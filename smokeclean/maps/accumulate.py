@@ -9,15 +9,16 @@ of each voxel is kept as it is, so no coordinate or field value is invented.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from smokeclean.cloud import Cloud
-from smokeclean.errors import InputError
-from smokeclean.sessions.poses import Trajectory, read_poses
+from smokeclean.errors import InputError, SmokecleanError
+from smokeclean.sessions.source import ScanRef, ScanSource
+from smokeclean.trajectories import read_trajectory
 
 # World coordinates farther than this from the origin are kept as float64 (float32 would lose
 # centimetres).
@@ -26,67 +27,94 @@ FLOAT32_LIMIT_M = 10_000.0
 
 @dataclass(frozen=True)
 class SessionScans:
-    """A session's scans for a map: ``map_files`` are put together into the map, ``beams[i]``
-    are the files whose points are scan i's returns (for carving), ``poses`` sensor-to-world."""
+    """A session's scans for a map, ``refs`` of ``source`` in order with their ``poses``
+    (sensor to world): :meth:`clouds` are put together into the map, :attr:`returns` are each
+    scan's returns (for carving), the removed points of a cleaned scan (``smoke``, the same
+    scans in ``smoke_refs``) put back with its kept ones."""
 
-    map_files: list[Path]
-    beams: list[list[Path]]
+    source: ScanSource
+    refs: list[ScanRef]
     poses: np.ndarray
-    cleaned: bool
     inputs: tuple[tuple[str, Path], ...]  # (role, path) of everything read
+    smoke: ScanSource | None = None
+    smoke_refs: list[ScanRef] | None = None
     left_out: tuple[str, ...] = ()  # scans that failed in batch, left out with force
 
     @property
+    def cleaned(self) -> bool:
+        return self.smoke is not None
+
+    def clouds(self) -> Iterator[tuple[str, Cloud]]:
+        """(name, cloud) of each scan, one at a time."""
+        for ref, cloud, _ in self.source.read(self.refs):
+            if isinstance(cloud, SmokecleanError):
+                raise cloud
+            yield ref.name, cloud
+
+    @property
     def returns(self) -> Sequence[Cloud]:
-        """Scan i's returns, read from its files when asked (one scan in memory at a time)."""
-        return _ScanReturns(self.beams)
+        """Scan i's returns (its cloud, with its removed points when it was cleaned), read when
+        asked: one scan in memory at a time."""
+        return _Returns(self)
 
 
-class _ScanReturns(Sequence):
-    def __init__(self, beams: list[list[Path]]):
-        self.beams = beams
+class _Returns(Sequence):
+    def __init__(self, scans: SessionScans):
+        self.scans = scans
 
     def __len__(self) -> int:
-        return len(self.beams)
+        return len(self.scans.refs)
 
     def __getitem__(self, i: int) -> Cloud:
-        return load_scan(self.beams[i])
+        kept = self.scans.source.read_one(self.scans.refs[i])
+        if self.scans.smoke is None:
+            return kept
+        return _merged(kept, self.scans.smoke.read_one(self.scans.smoke_refs[i]))
+
+    def __iter__(self) -> Iterator[Cloud]:  # in order, each source read in one pass
+        scans = self.scans
+        if scans.smoke is None:
+            yield from (cloud for _, cloud in scans.clouds())
+            return
+        removed = (scans.smoke.read_one(ref) for ref in scans.smoke_refs)
+        for (_, kept), smoke in zip(scans.clouds(), removed):
+            yield _merged(kept, smoke)
+
+
+def _merged(kept: Cloud, removed: Cloud) -> Cloud:
+    return Cloud({name: np.concatenate([kept.fields[name], removed.fields[name]])
+                  for name in kept.fields})
 
 
 def session_scans(session_dir: Path, force: bool = False) -> SessionScans:
     """A session cleaned by ``smokeclean batch`` (its cleaned scans make the map; cleaned and
-    removed points together are the returns), or a raw session (``scans/`` and ``poses.txt``:
-    its scans are both). A cleaned session with failed scans is refused, naming them, unless
-    ``force`` (the map is then built without them)."""
+    removed points together are the returns), or a raw session with poses (its scans are
+    both). A cleaned session with failed scans is refused, naming them, unless ``force`` (the
+    map is then built without them)."""
     session_dir = Path(session_dir)
     if (session_dir / "summary.json").is_file():
-        files, trajectory, left_out = _batch_scans(session_dir, force)
-        beams = [[f, f.with_name(f.name.replace(".clean.", ".smoke."))] for f in files]
-        inputs = [("the session folder", session_dir), ("the scans folder", session_dir / "scans"),
-                  ("the poses file", session_dir / "poses.txt")]
-        inputs += [("the scan", path) for beam in beams for path in beam]
-        return SessionScans(files, beams, trajectory.poses, True, tuple(inputs), left_out)
+        return _batch_scans(session_dir, force)
     from smokeclean.sessions.discovery import discover_session
 
     session = discover_session(session_dir)
-    if session.kind != "folder" or session.trajectory is None:
-        raise InputError(f"{session_dir}: a map needs scan files and their poses (poses.txt), "
-                         "or a session cleaned by `smokeclean batch`")
-    files = [ref.path for ref in session.scans]
-    return SessionScans(files, [[f] for f in files], session.trajectory.poses, False,
-                        session.inputs)
+    poses = session.scan_poses()
+    if poses is None:
+        raise InputError(f"{session_dir}: a map needs the scans' poses (poses.txt, a bag's "
+                         "odometry or TF), or a session cleaned by `smokeclean batch`")
+    return SessionScans(session, session.scans, poses.poses, tuple(session.inputs()))
 
 
-def _batch_scans(session_dir: Path,
-                 force: bool) -> tuple[list[Path], Trajectory, tuple[str, ...]]:
-    """The ``<stem>.clean.pcd`` files of a batch output session, in its summary's order, with
-    the poses batch wrote for them, and the scans that failed."""
+def _batch_scans(session_dir: Path, force: bool) -> SessionScans:
+    """The cleaned scans of a batch output session in its summary's order, with the poses
+    batch wrote for them; failed scans refused unless ``force``."""
+    from smokeclean.sessions.folder import loose_session
+
     summary, poses = session_dir / "summary.json", session_dir / "poses.txt"
     if not poses.is_file():
         raise InputError(f"{session_dir} has no poses.txt: the session was cleaned without "
                          "poses, so its scans cannot be put into one frame")
     rows = json.loads(summary.read_text())["scans"]
-    trajectory = read_poses(poses)
+    trajectory = read_trajectory(poses)
     if len(trajectory) != len(rows):
         raise InputError(f"{poses}: {len(trajectory)} poses for {len(rows)} scans")
     ok = [i for i, row in enumerate(rows) if row["status"] == "ok"]
@@ -98,9 +126,13 @@ def _batch_scans(session_dir: Path,
                          f"({', '.join(failed[:5])}{', ...' if len(failed) > 5 else ''}; see "
                          "its summary.csv), so the map would lack them; clean them again with "
                          "`smokeclean batch`, or pass --force to build the map without them")
-    files = [session_dir / "scans" / f"{rows[i]['scan']}.clean.pcd" for i in ok]
-    return files, Trajectory(trajectory.poses[ok], None if trajectory.times_s is None else
-                             trajectory.times_s[ok]), tuple(failed)
+    scans = session_dir / "scans"
+    kept = loose_session([scans / f"{rows[i]['scan']}.clean.pcd" for i in ok])
+    removed = loose_session([scans / f"{rows[i]['scan']}.smoke.pcd" for i in ok])
+    inputs = [("the session folder", session_dir), ("the scans folder", scans),
+              ("the poses file", poses), *kept.inputs(), *removed.inputs()]
+    return SessionScans(kept, kept.scans, trajectory.poses[ok], tuple(inputs), removed,
+                        removed.scans, tuple(failed))
 
 
 def to_world(cloud: Cloud, pose: np.ndarray) -> np.ndarray:
@@ -117,30 +149,17 @@ def first_per_voxel(positions: np.ndarray, voxel_m: float) -> np.ndarray:
     return np.sort(finite[first])
 
 
-def load_scan(paths: list[Path]) -> Cloud:
-    """One scan from its files (a cleaned and a removed part are put back together)."""
-    from smokeclean.io import load
-
-    clouds = [load(p) for p in paths]
-    if len(clouds) == 1:
-        return clouds[0]
-    return Cloud({name: np.concatenate([c.fields[name] for c in clouds])
-                  for name in clouds[0].fields})
-
-
-def accumulate(files: list[Path], poses: np.ndarray, voxel_m: float | None = None) -> Cloud:
-    """One cloud of every scan in ``files`` moved by its pose (sensor to world), every field
-    kept; x y z as float32 unless the map reaches beyond :data:`FLOAT32_LIMIT_M`."""
-    from smokeclean.io import load
-
+def accumulate(scans: SessionScans, voxel_m: float | None = None) -> Cloud:
+    """One cloud of every scan moved by its pose (sensor to world), every field kept; x y z as
+    float32 unless the map reaches beyond :data:`FLOAT32_LIMIT_M`."""
     parts, fields = [], None
-    for path, pose in zip(files, poses):
-        cloud = load(path)
+    for (name, cloud), pose in zip(scans.clouds(), scans.poses):
         if fields is None:
-            fields = {name: values.dtype for name, values in cloud.fields.items()}
+            fields = {field: values.dtype for field, values in cloud.fields.items()}
         elif list(cloud.fields) != list(fields):
-            raise InputError(f"{path} has fields {list(cloud.fields)}, the scans before it "
-                             f"{list(fields)}; a map needs one layout")
+            raise InputError(f"{scans.source.root}: scan {name} has fields "
+                             f"{list(cloud.fields)}, the scans before it {list(fields)}; a map "
+                             "needs one layout")
         world = to_world(cloud, pose)
         rest = {n: v for n, v in cloud.fields.items() if n not in ("x", "y", "z")}
         parts.append((rest, world))

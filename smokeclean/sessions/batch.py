@@ -24,8 +24,8 @@ from smokeclean import __version__
 from smokeclean.config import Config
 from smokeclean.errors import SmokecleanError
 from smokeclean.outputs.files import Pictures
-from smokeclean.sessions.discovery import ScanRef, Session
 from smokeclean.sessions.runner import Outcome
+from smokeclean.sessions.source import ScanRef, ScanSource
 from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
 # A session's scans get no picture unless asked (the session has its own figure).
@@ -51,23 +51,22 @@ class ScanPlan:
 class ScanTask:
     """Consecutive scans of one session for one worker; ``str()`` names the first."""
 
-    kind: str
-    source: Path
-    topic: str | None
+    source: ScanSource  # as sent to workers (:meth:`ScanSource.for_workers`)
     plans: tuple[ScanPlan, ...]
     out_dir: Path
     pictures: Pictures
 
     def __str__(self) -> str:
         first = self.plans[0].ref
-        return str(first.path) if first.path is not None else f"{self.source} scan {first.index}"
+        return str(first.path) if first.path is not None else f"{self.source.root} scan " \
+            f"{first.index}"
 
 
 @dataclass
 class SessionRun:
     """What a batch run did to one session."""
 
-    session: Session
+    session: ScanSource
     out_dir: Path
     plans: list[ScanPlan]
     done: list[str] = field(default_factory=list)
@@ -85,36 +84,18 @@ def config_digest(config: Config | dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def input_identity(session: Session, ref: ScanRef) -> dict:
-    """What identifies a scan's input without reading it: file name, size and mtime; for a bag
-    message, the bag's and the message's index and time."""
-    path = ref.path if ref.path is not None else session.source
-    try:
-        stat = path.stat()
-    except OSError:  # gone or a broken link: reading it fails with its own error
-        return {"file": path.name, "bytes": None, "mtime_ns": None}
-    identity = {"file": path.name, "bytes": stat.st_size, "mtime_ns": stat.st_mtime_ns}
-    if ref.path is None:
-        if path.is_dir():  # a ROS2 bag folder: its storage files
-            files = sorted(p for p in path.iterdir() if p.is_file())
-            identity["bytes"] = sum(p.stat().st_size for p in files)
-            identity["mtime_ns"] = max(p.stat().st_mtime_ns for p in files)
-        identity.update(topic=session.topic, index=ref.index, time_s=ref.time_s)
-    return identity
-
-
-def made_from(session: Session, ref: ScanRef, options: dict, window_first: ScanRef | None,
+def made_from(session: ScanSource, ref: ScanRef, options: dict, window_first: ScanRef | None,
               pictures: Pictures) -> dict:
     """The record a scan's report keeps of its inputs (see the module docstring); ``options``
     is the scan's ``config.to_dict()``."""
-    record = {"smokeclean_version": __version__, "input": input_identity(session, ref),
+    record = {"smokeclean_version": __version__, "input": session.identity(ref),
               "config_sha256": config_digest(options), "pictures": pictures.record()}
     if window_first is not None:
-        record["r_min_chosen_by"] = input_identity(session, window_first)
+        record["r_min_chosen_by"] = session.identity(window_first)
     return record
 
 
-def plan_session(session: Session, config: Config, velocity_mps: float,
+def plan_session(session: ScanSource, config: Config, velocity_mps: float,
                  pictures: Pictures = NO_FIGURE) -> list[ScanPlan]:
     """Per scan: velocity from the trajectory (or ``velocity_mps``), the scan that chooses its
     r_min (once per second of sensor time, when r_min is adaptive) and its made-from record.
@@ -122,8 +103,7 @@ def plan_session(session: Session, config: Config, velocity_mps: float,
     ``config`` here has no velocity or r_min of the scan yet; r_min is filled in by
     :func:`choose_r_min` for the scans that will run."""
     refs = session.scans
-    times = np.array([r.time_s for r in refs], dtype=np.float64) if refs and \
-        all(r.time_s is not None for r in refs) else None
+    times = session.scan_times()
     if session.trajectory is not None and times is not None:
         velocities = scan_velocities_mps(session.trajectory.times_s,
                                          session.trajectory.positions_m, times)
@@ -146,26 +126,8 @@ def plan_session(session: Session, config: Config, velocity_mps: float,
     return plans
 
 
-def input_sha256s(session: Session, plans: list[ScanPlan]) -> dict[str, str]:
-    """Name -> SHA-256 of each planned scan's input as it is now (a file's bytes; a bag
-    message as stored); an input that cannot be read is left out."""
-    from smokeclean.io.content import sha256_file
-
-    if session.kind == "bag":
-        from smokeclean.sessions.rosbag import message_sha256s
-
-        by_index = message_sha256s(session.source, session.topic, [p.ref.index for p in plans])
-        return {p.ref.name: by_index[p.ref.index] for p in plans if p.ref.index in by_index}
-    hashes = {}
-    for plan in plans:
-        try:
-            hashes[plan.ref.name] = sha256_file(plan.ref.path)
-        except OSError:
-            continue
-    return hashes
-
-
-def choose_r_min(session: Session, plans: list[ScanPlan], wanted: list[int]) -> list[ScanPlan]:
+def choose_r_min(session: ScanSource, plans: list[ScanPlan],
+                 wanted: list[int]) -> list[ScanPlan]:
     """Fix r_min for the ``wanted`` scans: the adaptive r_min of their window's first scan,
     read once per window (paper Sec. III-A: re-chosen once per second). When that scan cannot
     be read, the scans of its window choose their own r_min."""
@@ -179,7 +141,7 @@ def choose_r_min(session: Session, plans: list[ScanPlan], wanted: list[int]) -> 
             continue
         if first not in chosen:
             try:
-                cloud = read_scan(session, session.scans[first])
+                cloud = session.read_one(session.scans[first])
                 chosen[first] = adaptive_r_min(cloud, plans[first].config)
             except SmokecleanError:
                 chosen[first] = None
@@ -189,54 +151,12 @@ def choose_r_min(session: Session, plans: list[ScanPlan], wanted: list[int]) -> 
     return out
 
 
-def read_scan(session: Session, ref: ScanRef):
-    """One scan of the session as a Cloud (a file, or one bag message)."""
-    if ref.path is not None:
-        from smokeclean.io import load
-
-        return load(ref.path)
-    from smokeclean.sessions.rosbag import read_scans
-
-    return next(iter(read_scans(session.source, session.topic, ref.index, ref.index + 1))).cloud
-
-
-def tasks_for(session: Session, plans: list[ScanPlan], wanted: list[int], out_dir: Path,
+def tasks_for(session: ScanSource, plans: list[ScanPlan], wanted: list[int], out_dir: Path,
               pictures: Pictures, chunk: int = CHUNK_SCANS) -> list[ScanTask]:
-    """Chunks of at most ``chunk`` wanted scans; for a bag, consecutive messages only."""
-    tasks, current = [], []
-    for i in wanted:
-        if current and (len(current) == chunk or
-                        (session.kind == "bag" and i != current[-1].ref.index + 1)):
-            tasks.append(current)
-            current = []
-        current.append(plans[i])
-    if current:
-        tasks.append(current)
-    return [ScanTask(session.kind, session.source, session.topic, tuple(t), out_dir, pictures)
-            for t in tasks]
-
-
-def _clouds(task: ScanTask):
-    """(plan, Cloud or the SmokecleanError reading it, SHA-256 of what was read) for each scan
-    of the task."""
-    if task.kind == "folder":
-        from smokeclean.io import load
-        from smokeclean.io.content import sha256_file
-
-        for plan in task.plans:
-            try:
-                yield plan, load(plan.ref.path), sha256_file(plan.ref.path)
-            except SmokecleanError as error:
-                yield plan, error, None
-        return
-    from smokeclean.sessions.rosbag import read_each
-
-    plans = {plan.ref.index: plan for plan in task.plans}
-    for index, scan in read_each(task.source, task.topic, min(plans), max(plans) + 1):
-        if isinstance(scan, SmokecleanError):
-            yield plans[index], scan, None
-        else:
-            yield plans[index], scan.cloud, scan.sha256
+    """Runs of at most ``chunk`` consecutive wanted scans, one task each."""
+    reader = session.for_workers()
+    return [ScanTask(reader, tuple(plans[i] for i in run), out_dir, pictures)
+            for run in session.chunks(wanted, chunk)]
 
 
 def run_task(task: ScanTask) -> list[Outcome]:
@@ -246,8 +166,10 @@ def run_task(task: ScanTask) -> list[Outcome]:
     from smokeclean.pipeline import run
 
     outcomes = []
-    for plan, cloud, sha256 in _clouds(task):
-        name = plan.ref.name
+    plans = {plan.ref.index: plan for plan in task.plans}
+    for ref, cloud, sha256 in task.source.read([plan.ref for plan in task.plans]):
+        plan = plans[ref.index]
+        name = ref.name
         if isinstance(cloud, SmokecleanError):
             outcomes.append(Outcome(name, error=str(cloud)))
             continue
@@ -272,10 +194,9 @@ def _read_report(path: Path) -> dict | None:
         return None
 
 
-def clean_session(session: Session, config: Config, out_root: Path, *, velocity_mps: float,
-                  pictures: Pictures = NO_FIGURE, force: bool = False,
-                  drop_failed: bool = False, executor=None,
-                  advance=lambda count: None) -> SessionRun:
+def clean_session(session: ScanSource, config: Config, out_root: Path, *, velocity_mps: float,
+                  pictures: Pictures = NO_FIGURE, force: bool = False, drop_failed: bool = False,
+                  executor=None, advance=lambda count: None) -> SessionRun:
     """Clean every scan of ``session`` that is not up to date into ``out_root/<name>/``, then
     write its summary, histogram and (for a bag) the cleaned bag, in which a scan that failed
     is passed through unchanged (left out with ``drop_failed``). ``advance(n)`` is called as
@@ -293,7 +214,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     run = SessionRun(session, out, plans, drop_failed=drop_failed)
     finished = {} if force else finished_reports(
         plans, lambda plan: scans_dir / f"{plan.ref.name}.report.json",
-        lambda stale: input_sha256s(session, stale))
+        lambda stale: session.sha256s([plan.ref for plan in stale]))
     wanted = [i for i, p in enumerate(plans) if p.ref.name not in finished]
     run.up_to_date = list(finished)
     advance(len(run.up_to_date))
@@ -314,8 +235,7 @@ def clean_session(session: Session, config: Config, out_root: Path, *, velocity_
     try:
         _write_summary(run, config, finished)
         _write_scan_poses(run)
-        if session.kind == "bag":
-            _write_bag(run)
+        _write_cleaned(run)
     except SmokecleanError as error:
         run.error = str(error)
     return run
@@ -325,18 +245,12 @@ def _write_scan_poses(run: SessionRun) -> None:
     """``poses.txt`` beside the scans: each scan's pose (TUM with times, else KITTI), so the
     cleaned scans can be accumulated into a map (``smokeclean map --session``)."""
     from smokeclean.outputs.session_summary import write_if_changed
-    from smokeclean.sessions.poses import format_kitti, format_tum
+    from smokeclean.trajectories.text import format_kitti, format_tum
 
-    session = run.session
-    trajectory = session.trajectory
-    if trajectory is None:
+    poses = run.session.scan_poses()
+    if poses is None:
         return
-    times = [r.time_s for r in session.scans]
-    if len(trajectory) != len(session.scans) or session.kind == "bag":
-        if trajectory.times_s is None or None in times:
-            return
-        trajectory = trajectory.at(np.asarray(times, dtype=np.float64))
-    text = format_tum(trajectory) if trajectory.times_s is not None else format_kitti(trajectory)
+    text = format_tum(poses) if poses.times_s is not None else format_kitti(poses)
     write_if_changed(run.out_dir / "poses.txt", text)
 
 
@@ -371,8 +285,7 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
                 run.warnings[ref.name] = list(report["warnings"])
         rows.append(summary_row(ref.name, ref.index, ref.time_s, report,
                                 run.failed.get(ref.name, "no report")))
-    header = {"session": session.name, "source": str(session.source), "kind": session.kind,
-              "topic": session.topic, "preset": config.base,
+    header = {"session": session.name, **session.describe(), "preset": config.base,
               "config_sha256": config_digest(config), "notes": list(session.notes),
               "failed_scans": "dropped" if run.drop_failed else "passed through"}
     json_text, csv_text = summary_texts(header, rows)
@@ -383,25 +296,23 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
         write_session_histogram(figure, reports, session.name)
 
 
-def _write_bag(run: SessionRun) -> None:
-    """The cleaned bag beside the scans, rebuilt only when a scan's report changed; a failed
-    scan's message is passed through unchanged (or left out)."""
+def _write_cleaned(run: SessionRun) -> None:
+    """The cleaned session in its source's own form (:meth:`ScanSource.write_cleaned`: a bag's
+    cleaned bag), rebuilt only when the input or a scan's outputs changed; a failed scan is
+    passed through unchanged (or left out)."""
     from smokeclean.io import load
     from smokeclean.outputs.session_summary import write_if_changed
-    from smokeclean.sessions.rosbag import write_cleaned_bag
 
     session, scans_dir = run.session, run.out_dir / "scans"
     reports = [None if p.ref.name in run.failed else _read_report(
         scans_dir / f"{p.ref.name}.report.json") for p in run.plans]
-    made = {"bag": input_identity(session, session.scans[0]) if session.scans else {},
+    made = {"input": [session.identity(ref) for ref in session.scans[:1]],
             "scans": [None if r is None else {kind: record["sha256"] for kind, record in
                                               r["outputs"].items()} for r in reports],
             "failed_scans": "dropped" if run.drop_failed else "passed through"}
-    made["bag"].pop("index", None)
-    made["bag"].pop("time_s", None)
-    ledger = run.out_dir / "bag.json"
-    target = run.out_dir / session.source.name
-    if target.exists() and _read_report(ledger) == made:
+    ledger = run.out_dir / "cleaned.json"
+    targets = session.cleaned_paths(run.out_dir)
+    if all(target.exists() for target in targets) and _read_report(ledger) == made:
         return
     names = [p.ref.name for p in run.plans]
 
@@ -411,6 +322,5 @@ def _write_bag(run: SessionRun) -> None:
         return (load(scans_dir / f"{names[index]}.clean.pcd"),
                 load(scans_dir / f"{names[index]}.smoke.pcd"))
 
-    write_cleaned_bag(session.source, target, session.topic, parts, replace=True,
-                      drop_failed=run.drop_failed)
+    session.write_cleaned(run.out_dir, parts, run.drop_failed)
     write_if_changed(ledger, json.dumps(made, indent=2) + "\n")

@@ -1,206 +1,94 @@
-"""Finding the clouds to work on: files, folders of scans, and mapping sessions.
+"""Finding the sessions to work on. A session (a :class:`~smokeclean.sessions.source.ScanSource`)
+is one of:
 
-A session is one of:
-
-* a folder with ``scans/`` (PCD, PLY or KITTI ``.bin``, in name order) and optionally
-  ``poses.txt`` (TUM or KITTI, detected) and ``times.txt`` (one time per scan), as the
-  simulator and SC-LIO-SAM write it; a folder of scans with nothing else;
+* a folder with ``scans/`` (PCD, PLY, KITTI ``.bin``, LAS/LAZ, in name order) and optionally
+  ``poses.txt`` (any trajectory :func:`smokeclean.trajectories.read_trajectory` reads) and
+  ``times.txt`` (one time per scan), as the simulator and SC-LIO-SAM write it; a folder of
+  scans with nothing else;
 * the KITTI odometry layout: ``velodyne/*.bin`` with ``times.txt`` (poses given separately);
 * a ROS1 ``.bag``, a ROS2 bag folder (``metadata.yaml`` + ``.db3``) or a ``.mcap`` file with
-  ``sensor_msgs/PointCloud2`` messages (:mod:`smokeclean.sessions.rosbag`).
+  ``sensor_msgs/PointCloud2`` messages (:mod:`smokeclean.bags`);
+* the split files of one ROS1 recording (``<prefix>_0.bag``, ``<prefix>_1.bag``, ... as
+  ``rosbag record --split`` writes them), given together or as the folder that holds them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from smokeclean.errors import InputError
-from smokeclean.io import EXTENSIONS
-from smokeclean.sessions.poses import Trajectory, read_poses, read_times
+from smokeclean.sessions.bag import bag_session, is_bag, split_order, split_prefix
+from smokeclean.sessions.folder import (
+    cloud_files,
+    expand_inputs,
+    folder_session,
+    loose_session,
+)
+from smokeclean.sessions.source import ScanSource
+
+__all__ = ["discover_session", "expand_inputs", "find_sessions", "session_groups"]
 
 
-def cloud_files(folder: Path) -> list[Path]:
-    """The point-cloud files directly in ``folder`` (by extension), in name order; a broken
-    symbolic link among them is kept, so reading it fails with its own error."""
-    return sorted(p for p in folder.iterdir() if p.suffix.lower() in EXTENSIONS and
-                  (p.is_file() or (p.is_symlink() and not p.exists())))
-
-
-def expand_inputs(paths) -> list[Path]:
-    """Files as given; a folder means every cloud file in it, in name order."""
-    out: list[Path] = []
+def session_groups(paths) -> list[list[Path]]:
+    """The inputs, each a session of its own, but for the split files of one ROS1 recording
+    (``<prefix>_<n>.bag`` of one prefix in one folder), which are one session."""
+    groups: list[list[Path]] = []
+    splits: dict[tuple[Path, str], list[Path]] = {}
     for path in map(Path, paths):
-        if path.is_dir():
-            found = cloud_files(path)
-            if not found:
-                raise InputError(f"{path} holds no {', '.join(sorted(EXTENSIONS))} files")
-            out.extend(found)
-        elif path.exists():
-            out.append(path)
-        else:
-            raise InputError(f"{path} does not exist")
-    return out
+        prefix = split_prefix(path) if path.is_file() else None
+        if prefix is None:
+            groups.append([path])
+            continue
+        key = (path.parent.resolve(), prefix)
+        if key not in splits:
+            splits[key] = []
+            groups.append(splits[key])
+        splits[key].append(path)
+    return [split_order(group) if len(group) > 1 else group for group in groups]
 
 
-def _optional(path: Path) -> Path | None:
-    return path if path.is_file() else None
-
-BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-
-
-@dataclass(frozen=True)
-class ScanRef:
-    """One scan of a session: its position in the session, output stem, time (s) if known, and
-    its file (None for a bag message)."""
-
-    index: int
-    name: str
-    time_s: float | None
-    path: Path | None = None
-
-
-@dataclass(frozen=True)
-class Session:
-    """A mapping session: its scans in order and the sensor trajectory when known.
-
-    ``kind`` is "folder" or "bag"; for a bag, ``source`` is the bag and ``topic`` the
-    PointCloud2 topic. ``trajectory`` carries times (TUM, or KITTI with times).
-    """
-
-    name: str
-    kind: str
-    source: Path
-    scans: list[ScanRef]
-    trajectory: Trajectory | None = None
-    topic: str | None = None
-    notes: tuple[str, ...] = field(default=())
-    # (role, path) of everything the session is read from, for the check that no output
-    # lands on or inside it
-    inputs: tuple[tuple[str, Path], ...] = field(default=())
-
-
-def is_bag(path: Path) -> bool:
-    return path.suffix.lower() in BAG_SUFFIXES or (path.is_dir() and
-                                                    (path / "metadata.yaml").is_file())
-
-
-def _scan_times(count: int, times_path: Path | None, trajectory: Trajectory | None,
-                rate_hz: float | None, where: str) -> np.ndarray | None:
-    """Scan times: times.txt, else the poses' own times, else index / rate; None if unknown."""
-    if times_path is not None:
-        times = read_times(times_path)
-        if len(times) != count:
-            raise InputError(f"{times_path}: {len(times)} times for {count} scans in {where}")
-        return times
-    if trajectory is not None and trajectory.times_s is not None:
-        return trajectory.times_s
-    if rate_hz is not None:
-        return np.arange(count) / rate_hz
-    return None
-
-
-def _folder_session(folder: Path, poses: Path | None, rate_hz: float | None) -> Session:
-    if (folder / "scans").is_dir():
-        scans_dir = folder / "scans"
-    elif (folder / "velodyne").is_dir():
-        scans_dir = folder / "velodyne"
-    else:
-        scans_dir = folder
-    files = expand_inputs([scans_dir])
-    poses = poses or _optional(folder / "poses.txt")
-    times_path = _optional(folder / "times.txt")
-    trajectory = read_poses(poses) if poses is not None else None
-    if trajectory is not None and len(trajectory) != len(files):
-        raise InputError(f"{poses}: {len(trajectory)} poses for {len(files)} scans in {folder}")
-    times = _scan_times(len(files), times_path, trajectory, rate_hz, str(folder))
-    if trajectory is not None and trajectory.times_s is None:
-        if times is None:
-            raise InputError(f"{poses} holds KITTI poses without times; add times.txt beside "
-                             "the scans or pass --rate HZ")
-        trajectory = trajectory.with_times(times)
-    refs = [ScanRef(i, path.stem, None if times is None else float(times[i]), path)
-            for i, path in enumerate(files)]
-    notes = () if times is not None else (
-        "no scan times (no times.txt, TUM poses or --rate): r_min is chosen per scan",)
-    inputs = [("the session folder", folder), ("the scans folder", scans_dir)]
-    inputs += [(role, path) for role, path in (("the poses file", poses),
-                                                ("the times file", times_path)) if path]
-    inputs += [("the scan", path) for path in files]
-    return Session(folder.name, "folder", folder, refs, trajectory, notes=notes,
-                   inputs=tuple(inputs))
-
-
-def _bag_session(path: Path, poses: Path | None, topic: str | None) -> Session:
-    from smokeclean.sessions import rosbag
-
-    rosbag.bag_format(path)
-    topic = rosbag.choose_topic(path, topic)
-    stamps_ns = rosbag.scan_stamps(path, topic)
-    if poses is not None:
-        trajectory = read_poses(poses)
-        if trajectory.times_s is None:
-            raise InputError(f"{poses}: poses for a bag need times (TUM format)")
-    else:
-        odometry = rosbag.read_odometry(path, cloud_topic=topic)
-        trajectory = None if odometry is None else Trajectory(odometry[1], odometry[0])
-    refs = [ScanRef(i, f"{i:06d}", float(t) * 1e-9) for i, t in enumerate(stamps_ns)]
-    notes = _bag_pose_notes(path, trajectory, stamps_ns * 1e-9)
-    name = path.name[:-len(path.suffix)] if path.suffix else path.name
-    inputs = [("the bag", path)] + ([("the poses file", poses)] if poses else [])
-    return Session(name, "bag", path, refs, trajectory, topic, notes, tuple(inputs))
-
-
-def _bag_pose_notes(path: Path, trajectory: Trajectory | None,
-                    scan_times_s: np.ndarray) -> tuple[str, ...]:
-    """What the user should know about a bag's poses: none at all, or scans outside them."""
-    if trajectory is None:
-        return (f"{path} has no nav_msgs/Odometry topic and no TF that moves the cloud's frame: "
-                "every scan gets --velocity and no poses.txt is written; give the poses with "
-                "--poses FILE (TUM: t x y z qx qy qz qw)",)
-    times = trajectory.times_s
-    outside = int(((scan_times_s < times[0]) | (scan_times_s > times[-1])).sum())
-    if not outside:
-        return ()
-    return (f"{path}: {outside} of {len(scan_times_s)} scans lie outside the poses' times "
-            f"({times[0]:.3f} to {times[-1]:.3f} s); they get the first or last pose",)
-
-
-def discover_session(path: str | Path, *, poses: str | Path | None = None,
-                     topic: str | None = None, rate_hz: float | None = None) -> Session:
-    """The session at ``path`` (see the module docstring); ``poses`` overrides its pose file,
-    ``rate_hz`` gives scans without times their times."""
-    path = Path(path)
+def discover_session(path: str | Path | list[Path], *, poses: str | Path | None = None,
+                     topic: str | None = None, rate_hz: float | None = None) -> ScanSource:
+    """The session at ``path`` (a list: the split files of one ROS1 recording; see the module
+    docstring); ``poses`` overrides its pose file, ``rate_hz`` gives scans without times their
+    times, ``topic`` chooses a bag's PointCloud2 topic."""
+    paths = [Path(p) for p in path] if isinstance(path, list) else [Path(path)]
     poses = Path(poses) if poses is not None else None
-    if not path.exists():
-        raise InputError(f"{path} does not exist")
+    for one in paths:
+        if not one.exists():
+            raise InputError(f"{one} does not exist")
+    if len(paths) > 1:
+        if not all(one.suffix == ".bag" and one.is_file() for one in paths):
+            raise InputError(f"{paths[0]}: only the .bag files of one split ROS1 recording are "
+                             "read together; give the others one by one")
+        return bag_session(split_order(paths), poses, topic)
+    path = paths[0]
     if is_bag(path):
-        return _bag_session(path, poses, topic)
+        return bag_session([path], poses, topic)
     if not path.is_dir():
         raise InputError(f"{path} is neither a session folder nor a bag (.bag, .mcap, or a ROS2 "
                          "bag folder)")
+    split = sorted(p for p in path.iterdir() if p.suffix == ".bag" and p.is_file())
+    if split and not cloud_files(path) and not (path / "scans").is_dir():
+        return bag_session(split_order(split), poses, topic)
     if topic is not None:
         raise InputError(f"{path}: --topic {topic} names a topic of a bag, and this is a folder "
                          "of scans; leave --topic out")
-    return _folder_session(path, poses, rate_hz)
+    return folder_session(path, poses, rate_hz)
 
 
-def find_sessions(paths) -> list[Session]:
+def find_sessions(paths, poses: str | Path | None = None) -> list[ScanSource]:
     """Each folder or bag is a session (:func:`discover_session`); loose files together form
     one more session, without poses."""
     sessions, loose = [], []
-    for path in map(Path, paths):
-        if path.is_dir() or is_bag(path):
-            sessions.append(discover_session(path))
-        elif path.exists():
-            loose.append(path)
+    for group in session_groups(paths):
+        if len(group) > 1 or group[0].is_dir() or is_bag(group[0]):
+            sessions.append(discover_session(group if len(group) > 1 else group[0],
+                                             poses=poses))
+        elif group[0].exists():
+            loose.append(group[0])
         else:
-            raise InputError(f"{path} does not exist")
+            raise InputError(f"{group[0]} does not exist")
     if loose:
-        refs = [ScanRef(i, p.stem, None, p) for i, p in enumerate(loose)]
-        sessions.append(Session("scans" if len(loose) > 1 else loose[0].stem, "folder",
-                                loose[0].parent, refs,
-                                inputs=tuple(("the scan", p) for p in loose)))
+        sessions.append(loose_session(loose))
     return sessions

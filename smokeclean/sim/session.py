@@ -190,7 +190,7 @@ def write_session(session: Session, folder: str | os.PathLike, overwrite: bool =
     Refuses a folder that exists and is not empty unless ``overwrite``; every file is written
     atomically."""
     from smokeclean.io import save
-    from smokeclean.sessions.poses import Trajectory, write_poses
+    from smokeclean.trajectories import Trajectory, write_poses
 
     folder = check_session_folder(folder, overwrite)
     scans = folder / "scans"

@@ -1,11 +1,6 @@
-"""Reading the trajectory a SLAM system saved beside its map.
-
-* TUM ``t tx ty tz qx qy qz qw`` and KITTI 12-number lines (DLO's ``kitti_traj.txt``), through
-  :func:`smokeclean.sessions.poses.read_poses`;
-* LIO-SAM's ``transformations.pcd``: one point per key pose with fields
-  ``x y z intensity roll pitch yaw time``, the rotation R = Rz(yaw) Ry(pitch) Rx(roll)
-  (PCL's ``getTransformation``).
-"""
+"""LIO-SAM's ``transformations.pcd``: one point per key pose with fields
+``x y z intensity roll pitch yaw time``, the rotation R = Rz(yaw) Ry(pitch) Rx(roll) (PCL's
+``getTransformation``)."""
 
 from __future__ import annotations
 
@@ -14,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from smokeclean.errors import InputError
-from smokeclean.sessions.poses import Trajectory, read_poses
+from smokeclean.trajectories.trajectory import Trajectory
 
 LIOSAM_FIELDS = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -46,15 +41,3 @@ def read_liosam_transformations(path: Path) -> Trajectory:
     poses[:, :3, 3] = np.column_stack([values["x"], values["y"], values["z"]])
     trajectory = Trajectory(poses)
     return trajectory.with_times(values["time"]) if "time" in values else trajectory
-
-
-def read_trajectory(path: str | Path) -> Trajectory:
-    """A trajectory file: ``.pcd`` is LIO-SAM's transformations, anything else TUM or KITTI."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"trajectory {path} does not exist or is not a file")
-    trajectory = (read_liosam_transformations(path) if path.suffix.lower() == ".pcd"
-                  else read_poses(path))
-    if len(trajectory) == 0:
-        raise InputError(f"{path}: the trajectory holds no poses")
-    return trajectory
