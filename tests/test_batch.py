@@ -121,13 +121,17 @@ def test_batch_writes_the_session_and_a_rerun_changes_nothing(tmp_path):
     r_mins = [r["r_min_m"] for r in rows]
     assert r_mins[1:4] == [r_mins[0]] * 3 and r_mins[5] == r_mins[4]
     for row in rows:
-        clean = smokeclean.load(session_out / "scans" / f"{row['scan']}.clean.pcd")
-        smoke = smokeclean.load(session_out / "scans" / f"{row['scan']}.smoke.pcd")
+        clean = smokeclean.load(session_out / "clean" / "scans" / f"{row['scan']}.pcd")
+        smoke = smokeclean.load(session_out / "smoke" / "scans" / f"{row['scan']}.pcd")
         assert len(clean) + len(smoke) == row["points"] and len(smoke) == row["removed"]
     assert (session_out / "weibull.png").exists() and (session_out / "summary.csv").exists()
-    np.testing.assert_allclose(read_poses(session_out / "poses.txt").poses,
-                               read_poses(folder / "poses.txt").poses)
-    assert not list((session_out / "scans").glob("*.weibull.png"))
+    for tree in ("clean", "smoke"):  # each tree is a session: the poses copied as they are
+        assert (session_out / tree / "poses.txt").read_bytes() == \
+            (folder / "poses.txt").read_bytes()
+    assert summary["trees"] == {"clean": "clean", "smoke": "smoke"}
+    assert sorted(p.name for p in session_out.iterdir()) == [
+        "clean", "reports", "smoke", "summary.csv", "summary.json", "weibull.png"]
+    assert not list((session_out / "reports").glob("*.weibull.png"))
     before = {p: p.stat().st_mtime_ns for p in session_out.rglob("*")}
     again = invoke(folder, "-o", out, "-j", "1", "--preset", "paper")
     assert again.exit_code == 0 and f"cleaned 0, up to date {SCANS}" in again.output
@@ -158,7 +162,11 @@ def test_a_bad_scan_is_isolated_and_the_batch_exits_1(tmp_path):
     rows = json.loads((out / "run1" / "summary.json").read_text())["scans"]
     assert [r["status"] == "ok" for r in rows] == [True, True, True, False, True, True]
     assert rows[3]["status"].startswith("failed: ")
-    assert (out / "run1" / "scans" / "000004.report.json").exists()
+    assert (out / "run1" / "reports" / "000004.report.json").exists()
+    # the failed scan passed through into clean/ as it is, and left out of smoke/
+    assert (out / "run1" / "clean" / "scans" / "000003.pcd").read_bytes() == \
+        (folder / "scans" / "000003.pcd").read_bytes()
+    assert not (out / "run1" / "smoke" / "scans" / "000003.pcd").exists()
 
 
 def test_the_process_pool_gives_the_in_process_result(tmp_path):
@@ -176,7 +184,7 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(tmp_path):
                "1", "--histograms"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
-    while not list(out.glob("run1/scans/*.report.json")) and time.time() < deadline:
+    while not list(out.glob("run1/reports/*.report.json")) and time.time() < deadline:
         time.sleep(0.02)
     process.kill()
     process.wait()
@@ -234,11 +242,11 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
     session_out = out / "session"
     rows = json.loads((session_out / "summary.json").read_text())["scans"]
     np.testing.assert_allclose([r["velocity_mps"] for r in rows], 2.0, atol=1e-3)
-    dst = session_out / src.name
-    assert bags.bag_format(dst) == fmt
+    dst, removed_bag = session_out / "clean" / src.name, session_out / "smoke" / src.name
+    assert bags.bag_format(dst) == bags.bag_format(removed_bag) == fmt
     before = list(bags.read_scans(src, POINTS))
     clean = list(bags.read_scans(dst, POINTS))
-    smoke = list(bags.read_scans(dst, POINTS + "/smoke"))
+    smoke = list(bags.read_scans(removed_bag, POINTS))
     for original, kept, removed, row in zip(before, clean, smoke, rows):
         for part in (kept, removed):
             assert (part.log_time_ns, part.header_stamp_ns, part.frame_id) == (
@@ -249,7 +257,10 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
             merged = np.concatenate([kept.cloud.fields[name], removed.cloud.fields[name]])
             np.testing.assert_array_equal(np.sort(merged), np.sort(values))
     others = {"/odom", "/chatter"}
-    assert raw_messages(dst, others) == raw_messages(src, others)
+    assert raw_messages(dst, others) == raw_messages(removed_bag, others) == \
+        raw_messages(src, others)
+    assert json.loads((session_out / "summary.json").read_text())["trees"] == {
+        "clean": f"clean/{src.name}", "smoke": f"smoke/{src.name}"}
     poses = read_poses(session_out / "poses.txt")  # the odometry at each scan's stamp
     np.testing.assert_allclose(poses.positions_m[:, 0], 2.0 * np.arange(SCANS) / RATE_HZ,
                                atol=1e-6)
@@ -292,7 +303,7 @@ def test_a_session_that_fails_while_cleaning_fails_alone(tmp_path, monkeypatch):
 
     def failing(run, *args):
         if run.session.name == "first":
-            raise OutputError(f"{run.out_dir / 'summary.json'}: cannot be written (disk full)")
+            raise OutputError(f"{run.out.root / 'summary.json'}: cannot be written (disk full)")
         return write_summary(run, *args)
 
     monkeypatch.setattr(batch, "_write_summary", failing)
@@ -328,11 +339,11 @@ def test_a_damaged_message_fails_alone_and_the_cleaned_bag_keeps_its_length(tmp_
     summary = json.loads((out / "session" / "summary.json").read_text())
     assert [row["status"] == "ok" for row in summary["scans"]] == [i != 5 for i in range(8)]
     assert summary["failed_scans"] == ("dropped" if drop_failed else "passed through")
-    cleaned = out / "session" / src.name
+    cleaned = out / "session" / "clean" / src.name
     source = [m for m in raw_messages(src) if m[0] == POINTS]
     written = [m for m in raw_messages(cleaned) if m[0] == POINTS]
     assert len(written) == 7 if drop_failed else len(written) == 8 and written[5] == source[5]
-    assert len(list(bags.read_scans(cleaned, POINTS + "/smoke"))) == 7
+    assert len(list(bags.read_scans(out / "session" / "smoke" / src.name, POINTS))) == 7
 
 
 def _copy_tree(src: Path, dst: Path) -> None:
@@ -391,8 +402,8 @@ def test_outputs_rewritten_with_the_same_bytes_are_up_to_date(tmp_path):
     out = tmp_path / "out"
     assert invoke(folder, "-o", out, "-j", "1", "--histograms").exit_code == 0
     later = time.time() + 5
-    for path in (out / "run1" / "scans").iterdir():
-        if not path.name.endswith(".report.json"):
+    for path in (out / "run1").rglob("*"):
+        if path.is_file() and not path.name.endswith(".report.json"):
             os.utime(path, (later, later))
     again = invoke(folder, "-o", out, "-j", "1", "--histograms")
     assert f"cleaned 0, up to date {SCANS}" in again.output
@@ -442,11 +453,12 @@ def test_split_ros1_bags_are_one_session(tmp_path):
         assert "rec: 6 scans, cleaned 6" in result.stdout
         rows = json.loads((out / "rec" / "summary.json").read_text())["scans"]
         np.testing.assert_allclose([r["velocity_mps"] for r in rows], 2.0, atol=1e-3)
-        for path in paths:  # each file cleaned into its own file
-            cleaned = [scan.log_time_ns for scan in bags.read_scans(out / "rec" / path.name,
-                                                                    POINTS)]
-            assert cleaned == [scan.log_time_ns for scan in bags.read_scans(path, POINTS)]
-            assert len(cleaned) == 2
+        for path in paths:  # each file cleaned into its own files
+            for tree in ("clean", "smoke"):
+                cleaned = [scan.log_time_ns for scan in bags.read_scans(
+                    out / "rec" / tree / path.name, POINTS)]
+                assert cleaned == [scan.log_time_ns for scan in bags.read_scans(path, POINTS)]
+                assert len(cleaned) == 2
     overlapping = _split_recording(tmp_path / "overlap", overlap=True)
     result = invoke(*overlapping, "-o", tmp_path / "x", "-j", "1")
     assert result.exit_code == 1 and "overlap in time" in result.stderr
@@ -456,18 +468,11 @@ def test_split_ros1_bags_are_one_session(tmp_path):
 def test_kitti_layout_with_poses_of_any_trajectory_format(tmp_path, fmt):
     """batch --poses read TUM and KITTI only; it reads what map --trajectory reads."""
     from test_maps import write_trajectory
-
-    from smokeclean.cloud import Cloud
+    from test_session_outputs import kitti_sequence
 
     folder = tmp_path / "00"
-    (folder / "velodyne").mkdir(parents=True)
-    for i in range(SCANS):
-        cloud = box_tunnel_scan(seed=i, beams=16, columns=512)
-        smokeclean.save(Cloud({n: cloud.fields[n] for n in ("x", "y", "z", "intensity")}),
-                        folder / "velodyne" / f"{i:06d}.bin")
-    times = np.arange(SCANS) / RATE_HZ
-    (folder / "times.txt").write_text("".join(f"{t}\n" for t in times))
-    poses = np.tile(np.eye(4), (SCANS, 1, 1))
+    times = kitti_sequence(folder)
+    poses = np.tile(np.eye(4), (len(times), 1, 1))
     poses[:, 0, 3] = 2.0 * times
     trajectory = write_trajectory(tmp_path, fmt, poses, times)
     result = invoke(folder, "--poses", trajectory, "-o", tmp_path / "out", "-j", "1")

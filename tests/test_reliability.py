@@ -264,7 +264,7 @@ def test_kill_9_of_a_bag_write_leaves_nothing_that_piles_up(tmp_path, fmt, kills
                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         try:
             assert process.stdout.readline().strip() == "writing"
-            scratch = [p for p in (out / "run").iterdir() if ".tmp-" in p.name]
+            scratch = [p for p in (out / "run" / "clean").iterdir() if ".tmp-" in p.name]
             assert process.poll() is None and len(scratch) == 1 and scratch[0].is_dir()
             process.send_signal(signal.SIGKILL)
             process.wait()
@@ -274,9 +274,10 @@ def test_kill_9_of_a_bag_write_leaves_nothing_that_piles_up(tmp_path, fmt, kills
     done = subprocess.run([*SMOKECLEAN, "batch", *args], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert not [p for p in out.rglob("*") if ".tmp-" in p.name]
-    cleaned = out / "run" / src.name
-    assert len(list(bags.read_scans(cleaned, "/points"))) == 4
-    if fmt != "rosbag1":  # the metadata names the storage file the folder holds, not hidden
-        info = yaml.safe_load((cleaned / "metadata.yaml").read_text())
-        assert info["rosbag2_bagfile_information"]["relative_file_paths"] == ["run.db3"]
-        assert sorted(p.name for p in cleaned.iterdir()) == ["metadata.yaml", "run.db3"]
+    for tree in ("clean", "smoke"):
+        cleaned = out / "run" / tree / src.name
+        assert len(list(bags.read_scans(cleaned, "/points"))) == 4
+        if fmt != "rosbag1":  # the metadata names the storage file the folder holds
+            info = yaml.safe_load((cleaned / "metadata.yaml").read_text())
+            assert info["rosbag2_bagfile_information"]["relative_file_paths"] == ["run.db3"]
+            assert sorted(p.name for p in cleaned.iterdir()) == ["metadata.yaml", "run.db3"]

@@ -296,13 +296,16 @@ def test_chunks_given_the_stamps_read_and_decode_only_their_messages(tmp_path, f
     assert read == [stamps[2], stamps[3], stamps[4]]
 
 
-def split_by_intensity(scans: list[Cloud]):
-    """parts(i): scan 0 kept whole (the full organised grid), the others split at 0.4."""
-    def parts(index: int) -> tuple[Cloud, Cloud]:
+def smoke_by_intensity(scans: list[Cloud]):
+    """masks(i): scan 0 kept whole (the full organised grid), the others split at 0.4."""
+    def masks(index: int) -> np.ndarray:
         cloud = scans[index]
-        smoke = np.zeros(len(cloud), bool) if index == 0 else cloud.fields["intensity"] < 0.4
-        return cloud.select(~smoke), cloud.select(smoke)
-    return parts
+        return np.zeros(len(cloud), bool) if index == 0 else cloud.fields["intensity"] < 0.4
+    return masks
+
+
+def outputs(folder: Path, name: str) -> tuple[Path, Path]:
+    return folder / "clean" / name, folder / "smoke" / name
 
 
 def test_write_cleaned_bag_round_trip(tmp_path, fmt):
@@ -312,18 +315,20 @@ def test_write_cleaned_bag_round_trip(tmp_path, fmt):
                QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)]
     src = bag.write(tmp_path / "in", qos=qos)
     original = list(bags.read_scans(src, POINTS))
-    parts = split_by_intensity([scan.cloud for scan in original])
-    dst = tmp_path / "out" / src.name
-    assert bags.write_cleaned_bag(src, dst, POINTS, parts) == [dst]
-    assert bags.bag_format(dst) == fmt
-    assert sorted(p.name for p in dst.parent.iterdir()) == [dst.name]  # no temporary left
-
-    assert bags.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
-    clean = list(bags.read_scans(dst, POINTS))
-    smoke = list(bags.read_scans(dst, POINTS + "/smoke"))
+    masks = smoke_by_intensity([scan.cloud for scan in original])
+    clean_dst, smoke_dst = outputs(tmp_path / "out", src.name)
+    assert bags.write_cleaned_bag(src, clean_dst, smoke_dst, POINTS, masks) == [clean_dst,
+                                                                                smoke_dst]
+    for dst in (clean_dst, smoke_dst):
+        assert bags.bag_format(dst) == fmt
+        assert sorted(p.name for p in dst.parent.iterdir()) == [dst.name]  # no temporary
+        assert bags.pointcloud_topics(dst) == [(POINTS, 5)]
+    clean = list(bags.read_scans(clean_dst, POINTS))
+    smoke = list(bags.read_scans(smoke_dst, POINTS))
     for index, (kept, removed, before) in enumerate(zip(clean, smoke, original)):
-        expected_clean, expected_smoke = parts(index)
-        for got, expected in ((kept, expected_clean), (removed, expected_smoke)):
+        mask = masks(index)
+        for got, expected in ((kept, before.cloud.select(~mask)),
+                              (removed, before.cloud.select(mask))):
             assert (got.log_time_ns, got.header_stamp_ns, got.frame_id) == (
                 before.log_time_ns, before.header_stamp_ns, before.frame_id)
             assert list(got.cloud.fields) == list(expected.fields)
@@ -336,29 +341,32 @@ def test_write_cleaned_bag_round_trip(tmp_path, fmt):
 
     layout = bag.messages[0][3]
     others = {"/odom", "/chatter"}
-    with AnyReader([dst]) as reader:
-        written, copied = [], []
-        for c, log_time_ns, raw in reader.messages():
-            if c.topic in others:
-                copied.append((c.topic, c.msgtype, c.msgdef.data, c.digest, log_time_ns, raw))
-            else:
-                written.append((c.topic, reader.deserialize(raw, c.msgtype)))
-        if fmt != ROSBAG1:
-            assert all(c.ext.offered_qos_profiles == qos for c in reader.connections)
-    assert copied == raw_messages(src, others) and len(copied) == 10
+    written = []
+    for dst in (clean_dst, smoke_dst):
+        with AnyReader([dst]) as reader:
+            copied = []
+            for c, log_time_ns, raw in reader.messages():
+                if c.topic in others:
+                    copied.append((c.topic, c.msgtype, c.msgdef.data, c.digest, log_time_ns,
+                                   raw))
+                else:
+                    written.append(reader.deserialize(raw, c.msgtype))
+            if fmt != ROSBAG1:
+                assert all(c.ext.offered_qos_profiles == qos for c in reader.connections)
+        assert copied == raw_messages(src, others) and len(copied) == 10
 
     def fields(message) -> list[tuple]:
         return [(f.name, f.offset, f.datatype, f.count) for f in message.fields]
 
-    for _, message in written:
+    for message in written:
         assert (fields(message), message.point_step, message.is_bigendian) == (
             fields(layout), layout.point_step, order == ">")
         assert message.row_step == message.width * message.point_step
         x = message.data.view(np.dtype({"names": ["x"], "formats": [order + "f4"],
                                         "offsets": [0], "itemsize": message.point_step}))["x"]
         assert message.is_dense == bool(np.isfinite(x).all())
-    assert [m.height for t, m in written if t == POINTS] == [4, 1, 1, 1, 1]
-    assert [m.is_dense for t, m in written if t == POINTS][:2] == [False, True]
+    assert [m.height for m in written[:5]] == [4, 1, 1, 1, 1]
+    assert [m.is_dense for m in written[:2]] == [False, True]
 
 
 @pytest.mark.parametrize(("fmt", "compression"), [(ROSBAG1, "LZ4"), (ROSBAG1, "BZ2"),
@@ -369,22 +377,28 @@ def test_compression_version_and_custom_data_carried_over(tmp_path, fmt, compres
     bag, _ = sample_session(fmt)
     src = bag.write(tmp_path, compression=compression, version=8)
     scans = [scan.cloud for scan in bags.read_scans(src, POINTS)]
-    (dst,) = bags.write_cleaned_bag(src, tmp_path / "out" / src.name, POINTS,
-                                   split_by_intensity(scans))
-    assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(src, {"/odom", "/chatter"})
-    if fmt == ROSBAG1:
-        with Ros1Reader(dst) as reader:
-            used = {chunk.decompressor for chunk in reader.chunks.values()}
-        assert used == {ros1_decompressors[compression.lower()]}
-        return
-    info = yaml.safe_load((dst / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert (info["version"], info["custom_data"]) == (8, {"robot": "drone-3"})
-    mode = "" if compression == "STORAGE" else compression.lower()
-    assert (info["compression_mode"], info["compression_format"]) == (mode, "zstd" * bool(mode))
-    if compression == "STORAGE":
-        with Ros2Reader(dst) as reader:
-            chunks = [chunk for storage in reader.storage.storages for chunk in storage.chunks]
-        assert {chunk.compression for chunk in chunks} == {"zstd"}
+    for dst in bags.write_cleaned_bag(src, *outputs(tmp_path / "out", src.name), POINTS,
+                                      smoke_by_intensity(scans)):
+        assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(src, {"/odom",
+                                                                              "/chatter"})
+        if fmt == ROSBAG1:
+            with Ros1Reader(dst) as reader:
+                used = {chunk.decompressor for chunk in reader.chunks.values()}
+            assert used == {ros1_decompressors[compression.lower()]}
+            continue
+        info = yaml.safe_load((dst / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert (info["version"], info["custom_data"]) == (8, {"robot": "drone-3"})
+        storage = src.name + (".db3" if fmt == ROSBAG2_SQLITE3 else ".mcap")
+        zipped = ".zstd" if compression == "FILE" else ""
+        assert info["relative_file_paths"] == [storage + zipped]  # its own name, not hidden
+        mode = "" if compression == "STORAGE" else compression.lower()
+        assert (info["compression_mode"], info["compression_format"]) == (mode,
+                                                                          "zstd" * bool(mode))
+        if compression == "STORAGE":
+            with Ros2Reader(dst) as reader:
+                chunks = [chunk for storage in reader.storage.storages
+                          for chunk in storage.chunks]
+            assert {chunk.compression for chunk in chunks} == {"zstd"}
 
 
 @pytest.mark.parametrize("suffix", [".mcap", ".db3"])
@@ -395,43 +409,59 @@ def test_bare_ros2_storage_file(tmp_path, suffix):
     assert bags.bag_format(bare) == bag.fmt
     assert_points_equal(next(bags.read_scans(bare, POINTS, 4)).cloud, scans[4])
     clouds = [scan.cloud for scan in bags.read_scans(bare, POINTS)]
-    (dst,) = bags.write_cleaned_bag(bare, tmp_path / "out" / f"clean{suffix}", POINTS,
-                                   split_by_intensity(clouds))
-    assert dst.is_file() and sorted(p.name for p in dst.parent.iterdir()) == [dst.name]
-    assert bags.pointcloud_topics(dst) == [(POINTS, 5), (POINTS + "/smoke", 5)]
-    assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(bare, {"/odom", "/chatter"})
+    for dst in bags.write_cleaned_bag(bare, *outputs(tmp_path / "out", bare.name), POINTS,
+                                      smoke_by_intensity(clouds)):
+        assert dst.is_file() and sorted(p.name for p in dst.parent.iterdir()) == [dst.name]
+        assert bags.pointcloud_topics(dst) == [(POINTS, 5)]
+        assert raw_messages(dst, {"/odom", "/chatter"}) == raw_messages(bare, {"/odom",
+                                                                               "/chatter"})
 
 
 def test_write_cleaned_bag_refuses_and_leaves_nothing(tmp_path, fmt):
     bag, _ = sample_session(fmt)
     src = bag.write(tmp_path)
     scans = [scan.cloud for scan in bags.read_scans(src, POINTS)]
+    masks = smoke_by_intensity(scans)
     with pytest.raises(OutputError, match="input bag"):
-        bags.write_cleaned_bag(src, src, POINTS, split_by_intensity(scans))
+        bags.write_cleaned_bag(src, src, tmp_path / "smoke" / src.name, POINTS, masks)
     wrong = tmp_path / ("clean.mcap" if fmt == ROSBAG1 else "clean.bag")
     with pytest.raises(OutputError):
-        bags.write_cleaned_bag(src, wrong, POINTS, split_by_intensity(scans))
+        bags.write_cleaned_bag(src, wrong, tmp_path / "smoke" / wrong.name, POINTS, masks)
 
     def failing(index: int):
         if index == 3:
             raise RuntimeError("worker died")
-        return split_by_intensity(scans)(index)
+        return masks(index)
 
-    dst = tmp_path / "out" / src.name
+    out = tmp_path / "out"
     with pytest.raises(RuntimeError, match="worker died"):
-        bags.write_cleaned_bag(src, dst, POINTS, failing)
-    assert list((tmp_path / "out").iterdir()) == []
+        bags.write_cleaned_bag(src, *outputs(out, src.name), POINTS, failing)
+    assert [p for p in out.rglob("*") if not p.is_dir()] == []
 
-    with pytest.raises(OutputError, match="partition"):
-        bags.write_cleaned_bag(src, dst, POINTS, lambda i: (scans[i], scans[i]))
-    assert list((tmp_path / "out").iterdir()) == []
+    with pytest.raises(OutputError, match="a mask of 3 points for a scan of 20"):
+        bags.write_cleaned_bag(src, *outputs(out, src.name), POINTS,
+                               lambda i: np.zeros(3, bool))
+    assert [p for p in out.rglob("*") if not p.is_dir()] == []
 
-    bags.write_cleaned_bag(src, dst, POINTS, split_by_intensity(scans))
-    with pytest.raises(InputError, match="already has a topic /points/smoke"):
-        bags.write_cleaned_bag(dst, tmp_path / "again" / dst.name, POINTS, failing)
+    bags.write_cleaned_bag(src, *outputs(out, src.name), POINTS, masks)
     if fmt != ROSBAG1:
         with pytest.raises(OutputError, match="exists"):
-            bags.write_cleaned_bag(src, dst, POINTS, split_by_intensity(scans))
+            bags.write_cleaned_bag(src, *outputs(out, src.name), POINTS, masks)
+
+
+def test_a_failed_scan_is_passed_through_or_left_out(tmp_path, fmt):
+    bag, _ = sample_session(fmt)
+    src = bag.write(tmp_path)
+    scans = [scan.cloud for scan in bags.read_scans(src, POINTS)]
+    masks = smoke_by_intensity(scans)
+    source = [m for m in raw_messages(src) if m[0] == POINTS]
+    for drop in (False, True):
+        clean, smoke = bags.write_cleaned_bag(src, *outputs(tmp_path / f"out{drop}", src.name),
+                                              POINTS, lambda i: None if i == 2 else masks(i),
+                                              drop_failed=drop)
+        written = [m for m in raw_messages(clean) if m[0] == POINTS]
+        assert len(written) == 4 if drop else written[2] == source[2] and len(written) == 5
+        assert len(list(bags.read_scans(smoke, POINTS))) == 4
 
 
 def test_ros1_topic_with_two_publishers(tmp_path):
@@ -448,15 +478,14 @@ def test_ros1_topic_with_two_publishers(tmp_path):
     assert bags.scan_stamps(path, POINTS).tolist() == [T0_NS + i for i in range(4)]
     for index, points in enumerate(scans):
         assert_points_equal(next(bags.read_scans(path, POINTS, index)).cloud, points)
-    clouds = [scan.cloud for scan in bags.read_scans(path, POINTS)]
-    (dst,) = bags.write_cleaned_bag(path, tmp_path / "out" / "two.bag", POINTS,
-                                   lambda i: (clouds[i].select(np.arange(6) < i),
-                                              clouds[i].select(np.arange(6) >= i)))
-    assert [len(scan.cloud) for scan in bags.read_scans(dst, POINTS)] == [0, 1, 2, 3]
-    with AnyReader([dst]) as reader:
-        callers = sorted((c.topic, c.ext.callerid) for c in reader.connections)
-    assert callers == [(POINTS, "/a"), (POINTS, "/b"), (POINTS + "/smoke", "/a"),
-                       (POINTS + "/smoke", "/b")]
+    clean, smoke = bags.write_cleaned_bag(path, *outputs(tmp_path / "out", "two.bag"), POINTS,
+                                          lambda i: np.arange(6) >= i)
+    assert [len(scan.cloud) for scan in bags.read_scans(clean, POINTS)] == [0, 1, 2, 3]
+    assert [len(scan.cloud) for scan in bags.read_scans(smoke, POINTS)] == [6, 5, 4, 3]
+    for dst in (clean, smoke):
+        with AnyReader([dst]) as reader:
+            callers = sorted((c.topic, c.ext.callerid) for c in reader.connections)
+        assert callers == [(POINTS, "/a"), (POINTS, "/b")]
 
 
 def test_topic_choice(tmp_path):

@@ -11,7 +11,7 @@ import pytest
 from smokeclean.errors import InputError
 from smokeclean.sessions.discovery import expand_inputs, find_sessions
 from smokeclean.sessions.runner import run_each
-from smokeclean.trajectories import Trajectory, write_poses
+from smokeclean.trajectories import Trajectory, read_trajectory, write_poses
 from smokeclean.trajectories.text import parse_poses, read_poses
 from smokeclean.trajectories.trajectory import matrix_quaternion, quaternion_matrix
 
@@ -32,7 +32,7 @@ def test_kitti_poses_and_times(tmp_path):
     trajectory = read_poses(tmp_path / "poses.txt")
     assert trajectory.times_s is None and trajectory.poses.shape == (2, 4, 4)
     np.testing.assert_allclose(trajectory.positions_m[0], [5, 6, 7])
-    timed = read_poses(tmp_path / "poses.txt", tmp_path / "times.txt")
+    timed = read_trajectory(tmp_path / "poses.txt", tmp_path / "times.txt")
     np.testing.assert_allclose(timed.times_s, [0.0, 0.1])
 
 

@@ -108,7 +108,7 @@ def test_kill_9_of_batch_leaves_no_worker_running_or_writing(tmp_path):
                                 "-o", str(out), "-j", "2"], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
     try:
-        reports = lambda: list(out.glob("run1/scans/*.report.json"))  # noqa: E731
+        reports = lambda: list(out.glob("run1/reports/*.report.json"))  # noqa: E731
         assert wait_until(lambda: len(reports()) >= 2, 120)
         workers = children(process.pid)
         assert process.poll() is None and len(reports()) < count  # killed mid-run

@@ -7,7 +7,7 @@ or a bare ``.db3`` / ``.mcap`` storage file).
 
 * :mod:`.codec`: PointCloud2 messages to Clouds and back;
 * :mod:`.reader`: formats, topics, log times and the scans, each message on its own;
-* :mod:`.writer`: the cleaned bag, every other message copied as it is;
+* :mod:`.writer`: the cleaned bags (kept and removed points), every other message copied;
 * :mod:`.transforms`: the sensor's trajectory from odometry or TF.
 """
 
@@ -30,9 +30,9 @@ from smokeclean.bags.reader import (
     scan_stamps,
 )
 from smokeclean.bags.transforms import read_odometry
-from smokeclean.bags.writer import SMOKE_SUFFIX, write_cleaned_bag
+from smokeclean.bags.writer import write_cleaned_bag
 
 __all__ = ["FORMATS", "POINTCLOUD2", "ROSBAG1", "ROSBAG2_MCAP", "ROSBAG2_SQLITE3",
-           "SMOKE_SUFFIX", "Bag", "BagScan", "bag_format", "bag_name", "bag_paths",
+           "Bag", "BagScan", "bag_format", "bag_name", "bag_paths",
            "choose_topic", "message_sha256s", "pointcloud_topics", "read_each", "read_odometry",
            "read_scans", "scan_stamps", "write_cleaned_bag"]

@@ -1,11 +1,12 @@
-"""Writing cleaned bags with rosbags' writers: every message copied as it is, but the scans of
-one topic, which are replaced by their cleaned points.
+"""Writing cleaned bags with rosbags' writers: two copies of a bag, every message as it is but
+the scans of one topic, which hold their kept points in one copy and their removed points in
+the other.
 
 Each output bag is written in a scratch folder beside its final path under the name it will
 have (:func:`smokeclean.io.atomic.atomic_tree`), so a ROS2 bag's ``metadata.yaml`` names its own
 storage file, and renamed into place when complete. The format, ROS2 version (8 or 9),
 compression and custom data follow the source. The split files of one ROS1 recording are
-written file by file, each to its own output.
+written file by file, each to its own outputs.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
+import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.rosbag1 import Writer as Ros1Writer
@@ -22,7 +24,7 @@ from rosbags.rosbag1.reader import decompressors as ros1_decompressors
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 
-from smokeclean.bags.codec import encode
+from smokeclean.bags.codec import decode, encode
 from smokeclean.bags.reader import (
     ROSBAG1,
     ROSBAG2_MCAP,
@@ -35,11 +37,8 @@ from smokeclean.bags.reader import (
     open_bag,
     ros2_metadata,
 )
-from smokeclean.cloud import Cloud
-from smokeclean.errors import InputError, OutputError
+from smokeclean.errors import OutputError
 from smokeclean.io.atomic import atomic_tree
-
-SMOKE_SUFFIX = "/smoke"
 
 
 def _check_output(src: Path, dst: Path, replace: bool) -> None:
@@ -133,81 +132,78 @@ def _add_connection(writer: Ros1Writer | Ros2Writer, reader: AnyReader, source: 
                                  **definition)
 
 
-Parts = Callable[[int], "tuple[Cloud, Cloud] | None"]
+Masks = Callable[[int], "np.ndarray | None"]
 
 
-def write_cleaned_bag(src: Bag, dst: Path | Sequence[Path], topic: str | None, parts: Parts,
-                      replace: bool = False, drop_failed: bool = False) -> list[Path]:
-    """Copy the bag ``src`` to ``dst`` (same format; one output per split file) with the scans of
-    ``topic`` cleaned.
+def write_cleaned_bag(src: Bag, clean: Path | Sequence[Path], smoke: Path | Sequence[Path],
+                      topic: str | None, masks: Masks, replace: bool = False,
+                      drop_failed: bool = False) -> list[Path]:
+    """Copy the bag ``src`` to ``clean`` and ``smoke`` (same format; one output per split file)
+    with the scans of ``topic`` split between them.
 
-    Every message of every other topic is copied unchanged (raw bytes, connection, type,
-    definition, log time). PointCloud2 message i of ``topic`` (counted over the split files in
-    order) becomes ``clean`` and a message on ``<topic>/smoke`` holds ``smoke``, where
-    ``(clean, smoke) = parts(i)`` must partition the scan's points; both keep the message's log
-    time, header and field layout. ``parts(i)`` None (a scan that failed) passes message i
-    through unchanged, or leaves it out with ``drop_failed``. An existing ROS2 bag folder is
-    replaced only with ``replace``. Returns the outputs.
+    Every message of every other topic is copied unchanged into both (raw bytes, connection,
+    type, definition, log time). PointCloud2 message i of ``topic`` (counted over the split
+    files in order) holds its points where ``masks(i)`` is False in ``clean`` and those where it
+    is True in ``smoke``; both keep the message's log time, header and field layout.
+    ``masks(i)`` None (a scan that failed) passes message i through unchanged into ``clean``,
+    or leaves it out with ``drop_failed``; ``smoke`` has no message for it. Existing ROS2 bag
+    folders are replaced only with ``replace``. Returns the outputs, clean ones first.
     """
-    sources, outputs = bag_paths(src), bag_paths(dst)
-    if len(sources) != len(outputs):
-        raise OutputError(f"{len(outputs)} outputs for the {len(sources)} files of {sources[0]}")
+    sources, cleans, smokes = bag_paths(src), bag_paths(clean), bag_paths(smoke)
+    if not len(sources) == len(cleans) == len(smokes):
+        raise OutputError(f"{len(cleans)} and {len(smokes)} outputs for the {len(sources)} "
+                          f"files of {sources[0]}")
     first = 0
-    for source, output in zip(sources, outputs):
-        first += _write_one(source, output, topic, parts, first, replace, drop_failed)
-    return outputs
+    for source, kept, removed in zip(sources, cleans, smokes):
+        first += _write_one(source, (kept, removed), topic, masks, first, replace, drop_failed)
+    return cleans + smokes
 
 
-def _write_one(src: Path, dst: Path, topic: str | None, parts: Parts, first: int, replace: bool,
-               drop_failed: bool) -> int:
-    """Write the cleaned copy of one bag file whose first scan is scan ``first`` of the
-    recording; returns how many scans it holds."""
+def _write_one(src: Path, dst: tuple[Path, Path], topic: str | None, masks: Masks, first: int,
+               replace: bool, drop_failed: bool) -> int:
+    """Write the clean and smoke copies of one bag file whose first scan is scan ``first`` of
+    the recording; returns how many scans it holds."""
     fmt = bag_format(src)
-    with open_bag(src) as reader:
+    with open_bag(src) as reader, contextlib.ExitStack() as stack:
         clouds = {connection.id for connection in cloud_connections(reader, src, topic)}
         topic = next(c.topic for c in reader.connections if c.id in clouds)
-        smoke_topic = topic.rstrip("/") + SMOKE_SUFFIX
-        if smoke_topic in reader.topics:
-            raise InputError(f"{src}: already has a topic {smoke_topic}; clean the original "
-                             f"bag, not a cleaned one")
         types = reader.typestore
         serialize = types.serialize_cdr if reader.is2 else types.serialize_ros1
-        with _bag_output(src, dst, fmt, replace) as path:
-            writer = (_ros2_writer(reader, src, path, fmt) if reader.is2
-                      else _ros1_writer(reader, path))
-            with writer:
-                added: dict[str, Connection] = {}  # one output connection per distinct source
+        writers = []
+        for path in dst:
+            where = stack.enter_context(_bag_output(src, path, fmt, replace))
+            writer = (_ros2_writer(reader, src, where, fmt) if reader.is2
+                      else _ros1_writer(reader, where))
+            writers.append(stack.enter_context(writer))
+        added: dict[tuple, Connection] = {}  # one output connection per distinct source
 
-                def output(source: Connection, name: str) -> Connection:
-                    key = repr((name, source.msgtype, source.msgdef, source.digest, source.ext))
-                    if key not in added:
-                        added[key] = _add_connection(writer, reader, source, name)
-                    return added[key]
+        def output(k: int, source: Connection) -> Connection:
+            key = (k, repr((source.topic, source.msgtype, source.msgdef, source.digest,
+                            source.ext)))
+            if key not in added:
+                added[key] = _add_connection(writers[k], reader, source, source.topic)
+            return added[key]
 
-                copies = {c.id: output(c, c.topic) for c in reader.connections}
-                smokes = {c.id: output(c, smoke_topic)
-                          for c in reader.connections if c.id in clouds}
-                index = first
-                for connection, log_time_ns, raw in messages(reader, src):
-                    if connection.id not in clouds:
-                        writer.write(copies[connection.id], log_time_ns, raw)
-                        continue
-                    number, index = index, index + 1
-                    where = f"{src}: {topic} message {number}"
-                    cleaned = parts(number)
-                    if cleaned is None:
-                        if not drop_failed:
-                            writer.write(copies[connection.id], log_time_ns, raw)
-                        continue
-                    clean, smoke = cleaned
-                    message = deserialize(reader, raw, connection, where)
-                    if len(clean) + len(smoke) != message.width * message.height:
-                        raise OutputError(f"{where}: parts({number}) gave {len(clean)} clean and "
-                                          f"{len(smoke)} smoke points for a scan of "
-                                          f"{message.width * message.height}; they must "
-                                          f"partition it")
-                    for connections, cloud in ((copies, clean), (smokes, smoke)):
-                        written = encode(message, cloud, where)
-                        writer.write(connections[connection.id], log_time_ns,
-                                     serialize(written, connection.msgtype))
+        copies = [{c.id: output(k, c) for c in reader.connections} for k in (0, 1)]
+        index = first
+        for connection, log_time_ns, raw in messages(reader, src):
+            if connection.id not in clouds:
+                for k in (0, 1):
+                    writers[k].write(copies[k][connection.id], log_time_ns, raw)
+                continue
+            number, index = index, index + 1
+            where = f"{src}: {topic} message {number}"
+            mask = masks(number)
+            if mask is None:
+                if not drop_failed:
+                    writers[0].write(copies[0][connection.id], log_time_ns, raw)
+                continue
+            message = deserialize(reader, raw, connection, where)
+            cloud = decode(message, where)
+            if len(mask) != len(cloud):
+                raise OutputError(f"{where}: a mask of {len(mask)} points for a scan of "
+                                  f"{len(cloud)}; clean the session again with --force")
+            for k, part in ((0, cloud.select(~mask)), (1, cloud.select(mask))):
+                writers[k].write(copies[k][connection.id], log_time_ns,
+                                 serialize(encode(message, part, where), connection.msgtype))
     return index - first

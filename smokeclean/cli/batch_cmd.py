@@ -70,7 +70,8 @@ def _executor(jobs: int, dask: str | None):
 @click.command("batch")
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("-o", "--out", "out_dir", type=click.Path(path_type=Path), required=True,
-              help="Output folder; each session gets OUTDIR/<session>/.")
+              help="Output folder; each session gets OUTDIR/<session>/ (clean/, smoke/, "
+                   "reports/, summaries).")
 @click.option("-j", "--jobs", type=click.IntRange(1, 512), default=None,
               help="Worker processes [default: all cores].")
 @config_options
@@ -82,7 +83,7 @@ def _executor(jobs: int, dask: str | None):
               help="Scan rate (Hz) for sessions whose scans carry no times.")
 @click.option("--force", is_flag=True, help="Redo every scan, even those up to date.")
 @click.option("--drop-failed", is_flag=True,
-              help="Leave a scan that failed out of the cleaned bag [default: passed through "
+              help="Leave a scan that failed out of clean/ [default: passed through "
                    "unchanged].")
 @click.option("--dask", metavar="ADDRESS|local",
               help="Run the scans on a Dask cluster (scheduler address, or 'local').")
@@ -94,17 +95,19 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
                   sets, topic, poses_path, rate_hz, force, drop_failed, dask, figures,
                   screenshots, whole_view):
     """Clean whole mapping sessions: folders of scans (with poses.txt / times.txt), the KITTI
-    odometry layout, or ROS bags (.bag, ROS2 folder, .mcap).
+    odometry layout, or ROS bags (.bag, ROS2 folder, .mcap, the split files of one ROS1
+    recording).
 
     Each scan's velocity comes from the session's poses (or --velocity) and sets its r_max
     (RSS distance, paper Eq. 2); an adaptive r_min is re-chosen once per second of sensor time.
-    Writes OUTDIR/<session>/scans/<stem>.clean.pcd, .smoke.pcd, .report.json, and per session
-    summary.json, summary.csv and weibull.png (the scans' intensities, one row per intensity
-    scale); with --figures also each scan's .weibull.png, with --screenshots its .png; for a bag,
-    the cleaned bag (removed points on <topic>/smoke). A rerun skips scans that are up to date;
-    a killed run resumes. A failed scan is reported and skipped (a bag's failed message is
-    passed through unchanged into the cleaned bag, or left out with --drop-failed); the command
-    then exits 1.
+    Writes OUTDIR/<session>/clean/ and smoke/: the kept and the removed points in the session's
+    own layout and formats (scans/000000.pcd with poses.txt and times.txt, velodyne/*.bin, the
+    bag), each a session of its own; beside them reports/ (a report per scan, with --figures
+    its .weibull.png, with --screenshots its .png) and summary.json, summary.csv, weibull.png
+    (the scans' intensities, one row per intensity scale). A rerun skips scans that are up to
+    date; a killed run resumes. A failed scan is reported and passed through unchanged into
+    clean/ (left out with --drop-failed); the command then exits 1. Nothing is written inside
+    or over an input.
 
     \b
     Examples:
@@ -169,9 +172,11 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
             if run.error is not None:
                 error_line(_naming(run.error, session.name))
                 failed.append(session.root)
+            passed = (" (left out of clean/)" if drop_failed else
+                      " (passed through into clean/)") if run.failed else ""
             info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
-                      f"up to date {len(run.up_to_date)}, failed {len(run.failed)} -> "
-                      f"{run.out_dir}")
+                      f"up to date {len(run.up_to_date)}, failed {len(run.failed)}{passed} -> "
+                      f"{run.out.root}")
     _fail_with_counts(len(failed), len(groups), failed_scans)
 
 

@@ -105,18 +105,16 @@ def session_scans(session_dir: Path, force: bool = False) -> SessionScans:
 
 
 def _batch_scans(session_dir: Path, force: bool) -> SessionScans:
-    """The cleaned scans of a batch output session in its summary's order, with the poses
-    batch wrote for them; failed scans refused unless ``force``."""
-    from smokeclean.sessions.folder import loose_session
+    """The scans of a batch output session: its ``clean/`` tree's (the map) and ``smoke/``
+    tree's (put back for the returns), in its summary's order, with their poses (the trees'
+    own, or for a bag those batch wrote beside them); failed scans refused unless ``force``."""
+    from smokeclean.sessions.discovery import discover_session
 
-    summary, poses = session_dir / "summary.json", session_dir / "poses.txt"
-    if not poses.is_file():
-        raise InputError(f"{session_dir} has no poses.txt: the session was cleaned without "
-                         "poses, so its scans cannot be put into one frame")
-    rows = json.loads(summary.read_text())["scans"]
-    trajectory = read_trajectory(poses)
-    if len(trajectory) != len(rows):
-        raise InputError(f"{poses}: {len(trajectory)} poses for {len(rows)} scans")
+    summary = json.loads((session_dir / "summary.json").read_text())
+    rows, trees = summary["scans"], summary.get("trees")
+    if not trees:
+        raise InputError(f"{session_dir}: cleaned by an older smokeclean (no clean/ and smoke/ "
+                         "trees); clean the session again with `smokeclean batch`")
     ok = [i for i, row in enumerate(rows) if row["status"] == "ok"]
     if not ok:
         raise InputError(f"{session_dir}: no scan was cleaned")
@@ -126,13 +124,38 @@ def _batch_scans(session_dir: Path, force: bool) -> SessionScans:
                          f"({', '.join(failed[:5])}{', ...' if len(failed) > 5 else ''}; see "
                          "its summary.csv), so the map would lack them; clean them again with "
                          "`smokeclean batch`, or pass --force to build the map without them")
-    scans = session_dir / "scans"
-    kept = loose_session([scans / f"{rows[i]['scan']}.clean.pcd" for i in ok])
-    removed = loose_session([scans / f"{rows[i]['scan']}.smoke.pcd" for i in ok])
-    inputs = [("the session folder", session_dir), ("the scans folder", scans),
-              ("the poses file", poses), *kept.inputs(), *removed.inputs()]
-    return SessionScans(kept, kept.scans, trajectory.poses[ok], tuple(inputs), removed,
-                        removed.scans, tuple(failed))
+    kept, removed = (discover_session(session_dir / trees[kind], topic=summary.get("topic"))
+                     for kind in ("clean", "smoke"))
+    kept_refs, removed_refs = (_picked(source, rows, ok, session_dir)
+                               for source in (kept, removed))
+    beside = session_dir / "poses.txt"
+    if beside.is_file():
+        trajectory = read_trajectory(beside)
+        if len(trajectory) != len(rows):
+            raise InputError(f"{beside}: {len(trajectory)} poses for {len(rows)} scans")
+        poses = trajectory.poses[ok]
+    elif kept.scan_poses() is not None:
+        poses = kept.scan_poses().poses[[ref.index for ref in kept_refs]]
+    else:
+        raise InputError(f"{session_dir}: the session was cleaned without poses, so its scans "
+                         "cannot be put into one frame; clean it with --poses FILE")
+    inputs = [("the session folder", session_dir), *kept.inputs(), *removed.inputs()]
+    if beside.is_file():
+        inputs.append(("the poses file", beside))
+    return SessionScans(kept, kept_refs, poses, tuple(inputs), removed, removed_refs,
+                        tuple(failed))
+
+
+def _picked(source: ScanSource, rows: list[dict], ok: list[int], where: Path) -> list[ScanRef]:
+    """The scans of a tree that are the summary's ``ok`` rows: by name where the tree names
+    them so, else the tree's scans in order when it holds exactly those."""
+    by_name = {ref.name: ref for ref in source.scans}
+    if all(rows[i]["scan"] in by_name for i in ok):
+        return [by_name[rows[i]["scan"]] for i in ok]
+    if len(source.scans) == len(ok):
+        return list(source.scans)
+    raise InputError(f"{source.root}: holds {len(source.scans)} scans where {where}'s summary "
+                     f"lists {len(ok)} cleaned; clean the session again with `smokeclean batch`")
 
 
 def to_world(cloud: Cloud, pose: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ This is the single place that decides output names: ``<stem>.clean.<ext>``,
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -66,7 +67,8 @@ def check_outputs(inputs: list[Path], out_dir: Path, also_read: list[Path] = ())
 
 def complete_report(report_path: Path, checksums: bool = True) -> dict | None:
     """The report at ``report_path`` when its set of outputs is complete: the report exists and
-    every file it lists is beside it with the recorded size and checksum (``checksums=False``:
+    every file it lists (named relative to the report's folder) is there with the recorded
+    size and checksum (``checksums=False``:
     the recorded size, then modification time, the checksum read only where the time moved:
     :func:`smokeclean.io.content.compare`, enough to resume a run); else None."""
     from smokeclean.io.content import CHANGED, compare, sha256_file
@@ -74,7 +76,7 @@ def complete_report(report_path: Path, checksums: bool = True) -> dict | None:
     try:
         report = json.loads(Path(report_path).read_text())
         for record in report["outputs"].values():
-            path = Path(report_path).with_name(record["file"])
+            path = Path(report_path).parent / record["file"]
             if checksums:
                 if path.stat().st_size != record["bytes"] or \
                         sha256_file(path) != record["sha256"]:
@@ -87,13 +89,14 @@ def complete_report(report_path: Path, checksums: bool = True) -> dict | None:
 
 
 def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
-              pictures: dict | None = None) -> dict[str, Path]:
+              files: dict | None = None) -> dict[str, Path]:
     """Write one set of outputs atomically, the report last.
 
-    ``clouds``: kind -> Cloud; ``pictures``: kind -> a function writing that picture to a path.
-    The old report goes first, so an interrupted rewrite never leaves a report beside files it
-    does not describe; ``report`` gets ``outputs``, every file of the set with its size and
-    checksum (:func:`complete_report`).
+    ``clouds``: kind -> Cloud; ``files``: kind -> a function writing that file (a picture, a
+    mask) to a path, atomically. The old report goes first, so an interrupted rewrite never
+    leaves a report beside files it does not describe; ``report`` gets ``outputs``, every file
+    of the set with its size and checksum, named relative to the report's folder
+    (:func:`complete_report`).
     """
     from smokeclean.io import save
     from smokeclean.io.atomic import atomic_path
@@ -107,10 +110,12 @@ def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
                           "check the folder's permissions, or choose another -o folder") from None
     for kind, cloud in clouds.items():
         save(cloud, paths[kind])
-    for kind, draw in (pictures or {}).items():
-        draw(paths[kind])
-    report = {**report, "outputs": {kind: file_record(paths[kind])
-                                    for kind in [*clouds, *(pictures or {})]}}
+    for kind, write in (files or {}).items():
+        write(paths[kind])
+    folder = paths["report"].parent
+    report = {**report, "outputs": {kind: file_record(paths[kind],
+                                                      os.path.relpath(paths[kind], folder))
+                                    for kind in [*clouds, *(files or {})]}}
     with atomic_path(paths["report"]) as tmp:
         tmp.write_text(json.dumps(json_safe(report), indent=2) + "\n")
     return paths
@@ -150,11 +155,9 @@ def check_partition_writable(cloud, input_path: Path, out_dir: Path, *, ext: str
 
 
 def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bool = False,
-                  pictures: Pictures = Pictures(), made_from: dict | None = None,
-                  extra: dict | None = None) -> dict[str, Path]:
+                  pictures: Pictures = Pictures()) -> dict[str, Path]:
     """Write every output of one scan (:func:`write_set`) with the ``pictures`` asked for;
-    returns kind -> path. The report also holds ``made_from`` (what the set was made from, for
-    resuming) and the ``extra`` entries."""
+    returns kind -> path."""
     from smokeclean.outputs.report import scan_report
     from smokeclean.outputs.weibull_figure import write_weibull_figure
 
@@ -170,8 +173,8 @@ def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bo
         drawn["screenshot"] = lambda path: render_comparison(
             result.cloud.positions, result.stage, STAGE_NAMES, path,
             zoom=not pictures.whole_view)
-    report = scan_report(result, input_path, made_from, extra)
-    return write_set(paths, partition_clouds(result, marked=marked), report, pictures=drawn)
+    return write_set(paths, partition_clouds(result, marked=marked),
+                     scan_report(result, input_path), files=drawn)
 
 
 def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",
@@ -184,7 +187,7 @@ def write_map_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pc
     paths = output_paths(input_path, out_dir, marked, ext=ext)
     pictures = {"weibull": lambda path: write_map_figure(result, path, title=input_path.name)}
     return write_set(paths, partition_clouds(result, ext=ext, marked=marked),
-                     map_report(result, input_path, trajectory), pictures=pictures)
+                     map_report(result, input_path, trajectory), files=pictures)
 
 
 def write_carve_outputs(result, input_path: Path, out_dir: Path, *, ext: str = "pcd",

@@ -12,7 +12,7 @@ import numpy as np
 
 from smokeclean.cloud import Cloud
 from smokeclean.errors import InputError, SmokecleanError
-from smokeclean.sessions.source import Place, ScanRef, ScanSource
+from smokeclean.sessions.source import TREES, Part, Place, ScanRef, ScanSource, SessionOutput
 from smokeclean.trajectories import Trajectory
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -71,22 +71,66 @@ class BagSource(ScanSource):
         return {**super().describe(), "files": [str(path) for path in self.files],
                 "topic": self.topic}
 
-    def cleaned_paths(self, out_dir: Path) -> list[Path]:
-        return [out_dir / path.name for path in self.files]
+    def tree_root(self, tree: Path) -> Path:
+        return tree if len(self.files) > 1 else tree / self.files[0].name
 
-    def write_cleaned(self, out_dir: Path, parts, drop_failed: bool) -> None:
-        """The cleaned bag (each split file's) in ``out_dir``: the cleaned scans on the topic,
-        the removed points on ``<topic>/smoke``, every other message copied."""
+    def scan_parts(self, ref: ScanRef, result, out: SessionOutput) -> dict[str, Part]:
+        """Which points the scan lost, one bit each (the bags are written from it at the
+        end)."""
+        mask = result.smoke_mask
+        return {"smoke_mask": (out.reports / f"{ref.name}.smoke.npz",
+                               lambda path: save_mask(mask, path))}
+
+    def cleaned_paths(self, out: SessionOutput) -> list[Path]:
+        poses = [out.root / "poses.txt"] if self.scan_poses() is not None else []
+        return [out.tree(kind) / path.name for kind in TREES for path in self.files] + poses
+
+    def write_cleaned(self, out: SessionOutput, failed: set[str], drop_failed: bool) -> None:
+        """The bag (each split file) in both trees: in ``clean/`` the kept points of each scan
+        on its topic, in ``smoke/`` the removed ones, every other message copied into both;
+        and beside them ``poses.txt``, each scan's pose (TUM)."""
         from smokeclean.bags import write_cleaned_bag
+        from smokeclean.outputs.session_summary import write_if_changed
+        from smokeclean.trajectories.text import format_tum
 
-        write_cleaned_bag(self.files, self.cleaned_paths(out_dir), self.topic, parts,
-                          replace=True, drop_failed=drop_failed)
+        names = [ref.name for ref in self.scans]
+
+        def masks(index: int) -> np.ndarray | None:
+            name = names[index]
+            return None if name in failed else load_mask(out.reports / f"{name}.smoke.npz")
+
+        write_cleaned_bag(self.files, [out.tree("clean") / path.name for path in self.files],
+                          [out.tree("smoke") / path.name for path in self.files], self.topic,
+                          masks, replace=True, drop_failed=drop_failed)
+        poses = self.scan_poses()
+        if poses is not None:
+            write_if_changed(out.root / "poses.txt", format_tum(poses))
 
     def scan_poses(self) -> Trajectory | None:
         """The trajectory at each scan's log time (held at its ends outside its times)."""
         if self.trajectory is None or self.trajectory.times_s is None:
             return None
         return self.trajectory.at(np.asarray([ref.time_s for ref in self.scans]))
+
+
+def save_mask(mask: np.ndarray, path: Path) -> Path:
+    """A bool mask as one bit per point (``.npz``: the packed bits and their count),
+    atomically."""
+    from smokeclean.io.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        np.savez(tmp, bits=np.packbits(mask), count=len(mask))
+    return path
+
+
+def load_mask(path: Path) -> np.ndarray:
+    """The bool mask :func:`save_mask` wrote."""
+    try:
+        with np.load(path) as saved:
+            return np.unpackbits(saved["bits"], count=int(saved["count"])).astype(bool)
+    except (OSError, ValueError, KeyError) as error:
+        raise InputError(f"{path}: cannot be read ({error}); clean the session again with "
+                         "--force") from None
 
 
 def is_bag(path: Path) -> bool:

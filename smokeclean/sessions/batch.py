@@ -1,13 +1,15 @@
 """Cleaning whole sessions: plan each scan (velocity, r_min), skip what is up to date, run the
-rest in chunks on a process pool or a Dask cluster, and collect what each scan's report says.
+rest in chunks on a process pool or a Dask cluster, collect what each scan's report says, and
+complete the session's ``clean/`` and ``smoke/`` trees.
 
-Each scan's outputs are ``<out>/<session>/scans/<stem>.clean.pcd``, ``.smoke.pcd`` and
-``.report.json`` (plus ``.weibull.png`` and ``.png`` when asked), written as a complete set,
-the report last. The report records what the set was made from (:func:`made_from`): the
+Each scan's outputs are a set written as a whole, the report last: its kept and removed points
+in the trees (:meth:`ScanSource.scan_parts`; for a bag message, which points it lost),
+``reports/<stem>.report.json`` and, when asked, ``reports/<stem>.weibull.png`` and
+``reports/<stem>.png``. The report records what the set was made from (:func:`made_from`): the
 input's identity, the scan's config, its pictures and the scan that chose its r_min. A scan is
-up to date when its set is complete and was made from the same things, so a rerun redoes
-exactly the scans whose input, config or pictures changed, and a run killed at any moment
-resumes where it stopped.
+up to date when its set is complete and was made from the same things
+(:mod:`smokeclean.sessions.resume`), so a rerun redoes exactly the scans whose input, config or
+pictures changed, and a run killed at any moment resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from smokeclean.config import Config
 from smokeclean.errors import SmokecleanError
 from smokeclean.outputs.files import Pictures
 from smokeclean.sessions.runner import Outcome
-from smokeclean.sessions.source import ScanRef, ScanSource
+from smokeclean.sessions.source import TREES, ScanRef, ScanSource, SessionOutput
 from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
 # A session's scans get no picture unless asked (the session has its own figure).
@@ -53,7 +55,7 @@ class ScanTask:
 
     source: ScanSource  # as sent to workers (:meth:`ScanSource.for_workers`)
     plans: tuple[ScanPlan, ...]
-    out_dir: Path
+    out: SessionOutput
     pictures: Pictures
 
     def __str__(self) -> str:
@@ -67,7 +69,7 @@ class SessionRun:
     """What a batch run did to one session."""
 
     session: ScanSource
-    out_dir: Path
+    out: SessionOutput
     plans: list[ScanPlan]
     done: list[str] = field(default_factory=list)
     up_to_date: list[str] = field(default_factory=list)
@@ -151,17 +153,19 @@ def choose_r_min(session: ScanSource, plans: list[ScanPlan],
     return out
 
 
-def tasks_for(session: ScanSource, plans: list[ScanPlan], wanted: list[int], out_dir: Path,
-              pictures: Pictures, chunk: int = CHUNK_SCANS) -> list[ScanTask]:
+def tasks_for(session: ScanSource, plans: list[ScanPlan], wanted: list[int],
+              out: SessionOutput, pictures: Pictures,
+              chunk: int = CHUNK_SCANS) -> list[ScanTask]:
     """Runs of at most ``chunk`` consecutive wanted scans, one task each."""
     reader = session.for_workers()
-    return [ScanTask(reader, tuple(plans[i] for i in run), out_dir, pictures)
+    return [ScanTask(reader, tuple(plans[i] for i in run), out, pictures)
             for run in session.chunks(wanted, chunk)]
 
 
 def run_task(task: ScanTask) -> list[Outcome]:
     """Clean and write every scan of the task; one outcome per scan (a bad scan fails alone)."""
-    from smokeclean.outputs.files import write_outputs
+    from smokeclean.outputs.files import write_set
+    from smokeclean.outputs.report import scan_report
     from smokeclean.outputs.session_summary import intensity_sample
     from smokeclean.pipeline import run
 
@@ -169,22 +173,43 @@ def run_task(task: ScanTask) -> list[Outcome]:
     plans = {plan.ref.index: plan for plan in task.plans}
     for ref, cloud, sha256 in task.source.read([plan.ref for plan in task.plans]):
         plan = plans[ref.index]
-        name = ref.name
         if isinstance(cloud, SmokecleanError):
-            outcomes.append(Outcome(name, error=str(cloud)))
+            outcomes.append(Outcome(ref.name, error=str(cloud)))
             continue
         made_from = {**plan.made_from, "input": {**plan.made_from["input"], "sha256": sha256}}
         try:
             result = run(cloud, plan.config, empty_ok=True)
-            write_outputs(result, Path(f"{name}.pcd"), task.out_dir, pictures=task.pictures,
-                          made_from=made_from,
-                          extra={"velocity_from": plan.velocity_from,
-                                 "intensity_sample": intensity_sample(result)})
+            parts = task.source.scan_parts(ref, result, task.out)
+            parts.update(_pictures(ref, result, task.out, task.pictures))
+            report = scan_report(result, ref.path or f"{task.source.root} scan {ref.index}",
+                                 made_from, {"velocity_from": plan.velocity_from,
+                                             "intensity_sample": intensity_sample(result)})
+            write_set({"report": task.out.report(ref),
+                       **{kind: path for kind, (path, _) in parts.items()}}, {}, report,
+                      files={kind: write for kind, (_, write) in parts.items()})
         except SmokecleanError as error:
-            outcomes.append(Outcome(name, error=str(error)))
+            outcomes.append(Outcome(ref.name, error=str(error)))
             continue
-        outcomes.append(Outcome(name, name))
+        outcomes.append(Outcome(ref.name, ref.name))
     return outcomes
+
+
+def _pictures(ref: ScanRef, result, out: SessionOutput, pictures: Pictures) -> dict:
+    """The pictures asked for in the scan's set, beside its report: kind -> (path, writer)."""
+    drawn = {}
+    if pictures.figure:
+        from smokeclean.outputs.weibull_figure import write_weibull_figure
+
+        drawn["weibull"] = (out.figure(ref), lambda path: write_weibull_figure(
+            result, path, title=ref.name))
+    if pictures.screenshot:
+        from smokeclean.render import render_comparison
+        from smokeclean.stages import STAGE_NAMES
+
+        drawn["screenshot"] = (out.screenshot(ref), lambda path: render_comparison(
+            result.cloud.positions, result.stage, STAGE_NAMES, path,
+            zoom=not pictures.whole_view))
+    return drawn
 
 
 def _read_report(path: Path) -> dict | None:
@@ -206,14 +231,14 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
     from smokeclean.sessions.resume import finished_reports
     from smokeclean.sessions.runner import run_each
 
-    out = out_root / session.name
-    scans_dir = out / "scans"
-    for folder in (out, scans_dir):
+    out = SessionOutput(out_root / session.name)
+    for folder in (out.root, out.reports, *(session.tree_root(out.tree(kind)).parent
+                                           for kind in TREES)):
         remove_stale_temporaries(folder)
     plans = plan_session(session, config, velocity_mps, pictures)
     run = SessionRun(session, out, plans, drop_failed=drop_failed)
     finished = {} if force else finished_reports(
-        plans, lambda plan: scans_dir / f"{plan.ref.name}.report.json",
+        plans, lambda plan: out.report(plan.ref),
         lambda stale: session.sha256s([plan.ref for plan in stale]))
     wanted = [i for i, p in enumerate(plans) if p.ref.name not in finished]
     run.up_to_date = list(finished)
@@ -221,7 +246,7 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
     plans = choose_r_min(session, plans, wanted)
     if wanted and executor is not None:
         _preload()
-    for outcome in run_each(tasks_for(session, plans, wanted, scans_dir, pictures), run_task,
+    for outcome in run_each(tasks_for(session, plans, wanted, out, pictures), run_task,
                             executor=executor):
         task = outcome.item
         scans = outcome.value if outcome.ok else [Outcome(p.ref.name, error=outcome.error)
@@ -234,24 +259,10 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
         advance(len(task.plans))
     try:
         _write_summary(run, config, finished)
-        _write_scan_poses(run)
         _write_cleaned(run)
     except SmokecleanError as error:
         run.error = str(error)
     return run
-
-
-def _write_scan_poses(run: SessionRun) -> None:
-    """``poses.txt`` beside the scans: each scan's pose (TUM with times, else KITTI), so the
-    cleaned scans can be accumulated into a map (``smokeclean map --session``)."""
-    from smokeclean.outputs.session_summary import write_if_changed
-    from smokeclean.trajectories.text import format_kitti, format_tum
-
-    poses = run.session.scan_poses()
-    if poses is None:
-        return
-    text = format_tum(poses) if poses.times_s is not None else format_kitti(poses)
-    write_if_changed(run.out_dir / "poses.txt", text)
 
 
 def _preload() -> None:
@@ -273,54 +284,48 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
         write_session_histogram,
     )
 
-    session, scans_dir = run.session, run.out_dir / "scans"
+    session, out = run.session, run.out
     reports, rows = [], []
     for plan in run.plans:
         ref = plan.ref
         report = None if ref.name in run.failed else finished.get(ref.name) or \
-            _read_report(scans_dir / f"{ref.name}.report.json")
+            _read_report(out.report(ref))
         if report is not None:
             reports.append(report)
             if report.get("warnings"):
                 run.warnings[ref.name] = list(report["warnings"])
         rows.append(summary_row(ref.name, ref.index, ref.time_s, report,
                                 run.failed.get(ref.name, "no report")))
-    header = {"session": session.name, **session.describe(), "preset": config.base,
-              "config_sha256": config_digest(config), "notes": list(session.notes),
+    trees = {kind: str(session.tree_root(out.tree(kind)).relative_to(out.root))
+             for kind in TREES}
+    header = {"session": session.name, **session.describe(), "trees": trees,
+              "preset": config.base, "config_sha256": config_digest(config),
+              "notes": list(session.notes),
               "failed_scans": "dropped" if run.drop_failed else "passed through"}
     json_text, csv_text = summary_texts(header, rows)
-    changed = write_if_changed(run.out_dir / "summary.json", json_text)
-    changed |= write_if_changed(run.out_dir / "summary.csv", csv_text)
-    figure = run.out_dir / "weibull.png"
+    changed = write_if_changed(out.root / "summary.json", json_text)
+    changed |= write_if_changed(out.root / "summary.csv", csv_text)
+    figure = out.root / "weibull.png"
     if changed or not figure.exists():
         write_session_histogram(figure, reports, session.name)
 
 
 def _write_cleaned(run: SessionRun) -> None:
-    """The cleaned session in its source's own form (:meth:`ScanSource.write_cleaned`: a bag's
-    cleaned bag), rebuilt only when the input or a scan's outputs changed; a failed scan is
-    passed through unchanged (or left out)."""
-    from smokeclean.io import load
+    """Complete the ``clean/`` and ``smoke/`` trees (:meth:`ScanSource.write_cleaned`), again
+    only when the input or a scan's outputs changed; a failed scan is passed through unchanged
+    into ``clean/`` (or left out)."""
     from smokeclean.outputs.session_summary import write_if_changed
 
-    session, scans_dir = run.session, run.out_dir / "scans"
-    reports = [None if p.ref.name in run.failed else _read_report(
-        scans_dir / f"{p.ref.name}.report.json") for p in run.plans]
+    session, out = run.session, run.out
+    reports = [None if p.ref.name in run.failed else _read_report(out.report(p.ref))
+               for p in run.plans]
     made = {"input": [session.identity(ref) for ref in session.scans[:1]],
             "scans": [None if r is None else {kind: record["sha256"] for kind, record in
                                               r["outputs"].items()} for r in reports],
             "failed_scans": "dropped" if run.drop_failed else "passed through"}
-    ledger = run.out_dir / "cleaned.json"
-    targets = session.cleaned_paths(run.out_dir)
-    if all(target.exists() for target in targets) and _read_report(ledger) == made:
+    ledger = out.reports / "trees.json"
+    if all(path.exists() for path in session.cleaned_paths(out)) and \
+            _read_report(ledger) == made:
         return
-    names = [p.ref.name for p in run.plans]
-
-    def parts(index: int):
-        if reports[index] is None:
-            return None
-        return (load(scans_dir / f"{names[index]}.clean.pcd"),
-                load(scans_dir / f"{names[index]}.smoke.pcd"))
-
-    session.write_cleaned(run.out_dir, parts, run.drop_failed)
+    session.write_cleaned(out, set(run.failed), run.drop_failed)
     write_if_changed(ledger, json.dumps(made, indent=2) + "\n")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from smokeclean.cloud import Cloud
 from smokeclean.errors import InputError, SmokecleanError
-from smokeclean.sessions.source import Place, ScanRef, ScanSource
+from smokeclean.sessions.source import TREES, Part, Place, ScanRef, ScanSource, SessionOutput
 from smokeclean.trajectories import Trajectory
 
 
@@ -22,6 +22,7 @@ class FolderSource(ScanSource):
     scans_dir: Path | None = None
     poses: Path | None = None
     times: Path | None = None
+    extra: tuple[Path, ...] = ()  # other files of the session, copied into the trees as they are
 
     layout = "folder"
 
@@ -30,6 +31,7 @@ class FolderSource(ScanSource):
                                                      ("the scans folder", self.scans_dir)]
         places += [(role, path) for role, path in (("the poses file", self.poses),
                                                     ("the times file", self.times)) if path]
+        places += [("the session's file", path) for path in self.extra]
         return places + [("the scan", ref.path) for ref in self.scans]
 
     def identity(self, ref: ScanRef) -> dict:
@@ -66,8 +68,56 @@ class FolderSource(ScanSource):
     def scan_poses(self) -> Trajectory | None:
         return self.trajectory  # one pose per scan, checked when the session was found
 
-    def write_cleaned(self, out_dir: Path, parts, drop_failed: bool) -> None:
-        """Nothing: the cleaned scans are the scans' own outputs."""
+    def tree_root(self, tree: Path) -> Path:
+        return tree
+
+    def _relative(self, ref: ScanRef) -> Path:
+        """The scan's path in a tree: as in the session folder (loose files: its name)."""
+        return ref.path.relative_to(self.root) if self.scans_dir is not None else \
+            Path(ref.path.name)
+
+    def scan_parts(self, ref: ScanRef, result, out: SessionOutput) -> dict[str, Part]:
+        """The kept and removed points in the trees, under the scan's own name and format."""
+        from smokeclean.io import save
+
+        return {kind: (out.tree(kind) / self._relative(ref),
+                       lambda path, cloud=cloud: save(cloud, path))
+                for kind, cloud in (("clean", result.clean), ("smoke", result.smoke))}
+
+    def _files(self) -> list[tuple[str, Path]]:
+        """(name in the trees, file) of the session's other files."""
+        named = [("poses.txt", self.poses), ("times.txt", self.times)]
+        return [(name, path) for name, path in named if path] + \
+            [(path.name, path) for path in self.extra]
+
+    def cleaned_paths(self, out: SessionOutput) -> list[Path]:
+        return [out.tree(kind) / name for kind in TREES for name, _ in self._files()]
+
+    def write_cleaned(self, out: SessionOutput, failed: set[str], drop_failed: bool) -> None:
+        """Each tree holds its scans and, for them, the lines of the poses and times files as
+        they were (other files as they are); a scan that failed is copied into ``clean/`` as
+        it is, and left out of ``smoke/``. Scan files of a tree that are no scan of the session
+        are removed."""
+        from smokeclean.io.atomic import remove_stale_temporaries
+
+        kept = {"clean": [i for i, ref in enumerate(self.scans)
+                          if ref.name not in failed or not drop_failed],
+                "smoke": [i for i, ref in enumerate(self.scans) if ref.name not in failed]}
+        for kind in TREES:
+            tree = out.tree(kind)
+            if kind == "clean" and not drop_failed:
+                for ref in self.scans:
+                    if ref.name in failed and ref.path.is_file():
+                        _copy(ref.path, tree / self._relative(ref))
+            folders = {(tree / self._relative(ref)).parent for ref in self.scans}
+            wanted = {tree / self._relative(self.scans[i]) for i in kept[kind]}
+            for folder in folders:
+                remove_stale_temporaries(folder)
+                for path in cloud_files(folder) if folder.is_dir() else []:
+                    if path not in wanted:
+                        path.unlink()
+            for name, path in self._files():
+                _write_lines(path, tree / name, kept[kind], self.trajectory)
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,6 +126,35 @@ class KittiSource(FolderSource):
     them); the poses come with ``--poses`` (``poses/00.txt``)."""
 
     layout = "kitti"
+
+
+def _copy(src: Path, dst: Path) -> None:
+    """``src`` copied to ``dst`` (atomically) unless ``dst`` holds the same bytes."""
+    import shutil
+
+    from smokeclean.io.atomic import atomic_path
+    from smokeclean.io.content import sha256_file
+
+    if dst.is_file() and dst.stat().st_size == src.stat().st_size and \
+            sha256_file(dst) == sha256_file(src):
+        return
+    with atomic_path(dst) as tmp:
+        shutil.copyfile(src, tmp)
+
+
+def _write_lines(src: Path, dst: Path, keep: list[int], trajectory: Trajectory | None) -> None:
+    """``dst``: the records ``keep`` of ``src`` (a poses or times text), each line as it was; a
+    poses file that is not text (LIO-SAM .pcd, KISS-ICP .npy) as KITTI or TUM text."""
+    from smokeclean.outputs.session_summary import write_if_changed
+    from smokeclean.trajectories import READERS
+    from smokeclean.trajectories.text import format_kitti, format_tum, select_lines
+
+    if src.suffix.lower() not in READERS:
+        write_if_changed(dst, select_lines(src.read_text(), keep))
+        return
+    poses = Trajectory(trajectory.poses[keep], None if trajectory.times_s is None else
+                       trajectory.times_s[keep])
+    write_if_changed(dst, format_kitti(poses) if poses.times_s is None else format_tum(poses))
 
 
 def cloud_files(folder: Path) -> list[Path]:
@@ -165,8 +244,10 @@ def folder_session(folder: Path, poses: Path | None, rate_hz: float | None) -> F
         trajectory = trajectory.with_times(times)
     notes = () if times is not None else (
         "no scan times (no times.txt, TUM poses or --rate): r_min is chosen per scan",)
+    extra = (folder / "calib.txt",) if kind is KittiSource and (folder / "calib.txt").is_file() \
+        else ()
     return kind(folder.name, folder, _refs(files, times), trajectory, notes, scans_dir, poses,
-                times_path)
+                times_path, extra)
 
 
 def loose_session(files: list[Path]) -> FolderSource:

@@ -53,7 +53,7 @@ def finished_reports(plans: list, reports: Callable[[object], Path],
         same = all(recorded.get(key) == value for key, value in planned.items()
                    if key not in ("input", "r_min_chosen_by"))
         if same and _what(recorded.get("input")) == _what(planned["input"]):
-            moved = any(path.with_name(record["file"]).stat().st_mtime_ns != record["mtime_ns"]
+            moved = any((path.parent / record["file"]).stat().st_mtime_ns != record["mtime_ns"]
                         for record in report["outputs"].values())  # the content was checked
             candidates[plan.ref.name] = (plan, report, moved)
     check = [plan for plan, report, _ in candidates.values()
@@ -113,7 +113,7 @@ def _refreshed(path: Path, report: dict, plan) -> dict:
 
     sha256 = report["made_from"]["input"].get("sha256")
     made_from = {**plan.made_from, "input": {**plan.made_from["input"], "sha256": sha256}}
-    outputs = {kind: file_record(path.with_name(record["file"]))
+    outputs = {kind: file_record(path.parent / record["file"], record["file"])
                for kind, record in report["outputs"].items()}
     report = {**report, "made_from": made_from, "outputs": outputs}
     with atomic_path(path) as tmp:

@@ -36,6 +36,37 @@ class ScanRef:
     path: Path | None = None
 
 
+@dataclass(frozen=True)
+class SessionOutput:
+    """Where a batch run writes one session, ``root`` = OUTDIR/<session>: the ``clean/`` and
+    ``smoke/`` trees, in the session's own layout and formats, and beside them ``reports/``
+    (each scan's report, and what else a scan's set holds) and the summaries."""
+
+    root: Path
+
+    @property
+    def reports(self) -> Path:
+        return self.root / "reports"
+
+    def tree(self, kind: str) -> Path:
+        """``clean`` or ``smoke``: the tree of the kept or of the removed points."""
+        return self.root / kind
+
+    def report(self, ref: ScanRef) -> Path:
+        return self.reports / f"{ref.name}.report.json"
+
+    def figure(self, ref: ScanRef) -> Path:
+        return self.reports / f"{ref.name}.weibull.png"
+
+    def screenshot(self, ref: ScanRef) -> Path:
+        return self.reports / f"{ref.name}.png"
+
+
+# A file of a scan's output set: its path and the function that writes it there (atomically).
+Part = tuple[Path, Callable[[Path], object]]
+TREES = ("clean", "smoke")
+
+
 @dataclass(frozen=True, eq=False)
 class ScanSource(ABC):
     """A mapping session: its scans in order and the sensor trajectory when known.
@@ -81,16 +112,26 @@ class ScanSource(ABC):
         """What a summary records of the session's source."""
         return {"layout": self.layout, "source": str(self.root)}
 
-    def cleaned_paths(self, out_dir: Path) -> list[Path]:
-        """What :meth:`write_cleaned` writes into ``out_dir``."""
-        return []
+    @abstractmethod
+    def tree_root(self, tree: Path) -> Path:
+        """Where the cleaned session lies in an output tree (``clean/`` or ``smoke/``): the
+        tree itself, or for a bag the bag in it."""
 
     @abstractmethod
-    def write_cleaned(self, out_dir: Path, parts: Callable[[int], tuple[Cloud, Cloud] | None],
-                      drop_failed: bool) -> None:
-        """The cleaned session in the source's own form, once its scans are cleaned: scan i is
-        ``parts(i)`` = (kept, removed), None for a scan that failed (passed through unchanged,
-        or left out with ``drop_failed``)."""
+    def scan_parts(self, ref: ScanRef, result, out: SessionOutput) -> dict[str, Part]:
+        """What a worker writes for scan ``ref`` cleaned into ``result`` (a pipeline Result):
+        kind -> (path, writer), each listed in the scan's report."""
+
+    @abstractmethod
+    def cleaned_paths(self, out: SessionOutput) -> list[Path]:
+        """What :meth:`write_cleaned` writes."""
+
+    @abstractmethod
+    def write_cleaned(self, out: SessionOutput, failed: set[str], drop_failed: bool) -> None:
+        """Complete the ``clean/`` and ``smoke/`` trees once the scans are cleaned, so each is a
+        session of its own: the session's other files (poses, times), and the scans that
+        ``failed`` passed through unchanged into ``clean/`` (left out with ``drop_failed``);
+        for a bag, the bags themselves."""
 
     def read_one(self, ref: ScanRef) -> Cloud:
         """The scan's cloud; its SmokecleanError when it cannot be read."""

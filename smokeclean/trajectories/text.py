@@ -80,12 +80,31 @@ def read_times(path: str | Path) -> np.ndarray:
     return times
 
 
-def read_poses(path: str | Path, times_path: str | Path | None = None) -> Trajectory:
-    """A TUM or KITTI pose file (detected); ``times_path`` gives KITTI poses their times."""
-    trajectory = parse_poses(_read_text(path), str(path))
-    if times_path is not None and trajectory.times_s is None:
-        trajectory = trajectory.with_times(read_times(times_path))
-    return trajectory
+def read_poses(path: str | Path) -> Trajectory:
+    """A TUM or KITTI pose file (detected)."""
+    return parse_poses(_read_text(path), str(path))
+
+
+def select_lines(text: str, keep) -> str:
+    """``text`` (poses or times, one record a line) with only the records ``keep`` (0-based,
+    in order), each line as it was; the comments and blank lines before the first record
+    stay."""
+    keep = set(keep)
+    lines = text.splitlines(keepends=True)
+    records = sum(1 for line in lines if line.strip() and not line.strip().startswith("#"))
+    if keep >= set(range(records)):
+        return text
+    out, record = [], 0
+    for line in lines:
+        data = line.strip() and not line.strip().startswith("#")
+        if not data:
+            if record == 0:
+                out.append(line)
+            continue
+        if record in keep:
+            out.append(line)
+        record += 1
+    return "".join(out)
 
 
 def _read_text(path: str | Path) -> str:
