@@ -15,6 +15,7 @@ Then, each timed as a subprocess:
 
     python scripts/bench_batch.py                       # vlp16 and os1-64, 300 scans each
     python scripts/bench_batch.py --sensors vlp16 --scans 600
+    python scripts/bench_batch.py --sensors vlp16 --scans 1000 --no-dask --no-peer
 """
 
 from __future__ import annotations
@@ -85,6 +86,8 @@ def main(argv=None) -> int:
                         help="the sessions' aerosol (smoke+dust: the drone's dust around the "
                              "sensor, the heaviest case)")
     parser.add_argument("--no-dask", action="store_true")
+    parser.add_argument("--no-peer", action="store_true",
+                        help="leave out the peer (the slowest run by far)")
     args = parser.parse_args(argv)
 
     from smokeclean.tables import markdown_table
@@ -107,6 +110,8 @@ def main(argv=None) -> int:
                               "--dask", "local"])
                 rows.append([sensor, "smokeclean batch --dask local", f"{args.scans / dask:.1f}",
                              f"{dask:.1f}", ""])
+            if args.no_peer:
+                continue
             peer = timed([sys.executable, "-c", PEER, str(session / "scans"),
                           str(Path(tmp) / sensor / "peer")])
             rows.append([sensor, "peer: Open3D read + ROR(6, 0.15) + write, one process",

@@ -432,7 +432,7 @@ def _split_recording(folder: Path, files: int = 3, per_file: int = 2, overlap: b
     for k in range(files):
         bag = Bag("rosbag1")
         for j in range(per_file):
-            i = k * per_file + j - (k if overlap else 0)
+            i = j * files + k if overlap else k * per_file + j  # overlap: interleaved in time
             stamp = T0_NS + int(i * 1e9 / RATE_HZ)
             bag.add(POINTS, stamp, bag.cloud(_structured(box_tunnel_scan(
                 seed=i, beams=8, columns=256)), stamp))

@@ -78,5 +78,5 @@ def test_apf_and_batch_accept_an_empty_scan(tmp_path):
     assert invoke("apf", session).exit_code == 0
     result = invoke("batch", session, "-o", tmp_path / "out", "-j", "1")
     assert result.exit_code == 0, result.output
-    clean = smokeclean.load(tmp_path / "out" / "s" / "scans" / "000001.clean.pcd")
+    clean = smokeclean.load(tmp_path / "out" / "s" / "clean" / "scans" / "000001.pcd")
     assert len(clean) == 0 and list(clean.fields) == list(empty.fields)

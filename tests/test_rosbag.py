@@ -612,6 +612,19 @@ def test_odometry_from_tf_chain(tmp_path, fmt):
     np.testing.assert_allclose(poses, expected, atol=1e-9)
 
 
+def test_odometry_with_repeated_stamps_gives_one_pose_a_stamp(tmp_path):
+    """Two odometry messages of one stamp gave a NaN velocity."""
+    bag = Bag(ROSBAG1)
+    # the third message repeats the second's stamp
+    for k, (seconds, x) in enumerate(((0, 0.0), (1, 0.5), (1, 9.0), (3, 1.0))):
+        bag.add("/odom", T0_NS + k, bag.odometry(T0_NS + seconds * 10**9, (x, 0, 0),
+                                                 (0, 0, 0, 1)))
+    bag.add(POINTS, T0_NS, bag.cloud(rich_points(3, 0), T0_NS))
+    trajectory = bags.read_odometry(bag.write(tmp_path))
+    np.testing.assert_allclose(trajectory.times_s - T0_NS / 1e9, [0, 1, 3])
+    np.testing.assert_allclose(trajectory.positions_m[:, 0], [0.0, 0.5, 1.0])
+
+
 def test_no_pose_source_gives_none(tmp_path):
     bag = Bag(ROSBAG2_SQLITE3)
     bag.add(POINTS, T0_NS, bag.cloud(rich_points(3, 0), T0_NS))

@@ -218,3 +218,16 @@ def test_a_cleaned_bag_is_a_bag_batch_takes_again_and_map_reads(tmp_path, fmt):
     assert carved["scans"] == SCANS
     assert carved["points"] == len(smokeclean.load(tmp_path / "maps" / "mission.map.clean.pcd"))\
         + len(smokeclean.load(tmp_path / "maps" / "mission.map.smoke.pcd"))
+
+
+def test_the_trees_follow_the_sessions_files(tmp_path):
+    """A poses.txt edited without changing a pose reaches the trees; nothing is cleaned."""
+    source = folder_session(tmp_path / "run1")
+    out = tmp_path / "out"
+    assert invoke("batch", source, "-o", out, "-j", "1").exit_code == 0
+    (source / "poses.txt").write_text("# KITTI poses\n" + (source / "poses.txt").read_text())
+    again = invoke("batch", source, "-o", out, "-j", "1")
+    assert f"cleaned 0, up to date {SCANS}" in again.output
+    for tree in ("clean", "smoke"):
+        assert (out / "run1" / tree / "poses.txt").read_bytes() == \
+            (source / "poses.txt").read_bytes()

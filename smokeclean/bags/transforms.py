@@ -159,8 +159,8 @@ def _static_mount(tree: dict[str, _Edge], child: str, sensor: str,
 
 def _odometry(reader: AnyReader, path: str,
               topic: str) -> tuple[np.ndarray, str, np.ndarray] | None:
-    """(stamps ns, child frame, world_T_child) of an Odometry topic sorted by stamp; None if
-    empty."""
+    """(stamps ns, child frame, world_T_child) of an Odometry topic sorted by stamp, one pose a
+    stamp (the first logged of equal stamps); None if empty."""
     stamps, translations, quaternions, children = [], [], [], set()
     connections = [c for c in reader.connections if c.topic == topic]
     for connection, _, raw in messages(reader, path, connections):
@@ -177,6 +177,8 @@ def _odometry(reader: AnyReader, path: str,
         raise InputError(f"{path}: {topic} gives poses of several frames ({', '.join(children)}); "
                          f"use an odometry topic of one frame")
     order = np.argsort(np.array(stamps, dtype=np.int64), kind="stable")
+    times = np.array(stamps, dtype=np.int64)[order]
+    order = order[np.r_[True, np.diff(times) > 0]]  # of equal stamps the first stays, as in TF
     rotations = _rotations(quaternions, f"{path}: {topic}")
     poses = _matrices(np.array(translations)[order], rotations[order])
     return np.array(stamps, dtype=np.int64)[order], children.pop(), poses

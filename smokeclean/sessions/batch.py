@@ -212,6 +212,14 @@ def _pictures(ref: ScanRef, result, out: SessionOutput, pictures: Pictures) -> d
     return drawn
 
 
+def _folders(tree: Path) -> list[Path]:
+    """``tree`` and the folders in it, but the scratch folders of writes in progress."""
+    if not tree.is_dir():
+        return []
+    return [tree, *(path for path in tree.rglob("*") if path.is_dir() and ".tmp-" not in
+                    str(path.relative_to(tree)))]
+
+
 def _read_report(path: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
@@ -232,8 +240,8 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
     from smokeclean.sessions.runner import run_each
 
     out = SessionOutput(out_root / session.name)
-    for folder in (out.root, out.reports, *(session.tree_root(out.tree(kind)).parent
-                                           for kind in TREES)):
+    for folder in (out.root, out.reports, *(folder for kind in TREES
+                                           for folder in _folders(out.tree(kind)))):
         remove_stale_temporaries(folder)
     plans = plan_session(session, config, velocity_mps, pictures)
     run = SessionRun(session, out, plans, drop_failed=drop_failed)
@@ -319,7 +327,10 @@ def _write_cleaned(run: SessionRun) -> None:
     session, out = run.session, run.out
     reports = [None if p.ref.name in run.failed else _read_report(out.report(p.ref))
                for p in run.plans]
+    files = [path for role, path in session.inputs() if role != "the scan" and path.is_file()]
     made = {"input": [session.identity(ref) for ref in session.scans[:1]],
+            "files": [[path.name, path.stat().st_size, path.stat().st_mtime_ns]
+                      for path in files],
             "scans": [None if r is None else {kind: record["sha256"] for kind, record in
                                               r["outputs"].items()} for r in reports],
             "failed_scans": "dropped" if run.drop_failed else "passed through"}

@@ -98,8 +98,6 @@ class FolderSource(ScanSource):
         they were (other files as they are); a scan that failed is copied into ``clean/`` as
         it is, and left out of ``smoke/``. Scan files of a tree that are no scan of the session
         are removed."""
-        from smokeclean.io.atomic import remove_stale_temporaries
-
         kept = {"clean": [i for i, ref in enumerate(self.scans)
                           if ref.name not in failed or not drop_failed],
                 "smoke": [i for i, ref in enumerate(self.scans) if ref.name not in failed]}
@@ -112,7 +110,6 @@ class FolderSource(ScanSource):
             folders = {(tree / self._relative(ref)).parent for ref in self.scans}
             wanted = {tree / self._relative(self.scans[i]) for i in kept[kind]}
             for folder in folders:
-                remove_stale_temporaries(folder)
                 for path in cloud_files(folder) if folder.is_dir() else []:
                     if path not in wanted:
                         path.unlink()
