@@ -75,6 +75,7 @@ class SessionRun:
     up_to_date: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
     warnings: dict[str, list[str]] = field(default_factory=dict)  # scan -> its report's
+    reports: dict[str, dict] = field(default_factory=dict)  # scan -> its report, when it has one
     drop_failed: bool = False  # leave failed scans out of the cleaned bag
     error: str | None = None  # why the session's summary, poses or bag could not be written
 
@@ -284,7 +285,7 @@ def _preload() -> None:
 
 def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -> None:
     """summary.json, summary.csv and the session histogram; ``finished``: the reports of the
-    scans found up to date (the others are read back from disk)."""
+    scans found up to date (the others are read back from disk, all kept in ``run.reports``)."""
     from smokeclean.outputs.session_summary import (
         summary_row,
         summary_texts,
@@ -300,6 +301,7 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
             _read_report(out.report(ref))
         if report is not None:
             reports.append(report)
+            run.reports[ref.name] = report
             if report.get("warnings"):
                 run.warnings[ref.name] = list(report["warnings"])
         rows.append(summary_row(ref.name, ref.index, ref.time_s, report,
@@ -325,8 +327,7 @@ def _write_cleaned(run: SessionRun) -> None:
     from smokeclean.outputs.session_summary import write_if_changed
 
     session, out = run.session, run.out
-    reports = [None if p.ref.name in run.failed else _read_report(out.report(p.ref))
-               for p in run.plans]
+    reports = [run.reports.get(p.ref.name) for p in run.plans]
     files = [path for role, path in session.inputs() if role != "the scan" and path.is_file()]
     made = {"input": [session.identity(ref) for ref in session.scans[:1]],
             "files": [[path.name, path.stat().st_size, path.stat().st_mtime_ns]
