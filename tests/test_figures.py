@@ -229,7 +229,7 @@ def test_batch_samples_each_scan_on_the_scale_its_threshold_used(tmp_path):
     result = CliRunner().invoke(cli, ["batch", str(tmp_path / "mixed"), "-o", str(out), "-j",
                                       "1", "--rate", "10"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
-    reports = [json.loads((out / "mixed" / "scans" / f"{i:06d}.report.json").read_text())
+    reports = [json.loads((out / "mixed" / "reports" / f"{i:06d}.report.json").read_text())
                for i in range(4)]
     for i, report in enumerate(reports):
         sample = report["intensity_sample"]

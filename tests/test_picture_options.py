@@ -50,11 +50,11 @@ def test_batch_histograms_is_figures(tmp_path):
     for flag in ("--figures", "--histograms"):
         out = tmp_path / flag.strip("-")
         assert invoke("batch", session, "-o", out, "-j", "1", "--rate", "10", flag).exit_code == 0
-        assert sorted(p.name for p in (out / "run" / "scans").glob("*.weibull.png")) == [
+        assert sorted(p.name for p in (out / "run" / "reports").glob("*.weibull.png")) == [
             "000000.weibull.png", "000001.weibull.png", "000002.weibull.png"]
-        assert "weibull" in _outputs(out / "run" / "scans" / "000000.report.json")
-    figures = (tmp_path / "figures" / "run" / "scans" / "000001.weibull.png").read_bytes()
-    assert figures == (tmp_path / "histograms" / "run" / "scans" / "000001.weibull.png"
+        assert "weibull" in _outputs(out / "run" / "reports" / "000000.report.json")
+    figures = (tmp_path / "figures" / "run" / "reports" / "000001.weibull.png").read_bytes()
+    assert figures == (tmp_path / "histograms" / "run" / "reports" / "000001.weibull.png"
                        ).read_bytes()
 
 
@@ -93,7 +93,7 @@ def test_batch_screenshots_per_scan_and_a_change_of_framing_redoes_them(renderer
     common = ("batch", session, "-o", out, "-j", "1", "--rate", "10", "--screenshots")
     first = invoke(*common)
     assert first.exit_code == 0, first.output
-    scans = out / "run" / "scans"
+    scans = out / "run" / "reports"
     assert sorted(p.name for p in scans.glob("*.png")) == ["000000.png", "000001.png"]
     report = json.loads((scans / "000000.report.json").read_text())
     assert "screenshot" in report["outputs"] and "weibull" not in report["outputs"]

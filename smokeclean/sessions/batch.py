@@ -76,8 +76,8 @@ class SessionRun:
     failed: dict[str, str] = field(default_factory=dict)
     warnings: dict[str, list[str]] = field(default_factory=dict)  # scan -> its report's
     reports: dict[str, dict] = field(default_factory=dict)  # scan -> its report, when it has one
-    drop_failed: bool = False  # leave failed scans out of the cleaned bag
-    error: str | None = None  # why the session's summary, poses or bag could not be written
+    drop_failed: bool = False  # leave failed scans out of clean/
+    error: str | None = None  # why the session's summary or trees could not be written
 
 
 def config_digest(config: Config | dict) -> str:
