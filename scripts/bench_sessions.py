@@ -102,12 +102,12 @@ class SimSession(NamedTuple):
 def load_session(variant: Variant, cache: Path | None) -> SimSession:
     """The simulated session, from ``cache`` when it holds it (written there otherwise)."""
     from smokeclean.io import load
-    from smokeclean.sessions.poses import read_poses
     from smokeclean.sim import simulate_session, write_session
+    from smokeclean.trajectories import read_trajectory
 
     folder = cache / variant.folder if cache else None
     if folder is not None and (folder / "poses.txt").is_file():
-        trajectory = read_poses(folder / "poses.txt")
+        trajectory = read_trajectory(folder / "poses.txt")
         scans = [load(folder / "scans" / f"{i:06d}.pcd") for i in range(len(trajectory))]
         return SimSession(scans, trajectory.poses, trajectory.times_s)
     session = simulate_session(variant.sensor, variant.scene, variant.aerosol,
