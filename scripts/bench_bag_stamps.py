@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from smokeclean.bags import scan_stamps
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

@@ -215,7 +215,7 @@ def row(name: str, method: str, counts: SessionCounts, ms: list[float]) -> list[
 
 
 def markdown(rows: list[list[str]]) -> str:
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     return markdown_table(ROW_HEADER, rows, [False, False] + [True] * (len(ROW_HEADER) - 2))
 
@@ -292,7 +292,7 @@ def cost_row(variant: Variant, cache: Path | None, options: dict) -> list[str]:
 
 
 def cost_table(rows: list[list[str]]) -> str:
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     return markdown_table(COST_HEADER, rows, [False] + [True] * (len(COST_HEADER) - 1))
 

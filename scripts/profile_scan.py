@@ -112,8 +112,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from smokeclean.config import resolve
-    from smokeclean.outputs.tables import markdown_table
     from smokeclean.pipeline import preload, run
+    from smokeclean.tables import markdown_table
 
     _, config = resolve(args.preset)
     preload()
