@@ -78,7 +78,7 @@ import smokeclean
 from smokeclean.config import preset_config
 from smokeclean.filters.neighbors import query_workers
 from smokeclean.maps.clean import clean_map
-from smokeclean.maps.trajectory import read_trajectory
+from smokeclean.trajectories import read_trajectory
 from smokeclean.shared_arrays import MEMORY_FOLDER
 
 cloud = smokeclean.load({str(DATA / "map.pcd")!r})
