@@ -105,8 +105,8 @@ def test_an_empty_map_is_refused_naming_the_map(tmp_path):
     empty = tmp_path / "empty.pcd"
     smokeclean.save(box_tunnel_scan(beams=4, columns=8).select(np.zeros(32 + 400, bool)), empty)
     result = invoke("map", empty, "-o", tmp_path / "out")
-    assert lines(result, "error") == [f"smokeclean: error: {empty}: the map holds 0 points; "
-                                      "there is nothing to clean"]
+    assert lines(result, "error") == [f"smokeclean: error: {empty} holds 0 points; there is "
+                                      "nothing to clean"]
 
 
 def _bag(tmp_path: Path, topics=(POINTS,), tf: bool = False, empty_topic: str | None = None):

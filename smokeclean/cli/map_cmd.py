@@ -14,7 +14,7 @@ from smokeclean.cli.common import (
     resolve_config,
     warning_line,
 )
-from smokeclean.errors import InputError, SmokecleanError
+from smokeclean.errors import SmokecleanError
 from smokeclean.workers import default_jobs
 
 MAP_FORMATS = ("pcd", "ply", "las", "laz")
@@ -119,13 +119,8 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
         trajectory_info = {"path": str(trajectory_path), "poses": len(trajectory)}
     remove_stale_temporaries(out_dir)
     with progress(range(1), unit=" tiles", total=None) as bar:
-        try:
-            result = clean_map(cloud, config, positions, tile_size_m=tile_size_m,
-                               jobs=jobs or default_jobs(), advance=bar.update)
-        except InputError as error:  # a refusal of what the map holds: name the map
-            if str(map_path) in str(error):
-                raise
-            raise InputError(f"{map_path}: {error}") from None
+        result = clean_map(cloud, config, positions, tile_size_m=tile_size_m,
+                           jobs=jobs or default_jobs(), advance=bar.update)
     paths = write_map_outputs(result, map_path, out_dir, ext=ext, marked=marked,
                               trajectory=trajectory_info)
     _print_result(map_path.name, result, paths)

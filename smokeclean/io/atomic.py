@@ -43,17 +43,18 @@ def unwritable(target: str | os.PathLike, error: OSError) -> OutputError:
 
 
 def check_folder_writable(folder: str | os.PathLike) -> Path:
-    """Create ``folder`` if needed and write (and remove) a temporary file in it: one
-    OutputError line up front for a folder that is a file, read-only or full."""
+    """One OutputError line up front for an output folder that is a file, read-only or full:
+    write (and remove) a temporary file in it, or, while it does not exist, in the folder it
+    would be created in (nothing is created)."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"output folder {folder} is a file; pass a folder with -o")
     _check_parents(folder)
+    where = next(p for p in (folder, *folder.parents) if p.exists())
     try:
-        folder.mkdir(parents=True, exist_ok=True)
         with _signals_held():
             fd, name = tempfile.mkstemp(prefix=f".write-test.tmp-{_HOST}-{os.getpid()}-",
-                                        dir=folder)
+                                        dir=where)
         try:
             os.write(fd, bytes(4096))
         finally:
