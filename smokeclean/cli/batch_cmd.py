@@ -77,8 +77,9 @@ def _executor(jobs: int, dask: str | None):
 @config_options
 @click.option("--topic", help="PointCloud2 topic of a bag [default: its only one].")
 @click.option("--poses", "poses_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Pose file (TUM or KITTI) for a single session, e.g. the KITTI odometry "
-                   "poses of a velodyne/ folder.")
+              help="Trajectory of a single session (TUM, KITTI with its times.txt, LIO-SAM "
+                   "transformations.pcd, KISS-ICP _poses.npy), e.g. the KITTI odometry poses of "
+                   "a velodyne/ folder, or a bag's poses (TUM).")
 @click.option("--rate", "rate_hz", type=click.FloatRange(0, 1000, min_open=True),
               help="Scan rate (Hz) for sessions whose scans carry no times.")
 @click.option("--force", is_flag=True, help="Redo every scan, even those up to date.")
