@@ -7,9 +7,10 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded
+from smokeclean.cli.common import guarded, warning_line
 
 SENSOR_NAMES = ("vlp16", "hdl32", "vlp32c", "os1-64", "os0-128")
+MAP_KINDS = ("pcl", "dlo", "dlio", "liosam", "fastlio", "first")
 SCENE_NAMES = ("tunnel", "junction", "yard", "road")
 INTENSITY_MODEL_NAMES = ("velodyne", "ouster", "legacy")
 AEROSOL_HELP = ("none, or a '+'-joined list of smoke, haze, dust, snow (e.g. smoke+dust); "
@@ -40,6 +41,19 @@ def _common(command):
     command = click.option("--scene", type=click.Choice(SCENE_NAMES), default="tunnel",
                            show_default=True)(command)
     return command
+
+
+def _motion(frames_default: int):
+    """--frames, --speed and --rate of a simulated drive."""
+    def decorate(command):
+        command = click.option("--rate", type=click.FloatRange(0, 100, min_open=True),
+                               default=10.0, show_default=True, help="Scan rate, Hz.")(command)
+        command = click.option("--speed", type=click.FloatRange(0, 20), default=1.2,
+                               show_default=True, help="Robot speed along the route, m/s.")(
+            command)
+        return click.option("--frames", type=click.IntRange(min=1), default=frames_default,
+                            show_default=True)(command)
+    return decorate
 
 
 def _share(clouds) -> float:
@@ -90,11 +104,7 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
 @sim.command("session")
 @click.option("--sensor", type=click.Choice(SENSOR_NAMES), default="vlp16", show_default=True)
 @_common
-@click.option("--frames", type=click.IntRange(min=1), default=10, show_default=True)
-@click.option("--speed", type=click.FloatRange(0, 20), default=1.2, show_default=True,
-              help="Robot speed along the route, m/s.")
-@click.option("--rate", type=click.FloatRange(0, 100, min_open=True), default=10.0,
-              show_default=True, help="Scan rate, Hz.")
+@_motion(10)
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd.")
 @click.option("--overwrite", is_flag=True, help="Write into a folder that is not empty.")
@@ -131,6 +141,66 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
     points = sum(len(c) for c in result.scans)
     click.echo(f"{output}: {frames} scans, {points} points, {100 * _share(result.scans):.1f} % "
                f"aerosol, map {len(result.map)} points, {seconds:.2f} s")
+
+
+@sim.command("map")
+@click.option("--kind", type=click.Choice(MAP_KINDS), required=True,
+              help="Whose map: pcl (PCL VoxelGrid of every scan), dlo, dlio, liosam, fastlio, "
+                   "first (first point per voxel, as map --session --voxel).")
+@click.option("--leaf", "leaf_m", type=float, default=None,
+              help="Leaf (m): the VoxelGrid leaf (pcl, first), save_pcd's leaf (dlo, dlio), "
+                   "the surface leaf (liosam; edges half of it); fastlio takes none. "
+                   "[default: pcl 0.1, dlo 0.25, dlio 0.25, liosam 0.4, first 0.1]")
+@click.option("--sensor", type=click.Choice(SENSOR_NAMES), default="vlp16", show_default=True)
+@_common
+@_motion(40)
+@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for the map and the files its system writes beside it.")
+@click.option("--overwrite", is_flag=True, help="Write into a folder that is not empty.")
+@guarded
+def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aerosol: str,
+                seed: int, intensity_model: str | None, frames: int, speed: float, rate: float,
+                output: Path, overwrite: bool) -> None:
+    """Simulate a session and save its map as a SLAM system saves it, labelled.
+
+    Writes the system's files (dlo: dlo_map.pcd, kitti_traj.txt; dlio: dlio_map.pcd,
+    poses_tum.txt; liosam: GlobalMap.pcd, CornerMap.pcd, SurfMap.pcd, trajectory.pcd,
+    transformations.pcd; fastlio: scans.pcd, poses_tum.txt; pcl and first: map.pcd, poses.txt)
+    and simulation.json. Every map point has a label field (0 environment, 1 aerosol,
+    2 small object) and a source field: the majority of the returns that made it.
+
+    \b
+    Examples:
+      smokeclean sim map --kind dlo --leaf 0.25 --sensor vlp16 --aerosol smoke+dust -o dlo/
+      smokeclean map dlo/dlo_map.pcd --trajectory dlo/kitti_traj.txt -o cleaned/
+      smokeclean sim map --kind liosam --sensor os1-64 --scene junction --aerosol dust -o ls/
+      smokeclean sim map --kind pcl --leaf 0.05 --scene yard --aerosol dust --speed 3 -o pcl/
+    """
+    from smokeclean.errors import ConfigError
+    from smokeclean.sim import simulate_session
+    from smokeclean.sim.maps import build_map, check_leaf, summary, write_map
+    from smokeclean.sim.session import check_session_folder
+
+    try:
+        leaf_m = check_leaf(kind, leaf_m)
+    except ConfigError as error:
+        raise click.BadParameter(str(error), param_hint="'--leaf'") from None
+    check_session_folder(output, overwrite)
+    start = time.perf_counter()
+    session = simulate_session(sensor, scene, aerosol, frames=frames, speed_mps=speed,
+                               rate_hz=rate, seed=seed, intensity_model=intensity_model)
+    slam_map = build_map(session, kind, leaf_m)
+    about = {"sensor": sensor, "scene": scene, "aerosol": aerosol, "seed": seed,
+             "intensity_model": intensity_model, "frames": frames, "speed_mps": speed,
+             "rate_hz": rate}
+    write_map(slam_map, output, about)
+    facts = summary(slam_map)
+    click.echo(f"{output / slam_map.map_file}: {facts['points']} points, "
+               f"{100 * facts['aerosol_share']:.1f} % aerosol, {len(slam_map.keyframes)} of "
+               f"{frames} scans, trajectory {output / slam_map.trajectory_file}, "
+               f"{time.perf_counter() - start:.2f} s")
+    for note in slam_map.notes:
+        warning_line(note)
 
 
 @sim.command("stats")
