@@ -43,15 +43,21 @@ def _common(command):
     return command
 
 
-def _motion(frames_default: int):
-    """--frames, --speed and --rate of a simulated drive."""
+def _drive(frames_default: int):
+    """The options of a simulated drive: --sensor, those of :func:`_common`, --frames, --speed,
+    --rate, and --overwrite (of the output folder)."""
     def decorate(command):
+        command = click.option("--overwrite", is_flag=True,
+                               help="Write into a folder that is not empty.")(command)
         command = click.option("--rate", type=click.FloatRange(0, 100, min_open=True),
                                default=10.0, show_default=True, help="Scan rate, Hz.")(command)
         command = click.option("--speed", type=click.FloatRange(0, 20), default=1.2,
                                show_default=True, help="Robot speed along the route, m/s.")(
             command)
-        return click.option("--frames", type=click.IntRange(min=1), default=frames_default,
+        command = click.option("--frames", type=click.IntRange(min=1), default=frames_default,
+                               show_default=True)(command)
+        command = _common(command)
+        return click.option("--sensor", type=click.Choice(SENSOR_NAMES), default="vlp16",
                             show_default=True)(command)
     return decorate
 
@@ -102,12 +108,9 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
 
 
 @sim.command("session")
-@click.option("--sensor", type=click.Choice(SENSOR_NAMES), default="vlp16", show_default=True)
-@_common
-@_motion(10)
+@_drive(10)
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd.")
-@click.option("--overwrite", is_flag=True, help="Write into a folder that is not empty.")
 @click.option("--walkers", type=click.IntRange(0, 10), default=0, show_default=True,
               help="People walking through the scene (source walker, label 2).")
 @click.option("--vehicles", type=click.IntRange(0, 10), default=0, show_default=True,
@@ -151,12 +154,9 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
               help="Leaf (m): the VoxelGrid leaf (pcl, first), save_pcd's leaf (dlo, dlio), "
                    "the surface leaf (liosam; edges half of it); fastlio takes none. "
                    "[default: pcl 0.1, dlo 0.25, dlio 0.25, liosam 0.4, first 0.1]")
-@click.option("--sensor", type=click.Choice(SENSOR_NAMES), default="vlp16", show_default=True)
-@_common
-@_motion(40)
+@_drive(40)
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for the map and the files its system writes beside it.")
-@click.option("--overwrite", is_flag=True, help="Write into a folder that is not empty.")
 @guarded
 def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aerosol: str,
                 seed: int, intensity_model: str | None, frames: int, speed: float, rate: float,

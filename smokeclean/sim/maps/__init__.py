@@ -79,14 +79,16 @@ def build_map(session, kind: str, leaf_m: float | None = None, sensor=None) -> S
 
 
 def summary(slam_map: SlamMap) -> dict:
-    """What a map is made of: points, aerosol share, keyframes, files, notes."""
+    """What a map is made of: points, aerosol share, keyframes, files, notes, and every scan's
+    sensor position in the map's frame (the truth, also where no trajectory file has it)."""
     label = slam_map.cloud.fields["label"]
     return {"kind": slam_map.kind, "leaf_m": slam_map.leaf_m, "map": slam_map.map_file,
             "trajectory": slam_map.trajectory_file, "points": int(len(label)),
             "aerosol_share": float(np.mean(label == 1)) if len(label) else 0.0,
             "object_share": float(np.mean(label == 2)) if len(label) else 0.0,
             "keyframes": [int(k) for k in slam_map.keyframes],
-            "files": sorted(slam_map.files), "notes": slam_map.notes}
+            "files": sorted(slam_map.files), "notes": slam_map.notes,
+            "scan_positions_m": np.round(slam_map.scan_positions_m, 6).tolist()}
 
 
 def write_map(slam_map: SlamMap, folder: str | os.PathLike, about: dict | None = None) -> Path:

@@ -47,26 +47,36 @@ DLO_SUBMAP_LEAF_M = 0.5    # DLO preprocessing/voxelFilter/submap/res
 MAP_LEAF_M = 0.25          # DLO mapNode/leafSize, DLIO map/sparse/leafSize
 
 
-def _scans(session):
+def _keyframe_map(session, leaf_m: float, scan_leaf_m: float | None,
+                  world_leaves_m: tuple[float, ...], median_range_m, distance_m):
+    """(returns, odometry poses, keyframes, map points, notes) of a DLO-like map: each scan
+    cropped, and voxelised at ``scan_leaf_m`` in the sensor frame when given; keyframes by
+    ``distance_m`` of the spaciousness of ``median_range_m`` of those scans; each keyframe moved
+    into the odometry frame and voxelised at each of ``world_leaves_m``; the whole map voxelised
+    at ``leaf_m``."""
     returns = SessionReturns.of(session.scans)
-    cropped = [crop_box(MapPoints.of_scan(scan, first), CROP_HALF_SIZE_M)
-               for scan, first in zip(session.scans, returns.first)]
-    return returns, cropped
+    scans = [crop_box(MapPoints.of_scan(scan, first), CROP_HALF_SIZE_M)
+             for scan, first in zip(session.scans, returns.first)]
+    if scan_leaf_m is not None:
+        scans = [points.voxelised(scan_leaf_m)[0] for points in scans]
+    odom = odometry_poses(session.poses)
+    medians = np.array([median_range_m(p.xyz) if len(p) else 0.0 for p in scans])
+    keys = dlo_keyframes(odom, distance_m(spaciousness(medians)))
+    parts = []
+    for k in keys:
+        points = scans[k].moved(odom[k])
+        for world_leaf_m in world_leaves_m:
+            points = points.voxelised(world_leaf_m)[0]
+        parts.append(points)
+    points, notes = saved_map(parts, leaf_m)
+    return returns, odom, keys, points, notes
 
 
 def build_dlo(session, leaf_m: float, sensor=None) -> SlamMap:
     """DLO's saved map at ``save_pcd`` leaf ``leaf_m`` (see the module docstring)."""
-    returns, cropped = _scans(session)
-    odom = odometry_poses(session.poses)
-    scans = [points.voxelised(SCAN_LEAF_M)[0] for points in cropped]
-    medians = [float(np.median(np.linalg.norm(p.xyz, axis=1))) if len(p) else 0.0
-               for p in scans]
-    keys = dlo_keyframes(odom, dlo_distance_m(spaciousness(np.array(medians))))
-    parts = []
-    for k in keys:
-        submap, _ = scans[k].moved(odom[k]).voxelised(DLO_SUBMAP_LEAF_M)
-        parts.append(submap.voxelised(MAP_LEAF_M)[0])
-    points, notes = saved_map(parts, leaf_m)
+    returns, odom, keys, points, notes = _keyframe_map(
+        session, leaf_m, SCAN_LEAF_M, (DLO_SUBMAP_LEAF_M, MAP_LEAF_M),
+        lambda xyz: float(np.median(np.linalg.norm(xyz, axis=1))), dlo_distance_m)
     cloud = labelled(points, returns, {"intensity": points.values["intensity"]})
     files = {"dlo_map.pcd": cloud,
              "kitti_traj.txt": TrajectoryFile(Trajectory(odom[1:]), "kitti")}
@@ -76,16 +86,9 @@ def build_dlo(session, leaf_m: float, sensor=None) -> SlamMap:
 
 def build_dlio(session, leaf_m: float, sensor=None) -> SlamMap:
     """DLIO's saved map at ``save_pcd`` leaf ``leaf_m`` (see the module docstring)."""
-    returns, cropped = _scans(session)
-    odom = odometry_poses(session.poses)
-    medians = [float(np.median(np.hypot(p.xyz[:, 0], p.xyz[:, 1]))) if len(p) else 0.0
-               for p in cropped]
-    keys = dlo_keyframes(odom, dlio_distance_m(spaciousness(np.array(medians))))
-    parts = []
-    for k in keys:
-        deskewed, _ = cropped[k].moved(odom[k]).voxelised(SCAN_LEAF_M)
-        parts.append(deskewed.voxelised(MAP_LEAF_M)[0])
-    points, notes = saved_map(parts, leaf_m)
+    returns, odom, keys, points, notes = _keyframe_map(
+        session, leaf_m, None, (SCAN_LEAF_M, MAP_LEAF_M),
+        lambda xyz: float(np.median(np.hypot(xyz[:, 0], xyz[:, 1]))), dlio_distance_m)
     n = len(points)
     cloud = labelled(points, returns, {"intensity": points.values["intensity"],
                                        "t": np.zeros(n, np.uint32),
