@@ -1,0 +1,415 @@
+#!/usr/bin/env python
+"""Every preset on SLAM maps built the way each system builds them, with and without their
+trajectories, on a tuning set and a held-out set decided before any tuning.
+
+The split holds out whole factors, not seeds (TUNING_* and HELD_OUT_* below):
+
+* tuning: kinds ``pcl`` (PCL VoxelGrid), ``first`` (first point per voxel), ``fastlio``;
+  sensors ``vlp16``, ``os1-64``; scenes ``tunnel``, ``yard``; seeds 0 and 1. A tuning map has
+  none of the held-out factors;
+* held out: kinds ``dlo``, ``dlio``, ``liosam``; sensors ``hdl32``, ``vlp32c``, ``os0-128``;
+  scenes ``junction``, ``road``; seeds 20 and 21. A held-out map has at least one held-out
+  factor (its kind, sensor or scene) and a held-out seed.
+
+Each session is simulated once (SessionSpec: the drive, the aerosol, the seed) and every map of
+the grid built from it (MapSpec: kind and leaf). The aerosol load of the maps spans about 1 %
+to 45 % of their points: thin smoke and FAST-LIO's 2 m blind radius around drone dust give the
+light end, dust around a slowly moving drone in voxel maps (dust drawn anew every frame fills
+new voxels while the walls fill the same ones) the heavy end. Sessions drive at 1.2 m/s in the
+drifts and 3-5 m/s outdoors and are simulated at 2.5-5 scans/s (every second to fourth scan of
+a 10 Hz sensor), so that 15-30 scans cover 7-30 m and the keyframe maps (DLO, DLIO, LIO-SAM)
+have several keyframes; one heavy-dust session runs at 10 Hz and 0.3 m/s (a drone hovering in
+its own dust). Each map is cleaned through ``smokeclean.maps.clean.clean_map`` (what ``smokeclean
+map`` runs) for every preset, once with the trajectory file its system writes (read by
+``smokeclean.maps.trajectory.read_trajectory``) and once without.
+
+Metrics (aerosol positive): P, R, F1, environment kept, environment within 5 m of the
+trajectory kept (the true sensor positions of every scan), small objects kept, removed share,
+seconds of ``clean_map``; per map and pooled (counts summed).
+
+    python scripts/bench_map_kinds.py --cache /tmp/bmk            # the full grid
+    python scripts/bench_map_kinds.py --cache /tmp/bmk --quick    # three maps
+    python scripts/bench_map_kinds.py --cache /tmp/bmk --analyse  # and why default does what
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+PRESETS = ("default", "paper", "ror", "sor", "dror", "dsor", "lior", "lidror")
+TUNING_KINDS, HELD_OUT_KINDS = ("pcl", "first", "fastlio"), ("dlo", "dlio", "liosam")
+TUNING_SENSORS, HELD_OUT_SENSORS = ("vlp16", "os1-64"), ("hdl32", "vlp32c", "os0-128")
+TUNING_SCENES, HELD_OUT_SCENES = ("tunnel", "yard"), ("junction", "road")
+TUNING_SEEDS, HELD_OUT_SEEDS = (0, 1), (20, 21)
+NEAR_M = 5.0
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    sensor: str
+    scene: str
+    aerosol: str
+    frames: int
+    speed_mps: float
+    rate_hz: float
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return (f"{self.sensor}_{self.scene}_{self.aerosol}_f{self.frames}_v{self.speed_mps:g}"
+                f"_r{self.rate_hz:g}_s{self.seed}")
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    kind: str
+    leaf_m: float | None
+    session: SessionSpec
+
+    @property
+    def name(self) -> str:
+        leaf = "" if self.leaf_m is None else f"_{self.leaf_m:g}"
+        return f"{self.kind}{leaf}_{self.session.name}"
+
+    @property
+    def held_out(self) -> bool:
+        return (self.kind in HELD_OUT_KINDS or self.session.sensor in HELD_OUT_SENSORS
+                or self.session.scene in HELD_OUT_SCENES)
+
+
+def _maps(session: SessionSpec, kinds: dict) -> list[MapSpec]:
+    return [MapSpec(kind, leaf, session) for kind, leaves in kinds.items() for leaf in leaves]
+
+
+TUNING_MAP_KINDS = {"pcl": (0.05, 0.2), "first": (0.1,), "fastlio": (None,)}
+HELD_OUT_MAP_KINDS = {"dlo": (0.25, 0.5), "dlio": (0.1, 0.5), "liosam": (0.2, 0.4)}
+ALL_MAP_KINDS = {**TUNING_MAP_KINDS, **HELD_OUT_MAP_KINDS}
+
+S = SessionSpec
+TUNING_GRID = [
+    *_maps(S("vlp16", "tunnel", "smoke+dust", 30, 1.2, 2.5, 0), TUNING_MAP_KINDS),
+    *_maps(S("vlp16", "tunnel", "dust", 30, 0.3, 10.0, 1), TUNING_MAP_KINDS),
+    *_maps(S("vlp16", "yard", "smoke", 25, 3.0, 5.0, 0), TUNING_MAP_KINDS),
+    *_maps(S("os1-64", "tunnel", "smoke", 20, 1.2, 2.5, 1), TUNING_MAP_KINDS),
+    *_maps(S("os1-64", "yard", "dust", 20, 3.0, 5.0, 0), TUNING_MAP_KINDS),
+]
+HELD_OUT_GRID = [
+    # held out by kind only: the tuning sensors and scenes, held-out seeds
+    *_maps(S("vlp16", "tunnel", "smoke+dust", 30, 1.2, 2.5, 20), HELD_OUT_MAP_KINDS),
+    *_maps(S("os1-64", "yard", "dust", 20, 3.0, 5.0, 21), HELD_OUT_MAP_KINDS),
+    # held-out sensors and scenes: every kind
+    *_maps(S("hdl32", "junction", "smoke", 25, 1.2, 2.5, 20), ALL_MAP_KINDS),
+    *_maps(S("vlp32c", "road", "snow", 25, 5.0, 5.0, 20), ALL_MAP_KINDS),
+    *_maps(S("os0-128", "junction", "dust", 15, 1.2, 2.5, 21), ALL_MAP_KINDS),
+    *_maps(S("vlp16", "road", "smoke+snow", 25, 4.0, 5.0, 21), ALL_MAP_KINDS),
+    *_maps(S("hdl32", "yard", "dust", 25, 3.0, 5.0, 21), ALL_MAP_KINDS),
+]
+QUICK = ("pcl_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s0",
+         "dlo_0.25_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20",
+         "liosam_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20")
+
+
+def _check_split() -> None:
+    """The declared grid keeps to the split: no tuning map has a held-out factor or seed, every
+    held-out map has one of each."""
+    for spec in TUNING_GRID:
+        assert not spec.held_out and spec.session.seed in TUNING_SEEDS, spec.name
+    for spec in HELD_OUT_GRID:
+        assert spec.held_out and spec.session.seed in HELD_OUT_SEEDS, spec.name
+
+
+_check_split()
+
+
+# --- building (cached) ----------------------------------------------------------------------
+
+def _session_path(cache: Path, spec: SessionSpec) -> Path:
+    return cache / "sessions" / f"{spec.name}.npz"
+
+
+def load_session(cache: Path, spec: SessionSpec):
+    """The simulated session of ``spec``, from the cache or simulated and cached (scans, poses
+    and times in one npz)."""
+    from smokeclean.cloud import Cloud
+    from smokeclean.io.atomic import atomic_path
+    from smokeclean.sim import Session, simulate_session
+
+    path = _session_path(cache, spec)
+    if path.exists():
+        with np.load(path) as data:
+            bounds = np.r_[0, np.cumsum(data["sizes"])]
+            names = [n[len("field_"):] for n in data.files if n.startswith("field_")]
+            fields = {n: data[f"field_{n}"] for n in names}
+            scans = [Cloud({n: v[a:b] for n, v in fields.items()})
+                     for a, b in zip(bounds[:-1], bounds[1:])]
+            return Session(spec.sensor, spec.scene, spec.aerosol, spec.seed, scans,
+                           data["poses"], data["times"], None)
+    session = simulate_session(spec.sensor, spec.scene, spec.aerosol, frames=spec.frames,
+                               speed_mps=spec.speed_mps, rate_hz=spec.rate_hz, seed=spec.seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = list(session.scans[0].fields)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, sizes=[len(s) for s in session.scans], poses=session.poses,
+                     times=session.times,
+                     **{f"field_{n}": np.concatenate([s.fields[n] for s in session.scans])
+                        for n in names})
+    return session
+
+
+def map_folder(cache: Path, spec: MapSpec) -> Path:
+    return cache / "maps" / spec.name
+
+
+def build_session_maps(cache: Path, session: SessionSpec, specs: list[MapSpec]) -> float:
+    """Simulate ``session`` (if not cached) and write every map of ``specs`` not yet written;
+    the seconds spent building maps (simulation excluded)."""
+    from smokeclean.sim.maps import MANIFEST, build_map, write_map
+
+    todo = [s for s in specs if not (map_folder(cache, s) / MANIFEST).exists()]
+    if not todo:
+        return 0.0
+    loaded = load_session(cache, session)
+    total = 0.0
+    for spec in todo:
+        started = time.perf_counter()
+        slam_map = build_map(loaded, spec.kind, spec.leaf_m)
+        seconds = time.perf_counter() - started
+        total += seconds
+        about = {"sensor": session.sensor, "scene": session.scene, "aerosol": session.aerosol,
+                 "seed": session.seed, "frames": session.frames,
+                 "speed_mps": session.speed_mps, "rate_hz": session.rate_hz,
+                 "build_seconds": round(seconds, 3)}
+        write_map(slam_map, map_folder(cache, spec), about)
+    return total
+
+
+# --- cleaning and scoring ---------------------------------------------------------------------
+
+@dataclass
+class Run:
+    """One preset on one map, with or without the trajectory."""
+
+    map: str
+    preset: str
+    trajectory: bool
+    counts: object
+    removed: int
+    points: int
+    seconds: float
+    warnings: list
+
+
+def _near_offsets(positions: np.ndarray, scan_positions_m: np.ndarray) -> np.ndarray:
+    """Each point's offset from the nearest true sensor position (|offset| < 5 m: near)."""
+    from smokeclean.maps.origins import nearest_origins
+
+    index, _ = nearest_origins(positions, scan_positions_m)
+    return positions - scan_positions_m[index]
+
+
+def clean_one(cache: Path, spec: MapSpec) -> list[Run]:
+    """Every preset on the cached map of ``spec``, with and without its trajectory."""
+    import smokeclean
+    from smokeclean.analysis.metrics import count
+    from smokeclean.config import preset_config
+    from smokeclean.maps.clean import clean_map
+    from smokeclean.maps.trajectory import read_trajectory
+    from smokeclean.sim.maps import MANIFEST
+
+    folder = map_folder(cache, spec)
+    facts = json.loads((folder / MANIFEST).read_text())
+    cloud = smokeclean.load(folder / facts["map"])
+    trajectory = read_trajectory(folder / facts["trajectory"]).positions_m
+    labels = cloud.column("label")
+    offsets = _near_offsets(cloud.positions, np.asarray(facts["scan_positions_m"]))
+    runs = []
+    for preset in PRESETS:
+        config = preset_config(preset)
+        for with_trajectory in (True, False):
+            started = time.perf_counter()
+            result = clean_map(cloud, config, trajectory if with_trajectory else None, jobs=1)
+            seconds = time.perf_counter() - started
+            removed = result.smoke_mask
+            runs.append(Run(spec.name, preset, with_trajectory,
+                            count(labels, removed, offsets, near_m=NEAR_M), int(removed.sum()),
+                            len(cloud), seconds, list(result.warnings)))
+    return runs
+
+
+# --- tables -------------------------------------------------------------------------------------
+
+def _f(value: float, pct: bool = False) -> str:
+    if value != value:
+        return "n/a"
+    return f"{100 * value:.2f}" if pct else f"{value:.3f}"
+
+
+def _markdown(header: list[str], rows: list[list[str]]) -> str:
+    from smokeclean.outputs.tables import markdown_table
+
+    return markdown_table(header, rows, [False] + [True] * (len(header) - 1))
+
+
+def maps_table(cache: Path, specs: list[MapSpec]) -> str:
+    from smokeclean.sim.maps import MANIFEST
+
+    rows = []
+    for spec in specs:
+        facts = json.loads((map_folder(cache, spec) / MANIFEST).read_text())
+        s = spec.session
+        rows.append([spec.name, spec.kind, "-" if spec.leaf_m is None else f"{spec.leaf_m:g}",
+                     s.sensor, s.scene, s.aerosol, str(s.frames), str(len(facts["keyframes"])),
+                     str(facts["points"]), f"{100 * facts['aerosol_share']:.1f}",
+                     f"{100 * facts['object_share']:.1f}"])
+    return _markdown(["map", "kind", "leaf m", "sensor", "scene", "aerosol", "scans",
+                      "keyframes", "points", "aerosol %", "objects %"], rows)
+
+
+def per_map_table(runs: list[Run], specs: list[MapSpec], with_trajectory: bool) -> str:
+    """F1 of every preset per map, and what default keeps and removes."""
+    by = {(r.map, r.preset): r for r in runs if r.trajectory == with_trajectory}
+    rows = []
+    for spec in specs:
+        if (spec.name, "default") not in by:
+            continue
+        d = by[(spec.name, "default")]
+        rows.append([spec.name, *(_f(by[(spec.name, p)].counts.f1) for p in PRESETS),
+                     _f(d.counts.env_kept, True), _f(d.counts.env_kept_near, True),
+                     _f(d.counts.objects_kept_frac, True), _f(d.removed / d.points, True)])
+    return _markdown(["map", *PRESETS, "default env kept %", "default env <5 m kept %",
+                      "default objects kept %", "default removed %"], rows)
+
+
+def pooled_table(runs: list[Run], with_trajectory: bool) -> str:
+    from smokeclean.analysis.metrics import pooled
+
+    rows = []
+    for preset in PRESETS:
+        chosen = [r for r in runs if r.preset == preset and r.trajectory == with_trajectory]
+        if not chosen:
+            continue
+        c = pooled(r.counts for r in chosen)
+        removed = sum(r.removed for r in chosen) / max(sum(r.points for r in chosen), 1)
+        rows.append([preset, str(c.aerosol), _f(c.precision), _f(c.recall), _f(c.f1),
+                     _f(c.env_kept, True), _f(c.env_kept_near, True),
+                     _f(c.objects_kept_frac, True), _f(removed, True),
+                     f"{sum(r.seconds for r in chosen):.1f}"])
+    return _markdown(["preset", "aerosol pts", "P", "R", "F1", "env kept %", "env <5 m kept %",
+                      "objects kept %", "removed %", "seconds"], rows)
+
+
+def kind_table(runs: list[Run], specs: list[MapSpec], with_trajectory: bool) -> str:
+    """F1 of every preset pooled per map kind, and what default keeps."""
+    from smokeclean.analysis.metrics import pooled
+
+    kind_of = {s.name: s.kind for s in specs}
+    rows = []
+    for kind in dict.fromkeys(s.kind for s in specs):
+        counts = {}
+        for preset in PRESETS:
+            chosen = [r for r in runs if r.preset == preset and r.trajectory == with_trajectory
+                      and kind_of.get(r.map) == kind]
+            counts[preset] = pooled(r.counts for r in chosen) if chosen else None
+        if counts["default"] is None:
+            continue
+        d = counts["default"]
+        maps = sum(1 for s in specs if s.kind == kind)
+        rows.append([kind, str(maps), *(_f(counts[p].f1) for p in PRESETS),
+                     _f(d.env_kept, True), _f(d.env_kept_near, True),
+                     _f(d.objects_kept_frac, True)])
+    return _markdown(["kind", "maps", *PRESETS, "default env kept %", "default env <5 m kept %",
+                      "default objects kept %"], rows)
+
+
+def report(title: str, runs: list[Run], specs: list[MapSpec]) -> str:
+    parts = []
+    for with_trajectory in (True, False):
+        mode = "with their trajectories" if with_trajectory else "without a trajectory"
+        parts += [f"**{title}, {mode}**, F1 per preset per map\n",
+                  per_map_table(runs, specs, with_trajectory),
+                  f"\n{title}, {mode}, pooled (counts summed over the maps)\n",
+                  pooled_table(runs, with_trajectory),
+                  f"\n{title}, {mode}, F1 pooled per map kind\n",
+                  kind_table(runs, specs, with_trajectory), ""]
+    warned = sorted({w for r in runs if r.preset == "default" for w in r.warnings})
+    if warned:
+        parts.append(f"{title}: what `default` warned\n\n" + "\n".join(f"- {w}"
+                                                                          for w in warned))
+    return "\n".join(parts)
+
+
+# --- running ----------------------------------------------------------------------------------
+
+def _build_task(args):
+    cache, session, specs = args
+    return build_session_maps(cache, session, specs)
+
+
+def _clean_task(args):
+    cache, spec = args
+    return clean_one(cache, spec)
+
+
+def run(cache: Path, specs: list[MapSpec], jobs: int) -> tuple[list[Run], dict]:
+    """Build what is missing, clean every map; (runs, timings)."""
+    from smokeclean.workers import worker_pool
+
+    sessions: dict[SessionSpec, list[MapSpec]] = {}
+    for spec in specs:
+        sessions.setdefault(spec.session, []).append(spec)
+    timings = {}
+    started = time.perf_counter()
+    tasks = [(cache, session, chosen) for session, chosen in sessions.items()]
+    with worker_pool(jobs) as pool:
+        build_seconds = list(pool.map(_build_task, tasks))
+        timings["build"] = time.perf_counter() - started
+        timings["map building"] = sum(build_seconds)
+        started = time.perf_counter()
+        runs = [r for rs in pool.map(_clean_task, [(cache, s) for s in specs]) for r in rs]
+    timings["cleaning"] = time.perf_counter() - started
+    return runs, timings
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cache", type=Path, required=True,
+                        help="folder caching the simulated sessions and built maps")
+    parser.add_argument("--quick", action="store_true", help=f"only {len(QUICK)} maps")
+    parser.add_argument("--analyse", action="store_true",
+                        help="also print what default's intensity gate and geometry saw")
+    parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
+    args = parser.parse_args(argv)
+
+    tuning = [s for s in TUNING_GRID if not args.quick or s.name in QUICK]
+    held_out = [s for s in HELD_OUT_GRID if not args.quick or s.name in QUICK]
+    started = time.perf_counter()
+    runs, timings = run(args.cache, tuning + held_out, args.jobs)
+    names = {s.name for s in held_out}
+    print("**The maps**\n")
+    print(maps_table(args.cache, tuning + held_out))
+    print()
+    print(report("Held-out maps", [r for r in runs if r.map in names], held_out))
+    print()
+    print(report("Tuning maps (what may be tuned on, not a result)",
+                 [r for r in runs if r.map not in names], tuning))
+    if args.analyse:
+        from map_kinds_analysis import analyse
+
+        print()
+        print(analyse(args.cache, tuning + held_out))
+    print(f"\n(building {timings['build']:.0f} s wall, of which map building "
+          f"{timings['map building']:.0f} s; cleaning {timings['cleaning']:.0f} s; in all "
+          f"{time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
