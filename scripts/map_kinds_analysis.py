@@ -32,41 +32,69 @@ def _median(values: np.ndarray, scale: float = 1.0) -> str:
     return f"{scale * np.median(values):.3g}" if len(values) else "-"
 
 
-def gate_seen(cloud, trajectory_m: np.ndarray):
-    """(the gate, the sampled values (on the gate's scale), their labels, compensated, fitted
-    I_th) of ``default`` with the trajectory, as the map run fits it."""
+def gate_seen(cloud, trajectory_m: np.ndarray) -> dict:
+    """What ``default``'s aerosol stage sees with the trajectory, as the map run fits it and
+    finds its seeds (``seeds_of`` without a range image, groups resolved over the whole map, as
+    the tiled run does): the gate (recomputed from the sampled points on the gate's scale,
+    checked against the fitted I_th), their labels, and the funnel of the stage: candidates,
+    dense and isolated seeds, the seeds in groups large enough to be removed, and the seeds
+    there would be without the dark-context test and without the thickness test."""
+    import dataclasses
+
     from smokeclean.config import preset_config
+    from smokeclean.filters.aerosol import resolve_seeds
     from smokeclean.filters.intensity_gate import (
         intensity_gate,
         photon_signal,
         range_compensated,
         reference_intensity,
     )
-    from smokeclean.maps.clean import clean_map, map_config
+    from smokeclean.maps.clean import clean_map
     from smokeclean.maps.origins import nearest_origins
     from smokeclean.pipeline import prepare
     from smokeclean.stages import REGISTRY
+    from smokeclean.stages.aerosol import seeds_of
 
-    config = map_config(preset_config("default"))
-    cfg = config.aerosol
     result = clean_map(cloud, preset_config("default"), trajectory_m, jobs=1)
-    nearest, ranges = nearest_origins(cloud, trajectory_m)
+    config = result.config
+    cfg = config.aerosol
+    nearest, _ = nearest_origins(cloud, trajectory_m)
     prepared = prepare(cloud, config, trajectory_m[nearest])
     stage = next(s for s in REGISTRY if s.name == "aerosol")
-    band = prepared.split.bands[prepared.band(stage)]
-    sample = result.sample[band[result.sample]]
-    values = cloud.column("intensity")[sample].astype(np.float64)
-    ranges = ranges[sample].astype(np.float64)
-    compensated = cfg.range_compensation == "on" or (cfg.range_compensation == "auto"
-                                                     and photon_signal(values, ranges))
+    index = np.flatnonzero(prepared.split.bands[prepared.band(stage)])
+    sample = result.sample[np.isin(result.sample, index)]
+    values = prepared.scan.intensity[sample]
+    ranges = prepared.scan.ranges_m[sample]
+    compensated = photon_signal(values, ranges) if cfg.range_compensation == "auto" \
+        else cfg.range_compensation == "on"
     if compensated:
         values = range_compensated(values, ranges)
     gate = intensity_gate(values, quantile=cfg.quantile,
                           fallback_quantile=cfg.fallback_quantile, max_ratio=cfg.max_ratio,
                           reference=reference_intensity(values, ranges), no_mode=cfg.no_mode)
-    fitted = result.fitted.get("aerosol", {}).get("threshold")
-    return (gate, values, cloud.column("label")[sample], compensated, fitted,
-            result.fitted.get("aerosol", {}), int(result.smoke_mask.sum()))
+    funnel = {}
+    for name, settings in (("as run", cfg),
+                           ("no context", dataclasses.replace(cfg, context_ratio=1e12)),
+                           ("no thickness", dataclasses.replace(cfg, thickness=0.0,
+                                                                noise_multiple=0.0))):
+        seeds, details = seeds_of(prepared.scan, index, settings)
+        removed, grouped = resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours,
+                                       len(index), min_component=settings.min_component,
+                                       join_share=settings.join_share, k_nn=settings.k_nn) \
+            if seeds is not None else (np.zeros(len(index), bool), 0)
+        funnel[name] = dataclasses.replace(details, seeds_kept=grouped)
+        if name == "as run":
+            stage_removed = int(removed.sum())
+    every = prepared.scan.intensity[index]
+    if compensated:
+        every = range_compensated(every, prepared.scan.ranges_m[index])
+    sparse_gate = funnel["as run"].sparse_threshold
+    candidate = every <= sparse_gate if sparse_gate is not None else np.zeros(len(index), bool)
+    return {"gate": gate, "values": values, "labels": cloud.column("label")[sample],
+            "compensated": compensated, "fitted": result.fitted.get("aerosol", {}),
+            "removed": int(result.smoke_mask.sum()), "stage_removed": stage_removed,
+            "funnel": funnel,
+            "candidate_aerosol": _share(cloud.column("label")[index][candidate] == 1)}
 
 
 def _geometry(points: np.ndarray, labels: np.ndarray, ranges: np.ndarray, sample: int = 4000):
@@ -131,7 +159,9 @@ def analyse_map(cache: Path, spec) -> dict:
     facts = json.loads((folder / MANIFEST).read_text())
     cloud = smokeclean.load(folder / facts["map"])
     trajectory = read_trajectory(folder / facts["trajectory"]).positions_m
-    gate, values, labels, compensated, fitted, fit, removed = gate_seen(cloud, trajectory)
+    seen = gate_seen(cloud, trajectory)
+    gate, values, labels, fit = seen["gate"], seen["values"], seen["labels"], seen["fitted"]
+    fitted, removed = fit.get("threshold"), seen["removed"]
     name = folder.name
     threshold = gate.threshold
     dark = values <= threshold if threshold is not None else np.zeros(len(values), bool)
@@ -140,7 +170,8 @@ def analyse_map(cache: Path, spec) -> dict:
     aerosol, env = intensity[label == 1], intensity[label == 0]
     grid = quantisation_step(intensity)
     gate_row = [name, gate.branch, "-" if threshold is None else f"{threshold:.3g}",
-                "-" if fitted is None else f"{fitted:.3g}", "yes" if compensated else "no",
+                "-" if fitted is None else f"{fitted:.3g}",
+                "yes" if seen["compensated"] else "no",
                 str(gate.mode_levels), _share(dark), _share(dark[labels == 1]),
                 _share(dark[labels == 0]), f"{100 * removed / len(cloud):.2f}"]
     intensity_row = [name, _percentiles(aerosol), _percentiles(env), _share(aerosol == 0),
@@ -154,7 +185,15 @@ def analyse_map(cache: Path, spec) -> dict:
                     f"{100 * fit.get('min_spacing_m', np.nan):.3g}",
                     f"{100 * fit.get('surface_floor_m', np.nan):.3g}", _median(a[3]),
                     _median(e[3])]
-    return {"gate": gate_row, "intensity": intensity_row, "geometry": geometry_row}
+    run, free, flat = (seen["funnel"][k] for k in ("as run", "no context", "no thickness"))
+    funnel_row = [name, str(run.candidates), seen["candidate_aerosol"],
+                  str(run.seeds_dense), str(run.seeds_sparse),
+                  str(run.seeds_kept), str(free.seeds_dense + free.seeds_sparse),
+                  str(flat.seeds_dense + flat.seeds_sparse),
+                  f"{np.degrees(run.alpha_rad):.3g}" if run.alpha_rad else "-",
+                  str(seen["stage_removed"]), str(removed)]
+    return {"gate": gate_row, "intensity": intensity_row, "geometry": geometry_row,
+            "funnel": funnel_row}
 
 
 def analyse(cache: Path, specs) -> str:
@@ -174,6 +213,16 @@ def analyse(cache: Path, specs) -> str:
         _markdown(["map", "aerosol I", "env I", "aerosol = 0 %", "env = 0 %", "integer %",
                    "k/2-k/4 %", "distinct values", "grid step", "returns per point",
                    "pure aerosol %", "env with aerosol %"], [r["intensity"] for r in rows]),
+        "\n**What `default`'s aerosol stage found** (with the trajectory, the whole map as one "
+        "tile: candidates I <= 2 I_th and the aerosol among them; dense seeds (dark, within "
+        "10 m, dark context, thick) and isolated seeds (no point within beta alpha r, dark "
+        "context); seeds in groups of at least 64 (the others stay); the seeds without the "
+        "dark-context test and without the thickness test; alpha; points the stage removes, and "
+        "what the tiled map run removed)\n",
+        _markdown(["map", "candidates", "aerosol in them %", "dense seeds", "isolated seeds",
+                   "seeds in groups >= 64", "seeds, no context", "seeds, no thickness",
+                   "alpha deg", "removed", "map run removed"],
+                  [r["funnel"] for r in rows]),
         f"\n**Geometry** (medians over up to 4000 points of each class: nearest-neighbour "
         f"distance, neighbours within {RADIUS_M} m, thickness sqrt(lambda_3) of the {K_NN} "
         "nearest; the fitted spacing floor s_min and surface floor; range to the nearest "
