@@ -4,9 +4,9 @@
 >>> cloud = simulate_scan("hdl32", "yard", "dust", seed=0)     # doctest: +SKIP
 
 Scenes: ``tunnel`` and ``junction`` (mine drifts), ``yard`` (an open pit yard) and ``road``
-(a town road). A session's map as a SLAM system saves it: :mod:`smokeclean.sim.maps`. Intensity models: ``velodyne``, ``ouster`` and ``legacy``
+(a town road). Intensity models: ``velodyne``, ``ouster`` and ``legacy``
 (:mod:`smokeclean.sim.intensity`). Every point carries ground truth: ``label`` (uint8) and
-``source`` (uint8).
+``source`` (uint8). A session's map as a SLAM system saves it: :mod:`smokeclean.sim.maps`.
 
 label: 0 environment, 1 aerosol, 2 small object (also vehicles and poles: things to keep).
 
