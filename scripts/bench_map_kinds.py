@@ -253,7 +253,7 @@ def _f(value: float, pct: bool = False) -> str:
 
 
 def _markdown(header: list[str], rows: list[list[str]]) -> str:
-    from smokeclean.outputs.tables import markdown_table
+    from smokeclean.tables import markdown_table
 
     return markdown_table(header, rows, [False] + [True] * (len(header) - 1))
 

@@ -150,7 +150,7 @@ def analyse_map(cache: Path, spec) -> dict:
     from bench_map_kinds import map_folder
 
     import smokeclean
-    from smokeclean.filters.intensity_gate import quantisation_step
+    from smokeclean.filters.intensity_modes import quantisation_step
     from smokeclean.maps.origins import nearest_origins
     from smokeclean.maps.trajectory import read_trajectory
     from smokeclean.sim.maps import MANIFEST
