@@ -334,12 +334,13 @@ def test_sim_map_command_writes_a_labelled_dlio_map(tmp_path):
     out = tmp_path / "dlio"
     result = invoke("sim", "map", "--kind", "dlio", "--leaf", "0.3", "--sensor", "vlp16",
                     "--aerosol", "dust", "--frames", "2", "--speed", "3", "--rate", "5",
-                    "-o", out)
+                    "--walkers", "1", "-o", out)
     assert result.exit_code == 0, result.output
     assert "dlio_map.pcd" in result.output and "% aerosol" in result.output
     cloud = smokeclean.load(out / "dlio_map.pcd")
     assert cloud.field_names[-2:] == ["label", "source"]
-    assert json.loads((out / "simulation.json").read_text())["leaf_m"] == 0.3
+    manifest = json.loads((out / "simulation.json").read_text())
+    assert manifest["leaf_m"] == 0.3 and manifest["walkers"] == 1
     again = invoke("sim", "map", "--kind", "dlio", "-o", out, "--frames", "1")
     assert again.exit_code == 1 and "not empty" in again.output
 

@@ -45,8 +45,17 @@ def _common(command):
 
 def _drive(frames_default: int):
     """The options of a simulated drive: --sensor, those of :func:`_common`, --frames, --speed,
-    --rate, and --overwrite (of the output folder)."""
+    --rate, --overwrite (of the output folder) and the movers and dark objects."""
     def decorate(command):
+        command = click.option("--dark-objects", is_flag=True,
+                               help="Dark rubber near the start: two tyres, a mat and a hose "
+                                    "(0.03-0.035).")(command)
+        command = click.option("--vehicles", type=click.IntRange(0, 10), default=0,
+                               show_default=True, help="Vehicles driving through the scene "
+                               "(source moving_vehicle, label 2).")(command)
+        command = click.option("--walkers", type=click.IntRange(0, 10), default=0,
+                               show_default=True, help="People walking through the scene "
+                               "(source walker, label 2).")(command)
         command = click.option("--overwrite", is_flag=True,
                                help="Write into a folder that is not empty.")(command)
         command = click.option("--rate", type=click.FloatRange(0, 100, min_open=True),
@@ -111,12 +120,6 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
 @_drive(10)
 @click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd.")
-@click.option("--walkers", type=click.IntRange(0, 10), default=0, show_default=True,
-              help="People walking through the scene (source walker, label 2).")
-@click.option("--vehicles", type=click.IntRange(0, 10), default=0, show_default=True,
-              help="Vehicles driving through the scene (source moving_vehicle, label 2).")
-@click.option("--dark-objects", is_flag=True,
-              help="Dark rubber near the start: two tyres, a mat and a hose (0.03-0.035).")
 @guarded
 def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
             frames: int, speed: float, rate: float, output: Path, overwrite: bool,
@@ -160,7 +163,8 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
 @guarded
 def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aerosol: str,
                 seed: int, intensity_model: str | None, frames: int, speed: float, rate: float,
-                output: Path, overwrite: bool) -> None:
+                output: Path, overwrite: bool, walkers: int, vehicles: int,
+                dark_objects: bool) -> None:
     """Simulate a session and save its map as a SLAM system saves it, labelled.
 
     Writes the system's files (dlo: dlo_map.pcd, kitti_traj.txt; dlio: dlio_map.pcd,
@@ -175,6 +179,7 @@ def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aeroso
       smokeclean map dlo/dlo_map.pcd --trajectory dlo/kitti_traj.txt -o cleaned/
       smokeclean sim map --kind liosam --sensor os1-64 --scene junction --aerosol dust -o ls/
       smokeclean sim map --kind pcl --leaf 0.05 --scene yard --aerosol dust --speed 3 -o pcl/
+      smokeclean sim map --kind fastlio --scene junction --aerosol smoke --walkers 2 -o fl/
     """
     from smokeclean.errors import ConfigError
     from smokeclean.sim import simulate_session
@@ -188,11 +193,13 @@ def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aeroso
     check_session_folder(output, overwrite)
     start = time.perf_counter()
     session = simulate_session(sensor, scene, aerosol, frames=frames, speed_mps=speed,
-                               rate_hz=rate, seed=seed, intensity_model=intensity_model)
+                               rate_hz=rate, seed=seed, intensity_model=intensity_model,
+                               walkers=walkers, vehicles=vehicles, dark_objects=dark_objects)
     slam_map = build_map(session, kind, leaf_m)
     about = {"sensor": sensor, "scene": scene, "aerosol": aerosol, "seed": seed,
              "intensity_model": intensity_model, "frames": frames, "speed_mps": speed,
-             "rate_hz": rate}
+             "rate_hz": rate, "walkers": walkers, "vehicles": vehicles,
+             "dark_objects": dark_objects}
     write_map(slam_map, output, about)
     facts = summary(slam_map)
     click.echo(f"{output / slam_map.map_file}: {facts['points']} points, "
