@@ -21,7 +21,7 @@ a 10 Hz sensor), so that 15-30 scans cover 7-30 m and the keyframe maps (DLO, DL
 have several keyframes; one heavy-dust session runs at 10 Hz and 0.3 m/s (a drone hovering in
 its own dust). Each map is cleaned through ``smokeclean.maps.clean.clean_map`` (what ``smokeclean
 map`` runs) for every preset, once with the trajectory file its system writes (read by
-``smokeclean.maps.trajectory.read_trajectory``) and once without.
+``smokeclean.trajectories.read_trajectory``) and once without.
 
 Metrics (aerosol positive): P, R, F1, environment kept, environment within 5 m of the
 trajectory kept (the true sensor positions of every scan), small objects kept, removed share,
@@ -221,8 +221,8 @@ def clean_one(cache: Path, spec: MapSpec) -> list[Run]:
     from smokeclean.analysis.metrics import count
     from smokeclean.config import preset_config
     from smokeclean.maps.clean import clean_map
-    from smokeclean.maps.trajectory import read_trajectory
     from smokeclean.sim.maps import MANIFEST
+    from smokeclean.trajectories import read_trajectory
 
     folder = map_folder(cache, spec)
     facts = json.loads((folder / MANIFEST).read_text())

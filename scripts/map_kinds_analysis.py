@@ -152,8 +152,8 @@ def analyse_map(cache: Path, spec) -> dict:
     import smokeclean
     from smokeclean.filters.intensity_modes import quantisation_step
     from smokeclean.maps.origins import nearest_origins
-    from smokeclean.maps.trajectory import read_trajectory
     from smokeclean.sim.maps import MANIFEST
+    from smokeclean.trajectories import read_trajectory
 
     folder = map_folder(cache, spec)
     facts = json.loads((folder / MANIFEST).read_text())

@@ -17,7 +17,6 @@ from click.testing import CliRunner
 import smokeclean
 from smokeclean.cli import cli
 from smokeclean.cloud import Cloud
-from smokeclean.maps.trajectory import read_trajectory
 from smokeclean.sim import SENSORS, simulate_session
 from smokeclean.sim.maps import KINDS, build_map, write_map
 from smokeclean.sim.maps.fastlio import undistorted
@@ -31,6 +30,7 @@ from smokeclean.sim.maps.keyframes import (
 from smokeclean.sim.maps.liosam import extract_features, range_image
 from smokeclean.sim.maps.points import MapPoints, majority
 from smokeclean.sim.maps.voxel_grid import voxel_grid, voxel_index
+from smokeclean.trajectories import read_trajectory
 
 PCL_VOXEL_GRID = shutil.which("pcl_voxel_grid")
 # A VLP-16 with a fifth of its columns: a session of a few scans simulates in about a second.

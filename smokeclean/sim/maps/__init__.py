@@ -96,7 +96,7 @@ def write_map(slam_map: SlamMap, folder: str | os.PathLike, about: dict | None =
     ``simulation.json`` (:func:`summary` and ``about``, e.g. how the session was simulated)."""
     from smokeclean.io import save
     from smokeclean.io.atomic import atomic_path
-    from smokeclean.sessions.poses import write_poses
+    from smokeclean.trajectories import write_poses
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -15,7 +15,6 @@ import numpy as np
 
 from smokeclean.cloud import Cloud
 from smokeclean.maps.accumulate import first_per_voxel, to_world
-from smokeclean.sessions.poses import Trajectory
 from smokeclean.sim.maps.base import (
     SessionReturns,
     SlamMap,
@@ -24,6 +23,7 @@ from smokeclean.sim.maps.base import (
     saved_map,
 )
 from smokeclean.sim.maps.points import MapPoints
+from smokeclean.trajectories import Trajectory
 
 MAP_FILE = "map.pcd"
 TRAJECTORY_FILE = "poses.txt"

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from smokeclean.cloud import Cloud
-from smokeclean.sessions.poses import Trajectory
 from smokeclean.sim.maps.points import MapPoints, majority
+from smokeclean.trajectories import Trajectory
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from smokeclean.sessions.poses import Trajectory
 from smokeclean.sim.maps.base import (
     SessionReturns,
     SlamMap,
@@ -40,6 +39,7 @@ from smokeclean.sim.maps.keyframes import (
     spaciousness,
 )
 from smokeclean.sim.maps.points import MapPoints
+from smokeclean.trajectories import Trajectory
 
 CROP_HALF_SIZE_M = 1.0     # preprocessing/cropBoxFilter/size
 SCAN_LEAF_M = 0.25         # preprocessing/voxelFilter/(scan/)res

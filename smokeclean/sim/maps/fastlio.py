@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from smokeclean.sessions.poses import Trajectory
 from smokeclean.sim.maps.base import (
     SessionReturns,
     SlamMap,
@@ -29,6 +28,7 @@ from smokeclean.sim.maps.base import (
 )
 from smokeclean.sim.maps.points import MapPoints
 from smokeclean.sim.sensors import get_sensor
+from smokeclean.trajectories import Trajectory
 
 POINT_FILTER_NUM = {"velodyne": 4, "ouster": 3}
 BLIND_M = {"velodyne": 2.0, "ouster": 1.0}
