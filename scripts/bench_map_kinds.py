@@ -7,9 +7,18 @@ The split holds out whole factors, not seeds (TUNING_* and HELD_OUT_* below):
 * tuning: kinds ``pcl`` (PCL VoxelGrid), ``first`` (first point per voxel), ``fastlio``;
   sensors ``vlp16``, ``os1-64``; scenes ``tunnel``, ``yard``; seeds 0 and 1. A tuning map has
   none of the held-out factors;
-* held out: kinds ``dlo``, ``dlio``, ``liosam``; sensors ``hdl32``, ``vlp32c``, ``os0-128``;
-  scenes ``junction``, ``road``; seeds 20 and 21. A held-out map has at least one held-out
-  factor (its kind, sensor or scene) and a held-out seed.
+* held out, "seen": kinds ``dlo``, ``dlio``, ``liosam``; sensors ``hdl32``, ``vlp32c``,
+  ``os0-128``; scenes ``junction``, ``road``; seeds 20 and 21. A held-out map has at least one
+  held-out factor (its kind, sensor or scene) and a held-out seed. These 62 maps were looked at
+  in the failure analysis of docs/map_kinds.md before the map algorithm changed: they are
+  reported as "seen", not as the result;
+* fresh held out (FRESH_GRID, the result), declared before any tuning of the map algorithm:
+  seeds 40-45, combinations in neither split: sensors with kinds and scenes they were not
+  crossed with (HDL-32 in the tunnel, OS0-128 in the yard, VLP-32C in the junction, OS1-64 on
+  the road, VLP-16 in the junction; the VLP-16 yard only with the ``legacy`` intensity model),
+  leaves 0.1, 0.3 and 0.4 m, aerosols and mixes not used with
+  those sensors (smoke+snow, dust+haze, dust+snow), people walking through (``walkers``), one
+  session with the ``legacy`` intensity model, and aerosol loads from about 1 % to 45 %.
 
 Each session is simulated once (SessionSpec: the drive, the aerosol, the seed) and every map of
 the grid built from it (MapSpec: kind and leaf). The aerosol load of the maps spans about 1 %
@@ -30,6 +39,7 @@ seconds of ``clean_map``; per map and pooled (counts summed).
     python scripts/bench_map_kinds.py --cache /tmp/bmk            # the full grid
     python scripts/bench_map_kinds.py --cache /tmp/bmk --quick    # three maps
     python scripts/bench_map_kinds.py --cache /tmp/bmk --analyse  # and why default does what
+    python scripts/bench_map_kinds.py --cache /tmp/bmk --sets tuning  # only the tuning maps
 """
 
 from __future__ import annotations
@@ -48,6 +58,7 @@ TUNING_KINDS, HELD_OUT_KINDS = ("pcl", "first", "fastlio"), ("dlo", "dlio", "lio
 TUNING_SENSORS, HELD_OUT_SENSORS = ("vlp16", "os1-64"), ("hdl32", "vlp32c", "os0-128")
 TUNING_SCENES, HELD_OUT_SCENES = ("tunnel", "yard"), ("junction", "road")
 TUNING_SEEDS, HELD_OUT_SEEDS = (0, 1), (20, 21)
+FRESH_SEEDS = (40, 41, 42, 43, 44, 45)
 NEAR_M = 5.0
 
 
@@ -60,11 +71,15 @@ class SessionSpec:
     speed_mps: float
     rate_hz: float
     seed: int
+    walkers: int = 0
+    intensity_model: str | None = None  # None: the sensor's own
 
     @property
     def name(self) -> str:
+        extra = (f"_w{self.walkers}" if self.walkers else "") + (
+            f"_{self.intensity_model}" if self.intensity_model else "")
         return (f"{self.sensor}_{self.scene}_{self.aerosol}_f{self.frames}_v{self.speed_mps:g}"
-                f"_r{self.rate_hz:g}_s{self.seed}")
+                f"_r{self.rate_hz:g}_s{self.seed}{extra}")
 
 
 @dataclass(frozen=True)
@@ -111,6 +126,24 @@ HELD_OUT_GRID = [
     *_maps(S("vlp16", "road", "smoke+snow", 25, 4.0, 5.0, 21), ALL_MAP_KINDS),
     *_maps(S("hdl32", "yard", "dust", 25, 3.0, 5.0, 21), ALL_MAP_KINDS),
 ]
+# Declared before any tuning of the map algorithm; see the module docstring.
+FRESH_GRID = [
+    *_maps(S("hdl32", "tunnel", "dust", 25, 1.2, 2.5, 40),
+           {"pcl": (0.1, 0.3), "dlo": (0.3,), "dlio": (0.3,), "liosam": (0.3,),
+            "fastlio": (None,)}),
+    *_maps(S("os0-128", "yard", "smoke+snow", 15, 3.0, 5.0, 41, walkers=3),
+           {"pcl": (0.1,), "dlio": (0.1, 0.4), "liosam": (0.3,), "first": (0.3,)}),
+    *_maps(S("vlp32c", "junction", "dust+haze", 25, 1.2, 2.5, 42, walkers=2),
+           {"pcl": (0.1, 0.4), "dlo": (0.3,), "dlio": (0.3,), "liosam": (0.2,),
+            "first": (0.1,)}),
+    *_maps(S("os1-64", "road", "dust+snow", 20, 4.0, 5.0, 43),
+           {"pcl": (0.3,), "dlo": (0.4,), "liosam": (0.4,), "fastlio": (None,)}),
+    *_maps(S("vlp16", "junction", "smoke", 30, 1.2, 2.5, 44, walkers=2),
+           {"pcl": (0.1, 0.3), "dlo": (0.3,), "dlio": (0.1,), "liosam": (0.3,),
+            "first": (0.3,)}),
+    *_maps(S("vlp16", "yard", "dust", 30, 0.3, 10.0, 45, intensity_model="legacy"),
+           {"pcl": (0.1,), "dlio": (0.3,), "liosam": (0.4,)}),
+]
 QUICK = ("pcl_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s0",
          "dlo_0.25_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20",
          "liosam_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20")
@@ -123,6 +156,15 @@ def _check_split() -> None:
         assert not spec.held_out and spec.session.seed in TUNING_SEEDS, spec.name
     for spec in HELD_OUT_GRID:
         assert spec.held_out and spec.session.seed in HELD_OUT_SEEDS, spec.name
+    seen = {(s.kind, s.leaf_m, s.session.sensor, s.session.scene, s.session.aerosol)
+            for s in TUNING_GRID + HELD_OUT_GRID}
+    crossed = {(s.session.sensor, s.session.scene, s.session.intensity_model)
+               for s in TUNING_GRID + HELD_OUT_GRID}
+    for spec in FRESH_GRID:
+        s = spec.session
+        assert s.seed in FRESH_SEEDS and (s.sensor, s.scene, s.intensity_model) not in crossed, \
+            spec.name
+        assert (spec.kind, spec.leaf_m, s.sensor, s.scene, s.aerosol) not in seen, spec.name
 
 
 _check_split()
@@ -152,7 +194,8 @@ def load_session(cache: Path, spec: SessionSpec):
             return Session(spec.sensor, spec.scene, spec.aerosol, spec.seed, scans,
                            data["poses"], data["times"], None)
     session = simulate_session(spec.sensor, spec.scene, spec.aerosol, frames=spec.frames,
-                               speed_mps=spec.speed_mps, rate_hz=spec.rate_hz, seed=spec.seed)
+                               speed_mps=spec.speed_mps, rate_hz=spec.rate_hz, seed=spec.seed,
+                               walkers=spec.walkers, intensity_model=spec.intensity_model)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = list(session.scans[0].fields)
     with atomic_path(path) as tmp:
@@ -215,8 +258,9 @@ def _near_offsets(positions: np.ndarray, scan_positions_m: np.ndarray) -> np.nda
     return positions - scan_positions_m[index]
 
 
-def clean_one(cache: Path, spec: MapSpec) -> list[Run]:
-    """Every preset on the cached map of ``spec``, with and without its trajectory."""
+def clean_one(cache: Path, spec: MapSpec, presets: tuple[str, ...] = PRESETS) -> list[Run]:
+    """Every preset of ``presets`` on the cached map of ``spec``, with and without its
+    trajectory."""
     import smokeclean
     from smokeclean.analysis.metrics import count
     from smokeclean.config import preset_config
@@ -231,7 +275,7 @@ def clean_one(cache: Path, spec: MapSpec) -> list[Run]:
     labels = cloud.column("label")
     offsets = _near_offsets(cloud.positions, np.asarray(facts["scan_positions_m"]))
     runs = []
-    for preset in PRESETS:
+    for preset in presets:
         config = preset_config(preset)
         for with_trajectory in (True, False):
             started = time.perf_counter()
@@ -273,18 +317,24 @@ def maps_table(cache: Path, specs: list[MapSpec]) -> str:
                       "keyframes", "points", "aerosol %", "objects %"], rows)
 
 
+def _presets(runs: list[Run]) -> list[str]:
+    """The presets that ran, in the order of PRESETS."""
+    return [p for p in PRESETS if any(r.preset == p for r in runs)]
+
+
 def per_map_table(runs: list[Run], specs: list[MapSpec], with_trajectory: bool) -> str:
     """F1 of every preset per map, and what default keeps and removes."""
+    presets = _presets(runs)
     by = {(r.map, r.preset): r for r in runs if r.trajectory == with_trajectory}
     rows = []
     for spec in specs:
         if (spec.name, "default") not in by:
             continue
         d = by[(spec.name, "default")]
-        rows.append([spec.name, *(_f(by[(spec.name, p)].counts.f1) for p in PRESETS),
+        rows.append([spec.name, *(_f(by[(spec.name, p)].counts.f1) for p in presets),
                      _f(d.counts.env_kept, True), _f(d.counts.env_kept_near, True),
                      _f(d.counts.objects_kept_frac, True), _f(d.removed / d.points, True)])
-    return _markdown(["map", *PRESETS, "default env kept %", "default env <5 m kept %",
+    return _markdown(["map", *presets, "default env kept %", "default env <5 m kept %",
                       "default objects kept %", "default removed %"], rows)
 
 
@@ -292,7 +342,7 @@ def pooled_table(runs: list[Run], with_trajectory: bool) -> str:
     from smokeclean.analysis.metrics import pooled
 
     rows = []
-    for preset in PRESETS:
+    for preset in _presets(runs):
         chosen = [r for r in runs if r.preset == preset and r.trajectory == with_trajectory]
         if not chosen:
             continue
@@ -311,10 +361,11 @@ def kind_table(runs: list[Run], specs: list[MapSpec], with_trajectory: bool) -> 
     from smokeclean.analysis.metrics import pooled
 
     kind_of = {s.name: s.kind for s in specs}
+    presets = _presets(runs)
     rows = []
     for kind in dict.fromkeys(s.kind for s in specs):
         counts = {}
-        for preset in PRESETS:
+        for preset in presets:
             chosen = [r for r in runs if r.preset == preset and r.trajectory == with_trajectory
                       and kind_of.get(r.map) == kind]
             counts[preset] = pooled(r.counts for r in chosen) if chosen else None
@@ -322,10 +373,10 @@ def kind_table(runs: list[Run], specs: list[MapSpec], with_trajectory: bool) -> 
             continue
         d = counts["default"]
         maps = sum(1 for s in specs if s.kind == kind)
-        rows.append([kind, str(maps), *(_f(counts[p].f1) for p in PRESETS),
+        rows.append([kind, str(maps), *(_f(counts[p].f1) for p in presets),
                      _f(d.env_kept, True), _f(d.env_kept_near, True),
                      _f(d.objects_kept_frac, True)])
-    return _markdown(["kind", "maps", *PRESETS, "default env kept %", "default env <5 m kept %",
+    return _markdown(["kind", "maps", *presets, "default env kept %", "default env <5 m kept %",
                       "default objects kept %"], rows)
 
 
@@ -354,11 +405,12 @@ def _build_task(args):
 
 
 def _clean_task(args):
-    cache, spec = args
-    return clean_one(cache, spec)
+    cache, spec, presets = args
+    return clean_one(cache, spec, presets)
 
 
-def run(cache: Path, specs: list[MapSpec], jobs: int) -> tuple[list[Run], dict]:
+def run(cache: Path, specs: list[MapSpec], jobs: int, presets: tuple[str, ...] = PRESETS
+        ) -> tuple[list[Run], dict]:
     """Build what is missing, clean every map; (runs, timings)."""
     from smokeclean.workers import worker_pool
 
@@ -373,7 +425,8 @@ def run(cache: Path, specs: list[MapSpec], jobs: int) -> tuple[list[Run], dict]:
         timings["build"] = time.perf_counter() - started
         timings["map building"] = sum(build_seconds)
         started = time.perf_counter()
-        runs = [r for rs in pool.map(_clean_task, [(cache, s) for s in specs]) for r in rs]
+        runs = [r for rs in pool.map(_clean_task, [(cache, s, presets) for s in specs])
+                for r in rs]
     timings["cleaning"] = time.perf_counter() - started
     return runs, timings
 
@@ -386,25 +439,35 @@ def main(argv=None) -> int:
     parser.add_argument("--analyse", action="store_true",
                         help="also print what default's intensity gate and geometry saw")
     parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
+    parser.add_argument("--sets", default="fresh,seen,tuning",
+                        help="which sets to run, comma-separated: fresh (the fresh held-out "
+                             "maps: the result), seen (the held-out maps of the analysis), "
+                             "tuning")
+    parser.add_argument("--presets", default=",".join(PRESETS),
+                        help="which presets to run, comma-separated")
     args = parser.parse_args(argv)
 
-    tuning = [s for s in TUNING_GRID if not args.quick or s.name in QUICK]
-    held_out = [s for s in HELD_OUT_GRID if not args.quick or s.name in QUICK]
+    grids = {"fresh": ("Fresh held-out maps (the result)", FRESH_GRID),
+             "seen": ("Held-out maps seen in the analysis (not a result)", HELD_OUT_GRID),
+             "tuning": ("Tuning maps (what may be tuned on, not a result)", TUNING_GRID)}
+    chosen = [name for name in grids if name in args.sets.split(",")]
+    sets = {name: [s for s in grids[name][1] if not args.quick or s.name in QUICK]
+            for name in chosen}
+    specs = [s for name in chosen for s in sets[name]]
+    presets = tuple(p for p in PRESETS if p in args.presets.split(","))
     started = time.perf_counter()
-    runs, timings = run(args.cache, tuning + held_out, args.jobs)
-    names = {s.name for s in held_out}
+    runs, timings = run(args.cache, specs, args.jobs, presets)
     print("**The maps**\n")
-    print(maps_table(args.cache, tuning + held_out))
-    print()
-    print(report("Held-out maps", [r for r in runs if r.map in names], held_out))
-    print()
-    print(report("Tuning maps (what may be tuned on, not a result)",
-                 [r for r in runs if r.map not in names], tuning))
+    print(maps_table(args.cache, specs))
+    for name in chosen:
+        names = {s.name for s in sets[name]}
+        print()
+        print(report(grids[name][0], [r for r in runs if r.map in names], sets[name]))
     if args.analyse:
         from map_kinds_analysis import analyse
 
         print()
-        print(analyse(args.cache, tuning + held_out))
+        print(analyse(args.cache, specs))
     print(f"\n(building {timings['build']:.0f} s wall, of which map building "
           f"{timings['map building']:.0f} s; cleaning {timings['cleaning']:.0f} s; in all "
           f"{time.perf_counter() - started:.0f} s)", file=sys.stderr)

@@ -54,6 +54,7 @@ class StageReport:
     details: object | None = None
     notes: tuple[str, ...] = ()
     skipped: str | None = None
+    warnings: tuple[str, ...] = ()
     candidates: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False,
                                    compare=False)
 
@@ -175,6 +176,7 @@ def run_prepared(prepared: Prepared, *, stages: list[Stage] | None = None,
                                   guard_all))
     notes = [f"{r.name}: {note}" for r in reports for note in r.notes]
     warnings = [f"{r.name}: {r.skipped}" for r in reports if r.skipped]
+    warnings += [f"{r.name}: {w}" for r in reports for w in r.warnings]
     return Result(cloud, stage, split, reports, config, notes, warnings,
                   (time.perf_counter() - started) * 1000, int((~valid).sum()),
                   prepared.intensity_field)
@@ -313,4 +315,4 @@ def _run_stage(stage: Stage, band: str, scan: ScanView, in_band: np.ndarray,
     codes[index[~keep]] = stage.code
     return StageReport(stage.name, stage.code, band, len(index), int((~keep).sum()),
                        (time.perf_counter() - started) * 1000, out.details, out.notes, skipped,
-                       index)
+                       out.warnings, index)

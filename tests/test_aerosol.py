@@ -20,6 +20,7 @@ from smokeclean.filters.aerosol import (
     resolve_seeds,
     seen_through,
     surface_floor_m,
+    volume_ratio,
 )
 from smokeclean.filters.intensity_gate import (
     intensity_gate,
@@ -28,6 +29,7 @@ from smokeclean.filters.intensity_gate import (
     range_falloff,
     reference_intensity,
 )
+from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_resolution_rad
 from smokeclean.stages.aerosol import STAGE, AerosolConfig, apply
 from smokeclean.stages.base import ScanView
@@ -524,7 +526,8 @@ def test_a_maps_sample_is_gathered_within_the_tiles_halo():
     from smokeclean.filters.radius import azimuth_ratios
 
     view, sample, cfg, part = _gathered(0.3)
-    values, ranges, ratios, nearest, floors, floor_values, floor_ranges = part
+    values, ranges, ratios, nearest, floors, floor_values, floor_ranges, shape = part
+    assert not shape.any()  # the geometry gate is off: no shape is measured
     points = view.positions
     np.testing.assert_array_equal(values, view.intensity[sample])
     np.testing.assert_array_equal(ranges, view.ranges_m[sample])
@@ -567,7 +570,7 @@ def test_a_tile_with_two_points_or_no_sample_adds_what_it_has():
     np.testing.assert_allclose(nearest, [0.3, 0.3])
     _, _, cfg, part = _gathered(np.inf)
     _, _, _, empty = _gathered(np.inf, sample=np.zeros(0, dtype=np.int64))
-    assert [len(a) for a in empty] == [0] * 7
+    assert [len(a) for a in empty] == [0] * 8
     assert _combine([empty, part], cfg) == _combine([part], cfg)
 
 
@@ -582,7 +585,8 @@ def _parts(rng) -> list:
         floor_ranges = rng.uniform(1, 8, 100)
         floor_values = np.where(np.arange(100) % 2 == 0, 5000.0, 5.0)
         parts.append((values, ranges, rng.uniform(0.01, 0.02, 300), nearest,
-                      rng.uniform(0.005, 0.03, 100), floor_values, floor_ranges))
+                      rng.uniform(0.005, 0.03, 100), floor_values, floor_ranges,
+                      np.zeros(1000)))
     return parts
 
 
@@ -598,10 +602,10 @@ def test_a_maps_fit_pools_the_tiles_samples():
         "beam_spacing_rad": np.median(ratios), "min_spacing_m": _min_spacing_m(nearest, ranges),
         "surface_floor_m": np.median(floors[floor_values > reference]),
         "range_compensation": "off", "threshold": 0.5 * reference,
-        "sparse_threshold": 1.5 * reference})
+        "sparse_threshold": 1.5 * reference, "volume_ratio": 0.0})
     assert _combine([], AerosolConfig()) == {
         "beam_spacing_rad": np.deg2rad(0.2), "min_spacing_m": 0.0, "surface_floor_m": 0.0,
-        "range_compensation": "off"}
+        "range_compensation": "off", "volume_ratio": 0.0}
 
 
 def test_a_maps_fit_with_range_compensation_gates_and_floors_i_r_squared():
@@ -897,7 +901,7 @@ def test_a_maps_fit_decides_auto_range_compensation_on_the_pooled_sample():
         ranges = np.exp(rng.uniform(0, np.log(50), 2000))
         values = 5e4 * rng.uniform(0.1, 0.3, 2000) / ranges**2
         parts.append((values, ranges, np.full(10, 0.01), np.full(2000, 0.05), np.full(10, 0.01),
-                      np.full(10, 1e6), np.full(10, 2.0)))
+                      np.full(10, 1e6), np.full(10, 2.0), np.zeros(2000)))
     cfg = AerosolConfig(no_mode="reference", range_compensation="auto")
     fitted = _combine(parts, cfg)
     values, ranges = (np.concatenate([p[i] for p in parts]) for i in range(2))
@@ -938,3 +942,72 @@ def test_the_weibull_figure_draws_the_lowest_modes_edge(tmp_path, monkeypatch, p
     assert (tmp_path / "figure.png").stat().st_size > 0
     assert (details.threshold, f"I_th = {details.threshold:.4g}") in lines
     assert (details.mode_edge, f"lowest mode ends at {details.mode_edge:.4g}") in lines
+
+
+def test_a_clean_scan_says_what_the_gate_saw():
+    """Almost nothing removed: one warning with the gate's branch, I_th, the points at or below
+    it and the lowest mode's share, all read back from the details; a smoky scan has none."""
+    clean = box_tunnel_scan(smoke_points=0)
+    result = smokeclean.clean(clean, preset="default")
+    seen = result.report("aerosol").details.gate_seen
+    values = clean.fields["intensity"]
+    assert seen["points"] == len(values)
+    assert seen["at_or_below_I_th"] == int((values <= seen["I_th"]).sum())
+    quiet = [w for w in result.warnings if w.startswith("aerosol: removed")]
+    assert len(quiet) == 1
+    assert f"{seen['branch']} branch" in quiet[0] and f"{seen['at_or_below_I_th']} of" in quiet[0]
+    smoky = smokeclean.clean(box_tunnel_scan(), preset="default")
+    assert smoky.smoke_mask.sum() > 0.001 * len(smoky.cloud)
+    assert not [w for w in smoky.warnings if w.startswith("aerosol: removed")]
+
+
+def test_quiet_warning_counts_and_shares():
+    from smokeclean.filters.intensity import IntensityThreshold
+    from smokeclean.stages.aerosol import gate_seen, quiet_warning
+
+    values = np.r_[np.zeros(10), np.full(90, 20.0)]
+    seen = gate_seen(values, 0.5, IntensityThreshold(0.5, "spike"))
+    assert seen["at_or_below_I_th"] == 10 and seen["lowest_mode_share"] == 0.1
+    line = quiet_warning(seen, 0, 100)
+    assert "spike branch, I_th 0.5; 10 of 100 points (10.0 %)" in line
+    assert "lowest intensity mode holds 10.0 %" in line
+    assert quiet_warning(seen, 1, 100) is None  # 1 % removed: not quiet
+    assert "sampled" in quiet_warning(seen, 0, 1000)
+    none = gate_seen(values, 10.0, IntensityThreshold(10.0, "reference"))
+    assert none["lowest_mode_share"] is None
+    assert "no separate low mode" in quiet_warning(none, 0, 100)
+
+
+def test_a_maps_sample_shape_is_the_volume_ratio_of_its_nearest_points():
+    from smokeclean.stages.aerosol import _gather
+
+    view, sample, cfg, _ = _gathered(np.inf)
+    cfg = replace(cfg, map_gate="geometry")
+    shape = _gather(view, np.arange(len(view.positions)), sample, cfg, np.inf)[-1]
+    points = view.positions
+    order = np.argsort(np.linalg.norm(points[sample][:, None] - points[None], axis=2), 1)
+    np.testing.assert_allclose(shape, volume_ratio(points, order[:, 1:9], cfg.k_context),
+                               rtol=1e-9)
+    assert np.median(shape) < 0.2  # a floor with 2 cm bumps is a surface
+
+
+def test_volume_ratio_is_free_of_the_spacing_and_small_objects_are_surfaces_inside():
+    """A scattered volume scores near 1 at any scale, a plane near 0; a small box's whole
+    extent looks like a volume, but not its nearest points (inner_k)."""
+    rng = np.random.default_rng(3)
+    for scale in (0.05, 1.0, 20.0):
+        volume = rng.uniform(0, scale, (400, 3))
+        plane = np.c_[rng.uniform(0, scale, (400, 2)), np.zeros(400)]
+        tree_v, tree_p = kdtree(volume), kdtree(plane)
+        v = volume_ratio(volume, tree_v.query(volume, 17)[1][:, 1:])
+        p = volume_ratio(plane, tree_p.query(plane, 17)[1][:, 1:])
+        assert np.median(v) > 0.5 and np.all(p < 1e-6)
+    # a box of 6 faces, each a 5 x 5 grid (2.5 cm apart): 16 nearest span faces, 4 nearest one
+    g = np.linspace(0, 0.1, 5)
+    u, w = (a.ravel() for a in np.meshgrid(g, g))
+    box = np.unique(np.vstack([np.c_[u, w, np.full(25, c)] for c in (0, 0.1)]
+                              + [np.c_[u, np.full(25, c), w] for c in (0, 0.1)]
+                              + [np.c_[np.full(25, c), u, w] for c in (0, 0.1)]), axis=0)
+    box += rng.normal(0, 1e-4, box.shape)
+    nbr = kdtree(box).query(box, 17)[1][:, 1:]
+    assert np.median(volume_ratio(box, nbr)) > np.median(volume_ratio(box, nbr, inner_k=4))

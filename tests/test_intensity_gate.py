@@ -516,3 +516,38 @@ def test_lowest_mode_split_is_where_the_lowest_mode_ends():
     assert lowest_mode_split(single) == 1.5
     assert lowest_mode_split(np.r_[np.full(50, 3.0), np.nan]) is None
     assert lowest_mode_split(np.array([1.0, 9.0])) is None
+
+
+def test_geometric_gate_is_the_level_that_best_splits_volumes_from_surfaces_on_any_scale():
+    """Volumetric points at 0-3 counts (voxel means: a fine fractional grid with exact zeros),
+    surfaces at 2-30: I_th is the KS-optimal level, halfway to the next value, and the same
+    level on every monotone rescaling (x 256, / 255, x r^2 of one range)."""
+    from smokeclean.filters.intensity_gate import geometric_gate
+
+    rng = np.random.default_rng(4)
+    volume = np.round(rng.uniform(0, 3, 3000) * 6) / 6
+    volume[:300] = 0.0
+    surface = np.round(rng.uniform(2, 30, 20000) * 6) / 6
+    values = np.r_[volume, surface]
+    volumetric = np.r_[np.ones(3000, bool), np.zeros(20000, bool)]
+    gate = geometric_gate(values, volumetric)
+    levels = np.unique(values)
+    distance = [(values[volumetric] <= t).mean() - (values[~volumetric] <= t).mean()
+                for t in levels]
+    best = levels[int(np.argmax(distance))]
+    assert gate.branch == "geometry" and best < gate.threshold < levels[levels > best][0]
+    assert 2.5 < gate.threshold < 3.5
+    for scaled in (values * 256, values / 255, values * 7.3**2):
+        other = geometric_gate(scaled, volumetric)
+        factor = scaled[-1] / values[-1]
+        assert other.threshold == pytest.approx(gate.threshold * factor)
+    assert geometric_gate(np.full(10, 3.0), np.ones(10, bool)).threshold is None
+
+
+def test_geometric_gate_is_capped_at_max_ratio_of_the_reference():
+    from smokeclean.filters.intensity_gate import geometric_gate
+
+    values = np.r_[np.full(500, 10.0), np.full(500, 40.0)]
+    volumetric = np.r_[np.ones(500, bool), np.zeros(500, bool)]
+    gate = geometric_gate(values, volumetric, reference=30.0)
+    assert gate.threshold == 15.0 and "capped" in gate.notes

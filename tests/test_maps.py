@@ -238,6 +238,27 @@ def test_map_without_a_trajectory_skips_what_needs_an_origin(tmp_path):
     assert ror.exit_code == 0 and "warning" not in ror.stderr
 
 
+def test_a_map_with_almost_nothing_removed_says_what_the_gate_saw(tmp_path):
+    """The bundled map without its aerosol, through ``default`` with its trajectory, loses
+    (almost) nothing: the terminal line and the report say the gate's branch, I_th and the dark
+    share, as fitted; the map with its aerosol has no such line."""
+    cloud = smokeclean.load(DATA / "map.pcd")
+    smokeclean.save(cloud.take(cloud.fields["label"] != 1), tmp_path / "clean_map.pcd")
+    result = invoke(tmp_path / "clean_map.pcd", "--trajectory", DATA / "poses.txt", "-o",
+                    tmp_path, "--preset", "default", "-j", "1")
+    assert result.exit_code == 0, result.output
+    report = json.loads((tmp_path / "clean_map.report.json").read_text())
+    seen = report["fit_seen"]["aerosol"]
+    assert seen["I_th"] == report["fitted"]["aerosol"]["threshold"]
+    quiet = [w for w in report["warnings"] if w.startswith("aerosol: removed")]
+    assert report["totals"]["removed"] <= 0.001 * report["points"] and len(quiet) == 1
+    assert f"{seen['branch']} branch" in quiet[0] and quiet[0] in result.stderr
+    assert f"{seen['at_or_below_I_th']} of {seen['points']} points" in quiet[0]
+    smoky = invoke(DATA / "map.pcd", "--trajectory", DATA / "poses.txt", "-o", tmp_path / "s",
+                   "--preset", "default", "-j", "1")
+    assert smoky.exit_code == 0 and "aerosol: removed" not in smoky.stderr
+
+
 def test_map_round_trip_with_labels_and_las_classification(tmp_path):
     result = invoke(DATA / "map.pcd", "--trajectory", DATA / "poses.txt", "-o", tmp_path,
                     "--preset", "dror", "--format", "laz", "--marked")

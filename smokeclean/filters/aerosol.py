@@ -14,9 +14,12 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
   branch's gate, ``context_min``: the end of the aerosol's intensity mode) (aerosol returns are
   weak, so are their neighbours; a dropout on a surface has brighter neighbours);
 * volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
-  max(thickness s(r), noise_multiple floor), floor = how thick this sensor's surfaces look
-  (:func:`surface_floor_m`), at the candidate's range (:func:`floor_by_range`) or one for all;
-  a surface has lambda_3 ~ (range noise)^2, a volume of scattered returns lambda_3 ~ lambda_1;
+  max(thickness s(r), noise_multiple floor), or (``min_volume_ratio`` > 0: maps)
+  sqrt(lambda_3 / lambda_1) exceeds it at the scales of ``k_context`` and ``k_nn`` points
+  (:func:`volume_ratio`, free of the point spacing); floor =
+  how thick this sensor's surfaces look (:func:`surface_floor_m`), at the candidate's range
+  (:func:`floor_by_range`) or one for all; a surface has lambda_3 ~ (range noise)^2, a
+  volume of scattered returns lambda_3 ~ lambda_1;
   or, on a scan, in front (:func:`in_front`): a return that a beam beside it (in direction)
   sees past, to at least range / front_ratio. Dense aerosol returns from its front, a surface
   as smooth as a wall at a few metres and thinner than the range noise at one metre; what no
@@ -60,10 +63,33 @@ class Seeds:
 
 def local_thickness(points: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
     """sqrt(lambda_3) [m], lambda_3 the smallest eigenvalue of the covariance of each row's
-    neighbour points (``neighbours``: (M, k) indices into ``points``).
+    neighbour points (``neighbours``: (M, k) indices into ``points``; :func:`local_extent`)."""
+    return local_extent(points, neighbours)[1]
+
+
+def volume_ratio(points: np.ndarray, neighbours: np.ndarray, inner_k: int | None = None
+                 ) -> np.ndarray:
+    """sqrt(lambda_3 / lambda_1) of each row's neighbour points (:func:`local_extent`; nearest
+    first): about 0 on a surface, up to 1 in a volume of scattered returns, whatever the point
+    spacing (a 5 cm voxel map's surface and its aerosol look alike in metres, not in this
+    ratio). With ``inner_k``, the smaller of the ratios of the first ``inner_k`` neighbours and
+    of all of them: a small object (a box, a person) is volumetric at the scale of its whole
+    extent but a surface at the scale of its nearest points; aerosol is a volume at both."""
+    largest, smallest = local_extent(points, neighbours)
+    ratio = smallest / np.maximum(largest, 1e-12)
+    if inner_k is None or inner_k >= neighbours.shape[1]:
+        return ratio
+    largest, smallest = local_extent(points, neighbours[:, :inner_k])
+    return np.minimum(ratio, smallest / np.maximum(largest, 1e-12))
+
+
+def local_extent(points: np.ndarray, neighbours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sqrt(lambda_1), sqrt(lambda_3)) [m], the largest and smallest eigenvalues of the
+    covariance of each row's neighbour points (``neighbours``: (M, k) indices into ``points``).
 
     Closed form for symmetric 3 x 3 matrices A: with q = tr(A) / 3, p = sqrt(tr((A - qI)^2) / 6),
-    B = (A - qI) / p and phi = arccos(det(B) / 2) / 3, lambda_3 = q + 2 p cos(phi + 2 pi / 3).
+    B = (A - qI) / p and phi = arccos(det(B) / 2) / 3, lambda_1 = q + 2 p cos(phi) and
+    lambda_3 = q + 2 p cos(phi + 2 pi / 3).
     """
     q = points[neighbours]
     q -= q.mean(axis=1, keepdims=True)
@@ -76,11 +102,12 @@ def local_thickness(points: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
     safe = np.where(p > 0, p, 1.0)
     det = (a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c)) / safe**3
     phi = np.arccos(np.clip(det / 2, -1.0, 1.0)) / 3
+    lam1 = mean + 2 * p * np.cos(phi)
     lam3 = mean + 2 * p * np.cos(phi + 2 * np.pi / 3)
-    return np.sqrt(np.clip(lam3, 0, None))
+    return np.sqrt(np.clip(lam1, 0, None)), np.sqrt(np.clip(lam3, 0, None))
 
 
-def _knn(tree, points: np.ndarray, queries: np.ndarray, k: int,
+def nearest_others(tree, points: np.ndarray, queries: np.ndarray, k: int,
          max_distance_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(distances, indices) of the k nearest other points of each query (the query point
     itself left out); beyond ``max_distance_m``: inf and the query's own index."""
@@ -110,7 +137,7 @@ def surface_floor_m(points: np.ndarray, bright: np.ndarray, k: int, sample: int 
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     picks = picks[np.linspace(0, len(picks) - 1, min(sample, len(picks))).astype(int)]
     tree = tree if tree is not None else kdtree(points)
-    _, neighbours = _knn(tree, points, picks, k, max_distance_m)
+    _, neighbours = nearest_others(tree, points, picks, k, max_distance_m)
     return picks, local_thickness(points, neighbours)
 
 
@@ -137,6 +164,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   context_min: float = 0.0,
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
+                  min_volume_ratio: float = 0.0,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None, front_ratio: float = 0.0, front_k: int = 8,
                   directions=None) -> Seeds:
@@ -159,10 +187,10 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     # test's nearest point, its first k_context columns the dark context, all of it the
     # thickness, the graph and the join. The far band is first pruned by a 1-nn query: only its
     # isolated candidates are tested.
-    band_dist, _ = _knn(tree, points, band, 1, max_distance_m)
+    band_dist, _ = nearest_others(tree, points, band, 1, max_distance_m)
     band_sparse = band[band_dist[:, 0] > beta * spacing[band]]
     tested = np.r_[near, band_sparse]
-    dist, nbr = _knn(tree, points, tested, k_nn, max_distance_m)
+    dist, nbr = nearest_others(tree, points, tested, k_nn, max_distance_m)
     is_sparse = np.r_[dist[:len(near), 0] > beta * spacing[near],
                       np.ones(len(band_sparse), dtype=bool)]
     is_dense = ~is_sparse  # near, dark and not sparse: the volume test
@@ -175,6 +203,8 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m
     thick[rows] = local_thickness(points, neighbours[rows]) > np.maximum(
         thickness * spacing[tested[rows]], noise_multiple * floor)
+    if min_volume_ratio:
+        thick[rows] |= volume_ratio(points, neighbours[rows], k_context) > min_volume_ratio
     if front_ratio:
         flat = rows[~thick[rows]]
         thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio,

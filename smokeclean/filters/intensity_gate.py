@@ -150,6 +150,42 @@ def intensity_gate(intensity: np.ndarray, *, quantile: float = QUANTILE,
     return replace(gate, threshold=float(threshold), notes=notes)
 
 
+def geometric_gate(intensity: np.ndarray, volumetric: np.ndarray, *,
+                   max_ratio: float = MAX_RATIO, reference: float | None = None
+                   ) -> IntensityThreshold:
+    """I_th where intensity best separates the volumetric points from the surface-like ones:
+    the level t maximising D(t) = F_vol(t) - F_flat(t), the two empirical distribution
+    functions of intensity (the one-sided Kolmogorov-Smirnov distance), at most max_ratio x
+    ``reference`` (default the median); I_th is halfway from t to the next distinct value.
+
+    The geometry names the aerosol (scattered returns fill volumes, surfaces do not) and the
+    intensity level follows from it: only the order of the values counts, so the decision is the
+    same on counts, their voxel means, 16-bit values, photon counts times r^2 and 0-1 floats.
+    ``constant`` when the values hold one level, ``geometry`` otherwise (D(t) <= 0 everywhere:
+    the lowest value, noted)."""
+    x = np.asarray(intensity, dtype=np.float64)
+    keep = np.isfinite(x)
+    x, volumetric = x[keep], np.asarray(volumetric, dtype=bool)[keep]
+    if len(x) == 0 or x.min() == x.max():
+        return IntensityThreshold(None, "constant")
+    reference = float(np.median(x)) if reference is None else float(reference)
+    order = np.argsort(x, kind="stable")
+    sorted_x, vol = x[order], volumetric[order]
+    last = np.r_[np.flatnonzero(np.diff(sorted_x) > 0), len(x) - 1]  # the end of each level
+    n_vol, n_flat = max(int(vol.sum()), 1), max(int((~vol).sum()), 1)
+    distance = np.cumsum(vol)[last] / n_vol - np.cumsum(~vol)[last] / n_flat
+    j = int(np.argmax(distance[:-1])) if len(last) > 1 else 0
+    level, above = sorted_x[last[j]], sorted_x[min(last[j] + 1, len(x) - 1)]
+    threshold, notes = 0.5 * (level + above), (f"KS distance {distance[j]:.3f}",)
+    if distance[j] <= 0:
+        notes += ("no intensity level where volumetric points are darker",)
+    cap = max_ratio * reference
+    if cap > x.min() and threshold > cap:
+        threshold, notes = cap, notes + ("capped",)
+    return IntensityThreshold(float(threshold), "geometry", mode_edge=float(threshold),
+                              notes=notes)
+
+
 def _mode_gate(x: np.ndarray, quantile: float, fallback_quantile: float, reference: float,
                no_mode_threshold: float | None) -> IntensityThreshold:
     edges, counts, widths, grid = intensity_histogram(x, scale=reference)

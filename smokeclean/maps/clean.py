@@ -77,6 +77,7 @@ class MapResult(Partition):
     trajectory: bool
     sample: np.ndarray  # indices of the points the fits sampled
     intensity_field: str | None = None  # the field read as intensity (None: the map has none)
+    fit_seen: dict[str, dict] = dataclasses.field(default_factory=dict)  # what the fits saw
 
 
 @dataclass(frozen=True)
@@ -310,15 +311,18 @@ def _map_arrays(cloud: Cloud, fields: tuple[str, ...], trajectory_m: np.ndarray 
 
 
 def _fit_pass(run: MapRun, tiles: list[Tile], names: tuple[str, ...],
-              runner: _TileRunner) -> dict[str, dict]:
-    """Pass 1: the fitted option values of each fitting stage."""
+              runner: _TileRunner) -> tuple[dict[str, dict], dict[str, dict]]:
+    """Pass 1: the fitted option values of each fitting stage, and what the fits that say so
+    saw (:class:`~smokeclean.stages.base.StageFit` ``seen``)."""
     parts = list(runner.map(gather_tile, run, [FitTask(tile, names) for tile in tiles]))
-    fitted = {}
+    fitted, seen = {}, {}
     for name in names:
-        stage = BY_NAME[name]
-        fitted[name] = stage.fit.combine([p[name] for p in parts if name in p],
-                                         getattr(run.config, name))
-    return fitted
+        fit, settings = BY_NAME[name].fit, getattr(run.config, name)
+        mine = [p[name] for p in parts if name in p]
+        fitted[name] = fit.combine(mine, settings)
+        if fit.seen is not None:
+            seen[name] = fit.seen(mine, settings)
+    return fitted, seen
 
 
 def _apply_pass(run: MapRun, tiles: list[Tile], codes: np.ndarray, segment: list,
@@ -397,12 +401,12 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     have = {"intensity", "origin"} if have_origin else {"intensity"}
     per_stage: dict[str, dict] = {}
     notes: list[str] = []
-    fitted = {}
+    fitted, seen = {}, {}
     with ExitStack() as stack:
         runner = _TileRunner(jobs, start_method, stack, advance)
         if fitting:
             fit_tiles = make_tiles(x, y, max(tile_size_m, KNN_BOUND_M), KNN_BOUND_M)
-            fitted = _fit_pass(run, fit_tiles, fitting, runner)
+            fitted, seen = _fit_pass(run, fit_tiles, fitting, runner)
             del fit_tiles
             config = dataclasses.replace(config, **{
                 name: dataclasses.replace(getattr(config, name), **values)
@@ -422,12 +426,13 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
             warnings.insert(0, f"no trajectory: {', '.join(skipped)} not run (they need each "
                                "point's sensor origin); pass --trajectory")
     warnings += _guard_all(codes, per_stage)
+    warnings += _quiet_warnings(seen, per_stage)
     origin_ranges = {"edges_m": [e if np.isfinite(e) else None for e in RANGE_EDGES_M],
                      "points": range_histogram(ranges).tolist()}
     sample = np.flatnonzero(valid & (np.arange(len(cloud)) % stride == 0))
     return MapResult(cloud, codes, config, fitted, list(per_stage.values()), warnings, notes,
                      len(tiles), halo, origin_ranges, (time.perf_counter() - started) * 1000,
-                     have_origin, sample, field)
+                     have_origin, sample, field, seen)
 
 
 def _resolve_groups(stage, seeds: list, codes: np.ndarray, config: Config,
@@ -446,6 +451,20 @@ def _resolve_groups(stage, seeds: list, codes: np.ndarray, config: Config,
     entry = per_stage[stage.name]
     entry["removed"] = int((codes == stage.code).sum())
     entry["milliseconds"] += (time.perf_counter() - started) * 1000
+
+
+def _quiet_warnings(seen: dict[str, dict], per_stage: dict[str, dict]) -> list[str]:
+    """For each stage that ran and whose fit says what it saw: its line when it removed almost
+    nothing from the whole map (:class:`~smokeclean.stages.base.StageFit` ``quiet``)."""
+    out = []
+    for name, what in seen.items():
+        entry, quiet = per_stage.get(name), BY_NAME[name].fit.quiet
+        if entry is None or quiet is None:
+            continue
+        line = quiet(what, entry["removed"], entry["points_in"])
+        if line:
+            out.append(f"{name}: {line}")
+    return out
 
 
 def _r_max(config: Config) -> float:

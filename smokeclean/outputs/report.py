@@ -58,6 +58,7 @@ def map_report(result, input_path: str | Path | None, trajectory: dict | None) -
         **_config(result.config),
         "trajectory": trajectory,
         "fitted": result.fitted,
+        "fit_seen": result.fit_seen,
         "tiles": result.tiles,
         "halo_m": result.halo_m,
         "origin_ranges": result.origin_ranges,

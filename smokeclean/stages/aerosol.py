@@ -21,9 +21,11 @@ from smokeclean.filters.aerosol import (
     aerosol_seeds,
     direction_tree,
     floor_by_range,
+    nearest_others,
     resolve_seeds,
     seen_through,
     surface_floor_m,
+    volume_ratio,
 )
 from smokeclean.filters.intensity import IntensityThreshold
 from smokeclean.filters.intensity_gate import (
@@ -31,16 +33,20 @@ from smokeclean.filters.intensity_gate import (
     MAX_RATIO,
     NO_MODE,
     QUANTILE,
+    geometric_gate,
     intensity_gate,
     photon_signal,
     range_compensated,
     reference_intensity,
 )
-from smokeclean.filters.neighbors import kdtree, query_workers
+from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
 from smokeclean.filters.weibull import WeibullFit
 from smokeclean.options import Section, band_option, option, search_bound_option
 from smokeclean.stages.base import GroupTest, ScanView, Stage, StageFit, StageOutput
+
+# "Almost nothing removed": at most this share of the points the stage saw.
+QUIET_SHARE = 0.001
 
 # Why the stage tests nothing when its gate is undefined.
 UNTESTED = ("intensity holds one value, so there is no dark return to test "
@@ -86,6 +92,17 @@ class AerosolConfig(Section):
     floor_bins: int = option(0, "the surface floor per range: linear between the medians of "
                              "this many range bins of the surfaces sampled (0: one floor)",
                              unit="bins", lo=0, hi=50)
+    map_gate: str = option("modes", "maps: I_th from the lowest intensity mode (modes) or "
+                           "from the geometry (geometry: the level that best separates the "
+                           "volumetric sampled points from the surface-like ones)",
+                           choices=("modes", "geometry"))
+    map_volume_ratio: float = option(0.0, "maps: a point is volumetric when sqrt(lambda_3 / "
+                                     "lambda_1) of its k_context and of its k_nn nearest "
+                                     "points exceeds this; the "
+                                     "geometry gate's split and the volume test's second "
+                                     "bound (0: off)", lo=0, hi=1)
+    volume_ratio: float = option(0.0, "volume: ... or sqrt(lambda_3 / lambda_1) > this (0: "
+                                 "off; maps: map_volume_ratio, fixed by the fit)", lo=0, hi=1)
     dense_range_m: float = option(10.0, "the volume test runs within this range (paper: r_min "
                                   "<= 10 m)", unit="m", lo=0)
     min_component: int = option(64, "seeds in k-nn graph components smaller than this are "
@@ -153,6 +170,38 @@ class AerosolDetails:
     seen_through: int = 0
     range_compensated: bool = False
     notes: tuple[str, ...] = ()
+    gate_seen: dict | None = None
+
+
+def gate_seen(values: np.ndarray, threshold: float | None, gate: IntensityThreshold) -> dict:
+    """What the gate saw on ``values`` (on its own scale): its branch, I_th, how many of the
+    points fell at or below I_th, and the share of the lowest intensity mode (the points at or
+    below where it ends; None when the gate found no separate low mode)."""
+    n = len(values)
+    edge = gate.mode_edge if gate.mode_edge is not None else (
+        threshold if gate.branch == "spike" else None)
+    dark = int((values <= threshold).sum()) if threshold is not None and n else 0
+    return {"branch": gate.branch, "I_th": threshold, "points": n, "at_or_below_I_th": dark,
+            "at_or_below_share": dark / n if n else 0.0,
+            "lowest_mode_share": float((values <= edge).mean()) if edge is not None and n
+            else None}
+
+
+def quiet_warning(seen: dict | None, removed: int, points_in: int) -> str | None:
+    """The line for a run that removed at most :data:`QUIET_SHARE` of the points it saw: what
+    the gate saw, so a clean cloud can be told from aerosol the gate missed."""
+    if seen is None or seen["I_th"] is None or points_in == 0 \
+            or removed > QUIET_SHARE * points_in:
+        return None
+    threshold = "none" if seen["I_th"] is None else f"{seen['I_th']:.4g}"
+    mode = "no separate low mode" if seen["lowest_mode_share"] is None else \
+        f"the lowest intensity mode holds {100 * seen['lowest_mode_share']:.1f} %"
+    sampled = " sampled" if seen["points"] < points_in else ""
+    return (f"removed {removed} of {points_in} points ({100 * removed / points_in:.2f} %): the "
+            f"gate took its {seen['branch']} branch, I_th {threshold}; "
+            f"{seen['at_or_below_I_th']} of {seen['points']}{sampled} points "
+            f"({100 * seen['at_or_below_share']:.1f} %) at or below it, {mode} (a clean cloud, "
+            "or aerosol the gate missed: see docs/quality.md)")
 
 
 def _gate(values: np.ndarray, reference: float, cfg: AerosolConfig
@@ -197,8 +246,9 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
     reference = _reference(values, ranges)
     threshold, sparse_threshold, gate = _gate(values, reference, cfg)
     geometry = threshold is None and cfg.constant_intensity == "geometry"
+    seen = gate_seen(values, threshold, gate)
     if threshold is None and not geometry:
-        return None, AerosolDetails(gate.branch)
+        return None, AerosolDetails(gate.branch, gate_seen=seen)
     if geometry:
         threshold = sparse_threshold = np.inf
     points = scan.positions[index]
@@ -216,6 +266,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           context_min=_context_min(gate, reference, cfg),
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
+                          min_volume_ratio=cfg.volume_ratio,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
                           front_ratio=cfg.front_ratio if directions is not None else 0.0,
                           front_k=cfg.direction_k, directions=directions)
@@ -224,7 +275,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                              gate.fit if np.isfinite(threshold) else None, gate.mode_edge, alpha,
                              _floor_summary(floor, seeds.candidates), len(seeds.candidates),
                              seeds.dense, seeds.sparse, range_compensated=compensated,
-                             notes=notes)
+                             notes=notes, gate_seen=seen)
     return seeds, details
 
 
@@ -281,8 +332,9 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
                                     front_ratio=cfg.through_front, tree=directions)]
         removed[surface] = False
         through = len(surface)
+    quiet = quiet_warning(details.gate_seen, int(removed.sum()), len(index))
     return StageOutput(~removed, replace(details, seeds_kept=kept, seen_through=through),
-                       details.notes)
+                       details.notes, warnings=(quiet,) if quiet else ())
 
 
 def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig) -> tuple[np.ndarray, int]:
@@ -303,17 +355,19 @@ def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: AerosolC
     tree = kdtree(points)
     ratios = azimuth_ratios(points, scan.ranges_xy_m[index], sample, tree=tree,
                             max_distance_m=bound_m)
-    nearest = np.full(len(sample), np.inf)
+    nearest, shape = np.full(len(sample), np.inf), np.zeros(len(sample))
     if len(sample) and len(points) > 1:
-        nearest = tree.query(points[sample], k=2, distance_upper_bound=bound_m,
-                             workers=query_workers())[0][:, 1]
+        dist, nbr = nearest_others(tree, points, sample, cfg.k_nn, bound_m)
+        nearest = dist[:, 0]
+        if cfg.map_gate == "geometry" or cfg.map_volume_ratio:
+            shape = volume_ratio(points, nbr, cfg.k_context)
     near = sample[ranges[sample] <= cfg.dense_range_m]
     mask = np.zeros(len(index), dtype=bool)
     mask[near] = True
     picks, floors = surface_floor_m(points, mask, cfg.k_nn, sample=len(near),
                                     max_distance_m=bound_m, tree=tree, min_bright=0)
     return (values[sample], ranges[sample], ratios, nearest, floors, values[picks],
-            ranges[picks])
+            ranges[picks], shape)
 
 
 def _min_spacing_m(nearest_m: np.ndarray, ranges_m: np.ndarray) -> float:
@@ -324,12 +378,42 @@ def _min_spacing_m(nearest_m: np.ndarray, ranges_m: np.ndarray) -> float:
     return float(np.median(nearest_m[near])) if near.any() else 0.0
 
 
+def _pooled(parts: list) -> tuple[np.ndarray, ...]:
+    """The tiles' parts (:func:`_gather`) concatenated."""
+    return tuple(np.concatenate([p[i] for p in parts]) if parts else np.zeros(0)
+                 for i in range(8))
+
+
+def _map_gate(values: np.ndarray, shape: np.ndarray, reference: float, cfg: AerosolConfig
+              ) -> tuple[float | None, float | None, IntensityThreshold]:
+    """(I_th, the isolated test's gate, the gate) of a map's pooled sample: ``geometry``
+    (:func:`geometric_gate`, volumetric = sqrt(lambda_3 / lambda_1) > map_volume_ratio) or the
+    scans' gate (:func:`_gate`)."""
+    if not len(values):
+        return None, None, IntensityThreshold(None, "constant")
+    if cfg.map_gate != "geometry" or cfg.threshold is not None:
+        return _gate(values, reference, cfg)
+    gate = geometric_gate(values, shape > cfg.map_volume_ratio, max_ratio=cfg.max_ratio,
+                          reference=reference)
+    if gate.threshold is None:
+        return None, None, gate
+    return gate.threshold, gate.scaled(cfg.sparse_ratio), gate
+
+
+def _seen(parts: list, cfg: AerosolConfig) -> dict:
+    """What the map's gate saw on the pooled sample (:func:`gate_seen`)."""
+    values, ranges, *_, shape = _pooled(parts)
+    if _compensates(values, ranges, cfg):
+        values = range_compensated(values, ranges)
+    threshold, _, gate = _map_gate(values, shape, _reference(values, ranges), cfg)
+    return gate_seen(values, threshold, gate)
+
+
 def _combine(parts: list, cfg: AerosolConfig) -> dict:
     """Over the pooled sample: whether to range-compensate (``auto`` decided once), I_th, alpha
     (median ratio), s_min (:func:`_min_spacing_m`) and the surface floor (median thickness of
     the sampled neighbourhoods brighter than the surfaces' reference)."""
-    values, ranges, ratios, nearest, floors, floor_values, floor_ranges = (
-        np.concatenate([p[i] for p in parts]) if parts else np.zeros(0) for i in range(7))
+    values, ranges, ratios, nearest, floors, floor_values, floor_ranges, shape = _pooled(parts)
     if len(floors) < 3 * cfg.k_nn:  # as surface_floor_m on one cloud: too few to measure
         floors = floor_values = floor_ranges = np.zeros(0)
     on = _compensates(values, ranges, cfg)
@@ -341,8 +425,8 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
     out = {"beam_spacing_rad": float(np.median(ratios)) if len(ratios) else np.deg2rad(0.2),
            "min_spacing_m": _min_spacing_m(nearest, ranges) if len(ranges) else 0.0,
            "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0,
-           "range_compensation": "on" if on else "off"}
-    threshold, sparse, _ = _gate(values, reference, cfg) if len(values) else (None, None, None)
+           "range_compensation": "on" if on else "off", "volume_ratio": cfg.map_volume_ratio}
+    threshold, sparse, _ = _map_gate(values, shape, reference, cfg)
     if threshold is not None:
         out.update(threshold=threshold, sparse_threshold=sparse)
     return out
@@ -354,7 +438,8 @@ def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
 
 
 STAGE = Stage(12, "The aerosol stage (default)", AerosolConfig, apply,
-              needs=frozenset({"intensity", "origin"}), fit=StageFit(_gather, _combine),
+              needs=frozenset({"intensity", "origin"}),
+              fit=StageFit(_gather, _combine, _seen, quiet_warning),
               reach=lambda cfg, reach: _bound(cfg),
               groups=GroupTest(_tile_seeds, lambda seeds, n, cfg: _resolve(seeds, n, cfg)[0],
                                UNTESTED),

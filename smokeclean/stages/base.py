@@ -52,13 +52,15 @@ class StageOutput:
     ``keep``: one bool per candidate. ``details``: the stage's own frozen dataclass (or None),
     written into the report and readable by later stages that declare it in ``reads``.
     ``notes``: lines for the report. ``skipped``: why the stage tested no point at all; the
-    pipeline turns it into a warning.
+    pipeline turns it into a warning, as it does ``warnings`` (e.g. almost nothing removed, and
+    what the stage saw).
     """
 
     keep: np.ndarray
     details: object | None = None
     notes: tuple[str, ...] = ()
     skipped: str | None = None
+    warnings: tuple[str, ...] = ()
 
     @classmethod
     def keep_all(cls, count: int, skipped: str, details: object | None = None) -> StageOutput:
@@ -98,11 +100,15 @@ class StageFit:
     tile's candidates, ``sample`` the positions within ``index`` of the sampled points of its
     core, ``bound_m`` how far a neighbour search may look (the tile's halo); it returns a part.
     ``combine(parts, settings)`` returns the option values that fix the parameters (e.g.
-    ``{"intensity_threshold": 2.0}``).
+    ``{"intensity_threshold": 2.0}``). Optional: ``seen(parts, settings)`` says what the fit saw
+    (a dict for the report), and ``quiet(seen, removed, points_in)`` the warning line for a run
+    that removed almost nothing (None: no warning).
     """
 
     gather: Callable[[ScanView, np.ndarray, np.ndarray, Section, float], object]
     combine: Callable[[list, Section], dict]
+    seen: Callable[[list, Section], dict] | None = None
+    quiet: Callable[[dict, int, int], str | None] | None = None
 
 
 @dataclass(frozen=True)
