@@ -297,7 +297,7 @@ def _run_stage(stage: Stage, band: str, scan: ScanView, in_band: np.ndarray,
     """Run one stage on the points of its band still kept; record what it removed in ``codes``."""
     index = np.flatnonzero(in_band & (codes == KEPT))
     started = time.perf_counter()
-    missing = sorted(stage.needs - have)
+    missing = stage.missing(have)
     if missing:
         return StageReport(stage.name, stage.code, band, len(index), 0, 0.0,
                            skipped=f"not run: needs {' and '.join(missing)}, which this input "
@@ -306,7 +306,7 @@ def _run_stage(stage: Stage, band: str, scan: ScanView, in_band: np.ndarray,
         return StageReport(stage.name, stage.code, band, 0, 0, 0.0,
                            skipped=f"no points left in the {band} band", candidates=index)
     reads = {r.name: r.details for r in earlier if r.name in stage.reads}
-    out = stage.apply(scan, index, getattr(config, stage.name), reads)
+    out = stage.apply(scan, index, stage.settings_for(getattr(config, stage.name), have), reads)
     keep, skipped = out.keep, out.skipped
     if guard_all and not keep.any():
         skipped = (f"would remove all {len(index)} points of the {band} band; passed through "

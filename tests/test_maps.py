@@ -259,6 +259,46 @@ def test_a_map_with_almost_nothing_removed_says_what_the_gate_saw(tmp_path):
     assert smoky.exit_code == 0 and "aerosol: removed" not in smoky.stderr
 
 
+def _voxel_map_with_a_dark_cloud(seed: int = 0) -> tuple[Cloud, np.ndarray]:
+    """A 0.1 m voxel-like map: a 20 x 20 m floor and a 6 m wall (intensities 5-40, 5 % of the
+    floor dark at 0-3), and a 2 x 2 x 1.5 m cloud of dark returns (0-3 counts, voxel means)
+    above the floor; label 1 for the cloud."""
+    rng = np.random.default_rng(seed)
+    g = np.arange(-10, 10, 0.1)
+    fx, fy = (a.ravel() for a in np.meshgrid(g, g))
+    floor = np.c_[fx, fy, rng.normal(0, 0.005, len(fx))]
+    wz = np.arange(0, 6, 0.1)
+    wx, wzz = (a.ravel() for a in np.meshgrid(g, wz))
+    wall = np.c_[wx, np.full(len(wx), 10.0) + rng.normal(0, 0.005, len(wx)), wzz]
+    surface = np.vstack([floor, wall])
+    bright = rng.uniform(5, 40, len(surface))
+    bright[rng.random(len(surface)) < 0.05] = rng.uniform(0, 3)
+    cloud_pts = np.c_[rng.uniform(2, 4, 1500), rng.uniform(2, 4, 1500), rng.uniform(0.3, 1.8, 1500)]
+    dark = np.round(rng.uniform(0, 3, 1500) * 4) / 4
+    points = np.vstack([surface, cloud_pts]).astype(np.float32)
+    labels = np.r_[np.zeros(len(surface)), np.ones(1500)].astype(np.uint8)
+    cloud = Cloud.from_arrays(points, intensity=np.r_[bright, dark].astype(np.float32),
+                              label=labels)
+    return cloud, np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0]])
+
+
+def test_a_map_without_a_trajectory_is_cleaned_origin_free():
+    """No trajectory: the aerosol stage runs origin-free (noted) and removes the dark volume,
+    not the floor or the wall nor their dark patches; with the trajectory no worse."""
+    cloud, trajectory = _voxel_map_with_a_dark_cloud()
+    labels = cloud.fields["label"] == 1
+    config = preset_config("default")
+    free = clean_map(cloud, config, None)
+    assert any("ran origin-free" in n for n in free.notes)
+    assert not any("aerosol not run" in w for w in free.warnings)
+    assert free.config.aerosol.isolated is False and free.fitted["aerosol"]["threshold"] < 5
+    assert free.smoke_mask[labels].mean() > 0.8 and not free.smoke_mask[~labels].any()
+    given = clean_map(cloud, config, trajectory)
+    assert given.smoke_mask[labels].mean() > 0.8 and not given.smoke_mask[~labels].any()
+    tiled = clean_map(cloud, config, None, tile_size_m=3.0, jobs=2)
+    np.testing.assert_array_equal(tiled.stage, free.stage)
+
+
 def test_map_round_trip_with_labels_and_las_classification(tmp_path):
     result = invoke(DATA / "map.pcd", "--trajectory", DATA / "poses.txt", "-o", tmp_path,
                     "--preset", "dror", "--format", "laz", "--marked")

@@ -327,7 +327,10 @@ def test_smokeclean_map_cleans_every_kind_with_its_trajectory(maps, kind, tmp_pa
 def test_smokeclean_map_cleans_a_dlo_map_without_a_trajectory(maps, tmp_path):
     slam_map, folder = maps["dlo"]
     report = _clean_with_cli(folder / slam_map.map_file, tmp_path)
-    assert any("no trajectory" in w for w in report["warnings"])
+    assert any("no trajectory: ran origin-free" in n for n in report["notes"])
+    aerosol = next(s for s in report["stages"] if s["name"] == "aerosol")
+    assert aerosol["points_in"] == report["points"]
+    assert report["config"]["aerosol"]["isolated"] is False
 
 
 def test_sim_map_command_writes_a_labelled_dlio_map(tmp_path):

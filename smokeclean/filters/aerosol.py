@@ -164,7 +164,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   context_min: float = 0.0,
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
-                  min_volume_ratio: float = 0.0,
+                  min_volume_ratio: float = 0.0, isolated: bool = True,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None, front_ratio: float = 0.0, front_k: int = 8,
                   directions=None) -> Seeds:
@@ -187,11 +187,12 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     # test's nearest point, its first k_context columns the dark context, all of it the
     # thickness, the graph and the join. The far band is first pruned by a 1-nn query: only its
     # isolated candidates are tested.
+    band = band if isolated else band[:0]
     band_dist, _ = nearest_others(tree, points, band, 1, max_distance_m)
     band_sparse = band[band_dist[:, 0] > beta * spacing[band]]
     tested = np.r_[near, band_sparse]
     dist, nbr = nearest_others(tree, points, tested, k_nn, max_distance_m)
-    is_sparse = np.r_[dist[:len(near), 0] > beta * spacing[near],
+    is_sparse = np.r_[(dist[:len(near), 0] > beta * spacing[near]) & isolated,
                       np.ones(len(band_sparse), dtype=bool)]
     is_dense = ~is_sparse  # near, dark and not sparse: the volume test
     gate = np.where(is_sparse, sparse_threshold, threshold)

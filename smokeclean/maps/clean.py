@@ -288,7 +288,7 @@ def _segments(config: Config, have: set[str]) -> list[list]:
     """The enabled stages (those the input can run) cut after each group stage."""
     segments, current = [], []
     for stage in REGISTRY:
-        if getattr(config, stage.name).enabled and stage.needs <= have:
+        if getattr(config, stage.name).enabled and not stage.missing(have):
             current.append(stage)
             if stage.groups is not None:
                 segments.append(current)
@@ -296,10 +296,24 @@ def _segments(config: Config, have: set[str]) -> list[list]:
     return segments + ([current] if current else [])
 
 
-def _fitting_stages(config: Config, have_origin: bool) -> tuple[str, ...]:
+def _fitting_stages(config: Config, have: set[str]) -> tuple[str, ...]:
     return tuple(stage.name for stage in REGISTRY
                  if getattr(config, stage.name).enabled and stage.fit is not None
-                 and (have_origin or "origin" not in stage.needs))
+                 and not stage.missing(have))
+
+
+def _origin_free(config: Config, have: set[str]) -> tuple[Config, list[str]]:
+    """Without an origin: the config with each enabled stage's origin-free settings
+    (:attr:`~smokeclean.stages.base.Stage.without_origin`), and a note per such stage."""
+    changes, notes = {}, []
+    for stage in REGISTRY:
+        section = getattr(config, stage.name)
+        free = stage.settings_for(section, have)
+        if section.enabled and free is not section:
+            changes[stage.name] = free
+            notes.append(f"{stage.name}: no trajectory: ran origin-free (the map's spacing "
+                         "floor for s(r), no range-dependent terms)")
+    return dataclasses.replace(config, **changes), notes
 
 
 def _map_arrays(cloud: Cloud, fields: tuple[str, ...], trajectory_m: np.ndarray | None,
@@ -397,10 +411,11 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
                                else ()))
     run = MapRun(LocalArrays(_map_arrays(cloud, fields, trajectory_positions_m, origin_index)),
                  fields, config, stride, KNN_BOUND_M)
-    fitting = _fitting_stages(config, have_origin)
     have = {"intensity", "origin"} if have_origin else {"intensity"}
+    config, notes = _origin_free(config, have)
+    run = dataclasses.replace(run, config=config)
+    fitting = _fitting_stages(config, have)
     per_stage: dict[str, dict] = {}
-    notes: list[str] = []
     fitted, seen = {}, {}
     with ExitStack() as stack:
         runner = _TileRunner(jobs, start_method, stack, advance)
@@ -421,7 +436,7 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     warnings = _skip_warnings(per_stage)
     if not have_origin:
         skipped = [s.name for s in REGISTRY if getattr(config, s.name).enabled
-                   and s.needs & {"origin", "scan_lines"}]
+                   and s.needs & {"origin", "scan_lines"} and s.missing(have)]
         if skipped:
             warnings.insert(0, f"no trajectory: {', '.join(skipped)} not run (they need each "
                                "point's sensor origin); pass --trajectory")

@@ -92,6 +92,8 @@ class AerosolConfig(Section):
     floor_bins: int = option(0, "the surface floor per range: linear between the medians of "
                              "this many range bins of the surfaces sampled (0: one floor)",
                              unit="bins", lo=0, hi=50)
+    isolated: bool = option(True, "run the isolated test (off without an origin: without the "
+                            "range, a far sparse surface looks as isolated as a snowflake)")
     map_gate: str = option("modes", "maps: I_th from the lowest intensity mode (modes) or "
                            "from the geometry (geometry: the level that best separates the "
                            "volumetric sampled points from the surface-like ones)",
@@ -266,7 +268,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           context_min=_context_min(gate, reference, cfg),
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
-                          min_volume_ratio=cfg.volume_ratio,
+                          min_volume_ratio=cfg.volume_ratio, isolated=cfg.isolated,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
                           front_ratio=cfg.front_ratio if directions is not None else 0.0,
                           front_k=cfg.direction_k, directions=directions)
@@ -353,8 +355,8 @@ def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: AerosolC
     values, ranges = scan.intensity[index], scan.ranges_m[index]
     points = scan.positions[index]
     tree = kdtree(points)
-    ratios = azimuth_ratios(points, scan.ranges_xy_m[index], sample, tree=tree,
-                            max_distance_m=bound_m)
+    ratios = np.zeros(0) if cfg.beam_spacing_rad else azimuth_ratios(
+        points, scan.ranges_xy_m[index], sample, tree=tree, max_distance_m=bound_m)
     nearest, shape = np.full(len(sample), np.inf), np.zeros(len(sample))
     if len(sample) and len(points) > 1:
         dist, nbr = nearest_others(tree, points, sample, cfg.k_nn, bound_m)
@@ -422,7 +424,8 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
         floor_values = range_compensated(floor_values, floor_ranges)
     reference = _reference(values, ranges)
     bright = floor_values > reference
-    out = {"beam_spacing_rad": float(np.median(ratios)) if len(ratios) else np.deg2rad(0.2),
+    alpha = float(np.median(ratios)) if len(ratios) else np.deg2rad(0.2)
+    out = {"beam_spacing_rad": cfg.beam_spacing_rad or alpha,
            "min_spacing_m": _min_spacing_m(nearest, ranges) if len(ranges) else 0.0,
            "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0,
            "range_compensation": "on" if on else "off", "volume_ratio": cfg.map_volume_ratio}
@@ -430,6 +433,24 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
     if threshold is not None:
         out.update(threshold=threshold, sparse_threshold=sparse)
     return out
+
+
+# Origin-free: alpha this small makes s(r) = max(alpha r, s_min) the spacing floor s_min, and
+# the volume test runs within this range of the map's origin (everywhere).
+ORIGIN_FREE_ALPHA_RAD = 1e-9
+ORIGIN_FREE_RANGE_M = 1e9
+
+
+def without_origin(cfg: AerosolConfig) -> AerosolConfig:
+    """The origin-free aerosol stage (a map without a trajectory): s(r) = s_min, the map's
+    spacing floor (alpha ~ 0), so the volume test's bounds are the surface floor and the volume
+    ratio; no isolated test (a map of raw scans is sparse far from the sensor, and without the
+    range that cannot be told from isolated returns), no range compensation, no range bands
+    (the volume test runs everywhere, the floor is one for all ranges), and no test along the
+    beams."""
+    return replace(cfg, beam_spacing_rad=ORIGIN_FREE_ALPHA_RAD, range_compensation="off",
+                   isolated=False, dense_range_m=ORIGIN_FREE_RANGE_M, floor_bins=0,
+                   front_ratio=0.0, through_front=0.0)
 
 
 def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
@@ -443,4 +464,4 @@ STAGE = Stage(12, "The aerosol stage (default)", AerosolConfig, apply,
               reach=lambda cfg, reach: _bound(cfg),
               groups=GroupTest(_tile_seeds, lambda seeds, n, cfg: _resolve(seeds, n, cfg)[0],
                                UNTESTED),
-              imports=("scipy.spatial", "scipy.sparse.csgraph"))
+              imports=("scipy.spatial", "scipy.sparse.csgraph"), without_origin=without_origin)

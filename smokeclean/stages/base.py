@@ -135,8 +135,11 @@ class Stage:
     ``fit`` fixes its global parameters for a tiled map; ``reach(settings, reach)`` is the
     farthest (m) its test looks from a point (inf: unbounded; None: only the point itself);
     ``groups``, for a stage whose decision rests on groups that can span tiles, splits it into a
-    local and a map-wide part. ``imports``: the modules its filters import on first use
-    (:func:`smokeclean.pipeline.preload` imports them before a run starts its clock).
+    local and a map-wide part. ``without_origin(settings)``, for a stage that needs an
+    ``origin``, gives the settings of its origin-free equivalent (no range-dependent terms),
+    which runs where no point has a sensor origin (a map without a trajectory). ``imports``: the
+    modules its filters import on first use (:func:`smokeclean.pipeline.preload` imports them
+    before a run starts its clock).
     """
 
     code: int
@@ -149,6 +152,19 @@ class Stage:
     reach: Callable[[Section, Reach], float] | None = None
     groups: GroupTest | None = None
     imports: tuple[str, ...] = ("scipy.spatial",)
+    without_origin: Callable[[Section], Section] | None = None
+
+    def missing(self, have: set[str]) -> list[str]:
+        """The needs ``have`` does not meet; an origin is not missed by a stage with an
+        origin-free equivalent."""
+        free = {"origin"} if self.without_origin is not None else set()
+        return sorted(set(self.needs) - set(have) - free)
+
+    def settings_for(self, settings: Section, have: set[str]) -> Section:
+        """The settings it runs with: its origin-free equivalent's without an origin."""
+        if "origin" in have or self.without_origin is None or "origin" not in self.needs:
+            return settings
+        return self.without_origin(settings)
 
     def __post_init__(self) -> None:
         unknown = set(self.needs) - set(NEEDS)
