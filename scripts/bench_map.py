@@ -3,15 +3,21 @@
 (start, reading, cleaning, writing), against Open3D and PCL on the same file; and quality on a
 labelled simulated session map against every classic preset.
 
-The large map: a simulated OS1-64 session (tunnel, smoke and dust, realistic intensities) whose
-raw scans are put into the world frame by their poses and thinned to one point per 0.1 m voxel
-(a DLO-style map, denser than DLO's 0.25-0.5 m), repeated side by side (each copy 40 m apart,
-with its own copy of the trajectory) until it holds ``--points`` points. Binary PCD, x y z
-intensity (float32) and label (uint8). The quality table uses one such map (another seed) with
-its labels.
+The large map: a simulated VLP-16 session (tunnel, smoke and dust, realistic intensities)
+built as PCL's VoxelGrid builds a map (every scan in the world frame, the centroid and mean
+intensity of each 0.1 m voxel: :func:`smokeclean.sim.maps.build_map` ``pcl``, on which
+``default`` removes aerosol), repeated side by side (each copy 40 m apart, with its own copy of
+the trajectory) until it holds ``--points`` points. Binary PCD, x y z intensity (float32) and
+label (uint8). Runs: ``default`` with the trajectory and without one, ``ror``, Open3D's read +
+``remove_radius_outlier(6, 0.15)`` + write and PCL's radius filter; each row says how many
+points the run removed, and its speed against Open3D's in the same run. ``--curve`` times
+``default`` with the trajectory on maps of each size (millions of points): the cost per point
+should stay flat. The quality table uses session maps of another seed (first point per voxel)
+with their labels.
 
     python scripts/bench_map.py                        # 10 million points
     python scripts/bench_map.py --points 2000000 --frames 20
+    python scripts/bench_map.py --skip-quality --skip-speed --curve 1,3,10,30,100
 """
 
 from __future__ import annotations
@@ -59,12 +65,29 @@ def session_map(frames: int, seed: int = 0, voxel_m: float = VOXEL_M, sensor: st
     return cloud, session.poses[:, :3, 3]
 
 
-def big_map(folder: Path, points: int, frames: int) -> tuple[Path, Path]:
+def averaged_map(frames: int, seed: int = 0, voxel_m: float = VOXEL_M):
+    """(labelled map Cloud, trajectory positions (S, 3)) of a VLP-16 tunnel session with smoke
+    and dust, voxel-averaged as PCL's VoxelGrid does (centroids, mean intensities)."""
+    from smokeclean.cloud import Cloud
+    from smokeclean.sim import simulate_session
+    from smokeclean.sim.maps import build_map
+
+    session = simulate_session("vlp16", "tunnel", "smoke+dust", frames=frames, speed_mps=1.2,
+                               rate_hz=2.5, seed=seed)
+    slam_map = build_map(session, "pcl", voxel_m)
+    cloud = slam_map.cloud
+    return (Cloud({name: cloud.fields[name] for name in ("x", "y", "z", "intensity", "label")}),
+            slam_map.scan_positions_m)
+
+
+def big_map(folder: Path, points: int, frames: int, base=None) -> tuple[Path, Path]:
+    """The large map of ``points`` points (copies of ``base``, default :func:`averaged_map`)
+    and its trajectory file."""
     import smokeclean
     from smokeclean.cloud import Cloud
     from smokeclean.trajectories import Trajectory, write_poses
 
-    cloud, trajectory = session_map(frames)
+    cloud, trajectory = base if base is not None else averaged_map(frames)
     copies = int(np.ceil(points / len(cloud)))
     positions, traj = [], []
     for k in range(copies):
@@ -123,6 +146,19 @@ def quality(frames: int) -> list[list[str]]:
     return rows
 
 
+def _smokeclean_map(path: Path, out: Path, trajectory: Path | None, *extra) -> list[str]:
+    return [sys.executable, "-m", "smokeclean", "map", str(path), "-o", str(out),
+            *(["--trajectory", str(trajectory)] if trajectory is not None else []), *extra]
+
+
+def _removed(out: Path, stem: str) -> str:
+    """The points a smokeclean run removed, from its report."""
+    import json
+
+    report = out / f"{stem}.report.json"
+    return str(json.loads(report.read_text())["totals"]["removed"]) if report.exists() else "?"
+
+
 def speed(points: int, frames: int) -> None:
     """Throughput and peak memory of each run on one large map (see the module docstring)."""
     from smokeclean.tables import markdown_table
@@ -131,26 +167,48 @@ def speed(points: int, frames: int) -> None:
         folder = Path(tmp)
         path, trajectory = big_map(folder, points, frames)
         size_mb = path.stat().st_size / 2**20
-        runs = [("smokeclean map (default, all cores)",
-                 [sys.executable, "-m", "smokeclean", "map", str(path), "--trajectory",
-                  str(trajectory), "-o", str(folder / "out")]),
-                ("smokeclean map --preset ror",
-                 [sys.executable, "-m", "smokeclean", "map", str(path), "--trajectory",
-                  str(trajectory), "-o", str(folder / "out-ror"), "--preset", "ror"]),
-                ("Open3D read + remove_radius_outlier(6, 0.15) + write",
+        runs = [("smokeclean map (default, trajectory, all cores)", folder / "out",
+                 _smokeclean_map(path, folder / "out", trajectory)),
+                ("smokeclean map (default, no trajectory, all cores)", folder / "out-free",
+                 _smokeclean_map(path, folder / "out-free", None)),
+                ("smokeclean map --preset ror", folder / "out-ror",
+                 _smokeclean_map(path, folder / "out-ror", trajectory, "--preset", "ror")),
+                ("Open3D read + remove_radius_outlier(6, 0.15) + write", None,
                  [sys.executable, "-c", PEER_OPEN3D, str(path), str(folder / "o3d.pcd")])]
         if shutil.which("pcl_outlier_removal"):
-            runs.append(("PCL pcl_outlier_removal -method radius -radius 0.15 -min_pts 6",
+            runs.append(("PCL pcl_outlier_removal -method radius -radius 0.15 -min_pts 6", None,
                          ["pcl_outlier_removal", str(path), str(folder / "pcl.pcd"),
                           "-method", "radius", "-radius", "0.15", "-min_pts", "6"]))
-        measured = [(name, *timed(command)) for name, command in runs]
-    open3d_s = measured[2][1]
-    rows = [[name, f"{points / seconds / 1e6:.2f}", f"{seconds:.1f}", f"{open3d_s / seconds:.2f}",
-             f"{peak_mb:.0f}", f"{peak_mb / size_mb:.1f}"] for name, seconds, peak_mb in measured]
+        measured = [(name, *timed(command), _removed(out, path.stem) if out else "-")
+                    for name, out, command in runs]
+    open3d_s = measured[3][1]
+    rows = [[name, removed, f"{points / seconds / 1e6:.2f}", f"{seconds:.1f}",
+             f"{open3d_s / seconds:.2f}", f"{peak_mb:.0f}", f"{peak_mb / size_mb:.1f}"]
+            for name, seconds, peak_mb, removed in measured]
     print(f"Map cleaning, {points / 1e6:.1f} million points ({size_mb:.0f} MB binary PCD),"
           f" whole process; memory target 3 x file + 400 MB = {3 * size_mb + 400:.0f} MB\n")
-    print(markdown_table(["run", "M points/s", "seconds", "speed-up over Open3D", "peak MB",
-                          "peak / file size"], rows, [False] + [True] * 5))
+    print(markdown_table(["run", "removed", "M points/s", "seconds", "speed-up over Open3D",
+                          "peak MB", "peak / file size"], rows, [False] + [True] * 6))
+
+
+def curve(sizes_m: list[float], frames: int) -> None:
+    """``default`` with the trajectory, whole process, on maps of each size (millions)."""
+    from smokeclean.tables import markdown_table
+
+    base = averaged_map(frames)
+    rows = []
+    for size in sizes_m:
+        points = int(size * 1e6)
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            path, trajectory = big_map(folder, points, frames, base)
+            seconds, peak_mb = timed(_smokeclean_map(path, folder / "out", trajectory))
+            rows.append([f"{size:g}", _removed(folder / "out", path.stem), f"{seconds:.1f}",
+                         f"{points / seconds / 1e6:.2f}", f"{1e9 * seconds / points:.0f}",
+                         f"{peak_mb:.0f}"])
+    print("\nCost curve: smokeclean map (default, trajectory, all cores), whole process\n")
+    print(markdown_table(["M points", "removed", "seconds", "M points/s", "ns per point",
+                          "peak MB"], rows, [True] * 6))
 
 
 def main(argv=None) -> int:
@@ -159,12 +217,17 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--skip-quality", action="store_true")
     parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--curve", default="",
+                        help="map sizes in millions of points for the cost curve, e.g. "
+                             "1,3,10,30,100 (default: none)")
     args = parser.parse_args(argv)
 
     from smokeclean.tables import markdown_table
 
     if not args.skip_speed:
         speed(args.points, args.frames)
+    if args.curve:
+        curve([float(v) for v in args.curve.split(",")], args.frames)
     if not args.skip_quality:
         print(f"\nQuality on labelled simulated session maps ({args.frames} frames, "
               "smoke and dust, first point per 0.1 m voxel, tiles of 20 m)\n")
