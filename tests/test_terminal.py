@@ -161,7 +161,8 @@ def test_two_cloud_topics_with_tf_only_and_a_topic_given(tmp_path):
 def test_a_bag_without_poses_says_how_to_give_them(tmp_path):
     bag = _bag(tmp_path)
     result = invoke("batch", bag, "-o", tmp_path / "out", "-j", "1")
-    warnings = lines(result, "warning")
+    # the bag's scans are clean: besides the poses' line, the aerosol stage says what it saw
+    warnings = [w for w in lines(result, "warning") if "aerosol: removed" not in w]
     assert result.exit_code == 0 and len(warnings) == 1
     assert "has no nav_msgs/Odometry topic and no TF" in warnings[0]
     assert "--poses FILE" in warnings[0]
@@ -169,7 +170,8 @@ def test_a_bag_without_poses_says_how_to_give_them(tmp_path):
     poses = tmp_path / "poses.txt"
     poses.write_text("".join(f"{(T0_NS + i * 10**8) / 1e9!r} {i} 0 0 0 0 0 1\n" for i in range(3)))
     result = invoke("batch", bag, "--poses", poses, "-o", tmp_path / "out", "-j", "1")
-    assert result.exit_code == 0 and not lines(result, "warning")
+    assert result.exit_code == 0
+    assert not [w for w in lines(result, "warning") if "aerosol: removed" not in w]
     written = read_poses(tmp_path / "out" / "session" / "poses.txt")
     np.testing.assert_allclose(written.positions_m[:, 0], [0, 1, 2], atol=1e-5)
 
