@@ -176,9 +176,10 @@ class AerosolDetails:
 
 
 def gate_seen(values: np.ndarray, threshold: float | None, gate: IntensityThreshold) -> dict:
-    """What the gate saw on ``values`` (on its own scale): its branch, I_th, how many of the
-    points fell at or below I_th, and the share of the lowest intensity mode (the points at or
-    below where it ends; None when the gate found no separate low mode)."""
+    """What the gate saw on ``values`` (on its own scale): its branch and notes, I_th, how many
+    of the points fell at or below I_th, and the share of the lowest intensity mode (the points
+    at or below where it ends, which for the geometry gate is I_th; None when the gate found no
+    separate low mode)."""
     n = len(values)
     edge = gate.mode_edge if gate.mode_edge is not None else (
         threshold if gate.branch == "spike" else None)
@@ -186,7 +187,7 @@ def gate_seen(values: np.ndarray, threshold: float | None, gate: IntensityThresh
     return {"branch": gate.branch, "I_th": threshold, "points": n, "at_or_below_I_th": dark,
             "at_or_below_share": dark / n if n else 0.0,
             "lowest_mode_share": float((values <= edge).mean()) if edge is not None and n
-            else None}
+            else None, "notes": list(gate.notes)}
 
 
 def quiet_warning(seen: dict | None, removed: int, points_in: int) -> str | None:
@@ -199,8 +200,9 @@ def quiet_warning(seen: dict | None, removed: int, points_in: int) -> str | None
     mode = "no separate low mode" if seen["lowest_mode_share"] is None else \
         f"the lowest intensity mode holds {100 * seen['lowest_mode_share']:.1f} %"
     sampled = " sampled" if seen["points"] < points_in else ""
+    notes = f" ({', '.join(seen['notes'])})" if seen.get("notes") else ""
     return (f"removed {removed} of {points_in} points ({100 * removed / points_in:.2f} %): the "
-            f"gate took its {seen['branch']} branch, I_th {threshold}; "
+            f"gate took its {seen['branch']} branch{notes}, I_th {threshold}; "
             f"{seen['at_or_below_I_th']} of {seen['points']}{sampled} points "
             f"({100 * seen['at_or_below_share']:.1f} %) at or below it, {mode} (a clean cloud, "
             "or aerosol the gate missed: see docs/quality.md)")
