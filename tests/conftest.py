@@ -10,6 +10,32 @@ from smokeclean.filters.range import spherical
 from smokeclean.stages.base import ScanView
 
 
+@pytest.fixture(scope="session", autouse=True)
+def written_reports_follow_their_schemas(tmp_path_factory):
+    """After the whole run: every report.json and summary.json any test wrote (under the run's
+    temporary folder) follows the schema it names (smokeclean/outputs/schemas/)."""
+    yield
+    import json
+
+    from jsonschema import ValidationError
+
+    from schemas import validate, written_documents
+
+    failures, checked = [], 0
+    for path in written_documents(tmp_path_factory.getbasetemp()):
+        try:
+            document = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue  # a test's deliberately damaged report
+        checked += 1
+        try:
+            validate(document)
+        except ValidationError as error:
+            failures.append(f"{path}: {error.message} at {list(error.absolute_path)}")
+    assert not failures, f"{len(failures)} of {checked} written documents break their " \
+        "schema:\n" + "\n".join(failures[:20])
+
+
 def scan_view(positions: np.ndarray, **fields: np.ndarray) -> tuple[ScanView, np.ndarray]:
     """A stage's view of ``positions`` (with ``fields``) seen from the origin, and the index of
     every point (all candidates)."""

@@ -123,7 +123,7 @@ def test_batch_writes_the_session_and_a_rerun_changes_nothing(tmp_path):
     for row in rows:
         clean = smokeclean.load(session_out / "clean" / "scans" / f"{row['scan']}.pcd")
         smoke = smokeclean.load(session_out / "smoke" / "scans" / f"{row['scan']}.pcd")
-        assert len(clean) + len(smoke) == row["points"] and len(smoke) == row["removed"]
+        assert len(clean) + len(smoke) == row["points"] and len(smoke) == row["removed_points"]
     assert (session_out / "weibull.png").exists() and (session_out / "summary.csv").exists()
     for tree in ("clean", "smoke"):  # each tree is a session: the poses copied as they are
         assert (session_out / tree / "poses.txt").read_bytes() == \
@@ -252,7 +252,7 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
             assert (part.log_time_ns, part.header_stamp_ns, part.frame_id) == (
                 original.log_time_ns, original.header_stamp_ns, original.frame_id)
         assert len(kept.cloud) + len(removed.cloud) == len(original.cloud) == row["points"]
-        assert len(removed.cloud) == row["removed"]
+        assert len(removed.cloud) == row["removed_points"]
         for name, values in original.cloud.fields.items():
             merged = np.concatenate([kept.cloud.fields[name], removed.cloud.fields[name]])
             np.testing.assert_array_equal(np.sort(merged), np.sort(values))

@@ -108,8 +108,9 @@ def test_eval_cli_md_csv_json(tmp_path):
     for method in ("ror", "lior"):
         rows = [r for r in data["per_file"] if r["method"] == method]
         pool = next(r for r in data["pooled"] if r["method"] == method)
-        assert pool["aerosol"] == 90 == sum(r["aerosol"] for r in rows)
-        assert pool["tp"] == sum(r["tp"] for r in rows)
+        assert pool["aerosol_points"] == 90 == sum(r["aerosol_points"] for r in rows)
+        assert pool["tp_points"] == sum(r["tp_points"] for r in rows)
+        assert 0 <= pool["environment_kept_share"] <= 1  # a share, beside counts of points
 
     out = _invoke([tmp_path, "--methods", "lior", "--format", "csv"])  # a folder: both files
     assert out.exit_code == 0, out.output

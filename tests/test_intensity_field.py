@@ -152,7 +152,7 @@ def test_batch_names_the_field_in_every_report_and_the_summary(tmp_path, tunnel_
     assert result.exit_code == 0, result.output
     rows = list(csv.DictReader(open(tmp_path / "out" / "run" / "summary.csv")))
     assert [r["intensity_field"] for r in rows] == ["reflectivity"] * 2
-    assert all(int(r["removed"]) > 0 for r in rows)
+    assert all(int(r["removed_points"]) > 0 for r in rows)
     for i in range(2):
         report = json.loads((tmp_path / "out" / "run" / "reports" / f"{i:06d}.report.json")
                             .read_text())

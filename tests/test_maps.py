@@ -425,7 +425,7 @@ def test_a_carved_session_map_partitions_the_map(tmp_path):
     assert ((marked.fields["stage"] == 13) == (marked.fields["stage"] != 0)).all()
     report = json.loads((tmp_path / "maps" / "s.map.report.json").read_text())
     assert report["totals"]["removed"] == len(smoke) and report["scans"] == 12
-    assert report["scores"]["tp"] > 0  # some of what carving removed is the drifted smoke
+    assert report["scores"]["tp_points"] > 0  # some of what carving removed is the drifted smoke
     assert report["config"]["carve"]["min_free"] == 3
     bad = invoke("--session", session, "--carve", "-o", tmp_path / "bad", "--set",
                  "carve.min_ratio=2")
@@ -502,8 +502,9 @@ def test_scan_map_and_carve_reports_share_one_core(session_map):
         assert totals["kept"] + totals["removed"] == totals["points"] == len(source)
         assert sum(report["removed_by"].values()) == totals["removed"] > 0
         labels = source.column("label")
-        assert report["scores"]["aerosol"] == int((labels == 1).sum())
-        assert report["scores"]["tp"] + report["scores"]["fp"] == totals["removed"]
+        assert report["scores"]["aerosol_points"] == int((labels == 1).sum())
+        assert report["scores"]["tp_points"] + report["scores"]["fp_points"] == \
+            totals["removed"]
         assert json.loads(json.dumps(report)) == report
     assert reports[2]["config"] == {"carve": dataclasses.asdict(CarveConfig(min_free=1))}
 

@@ -61,7 +61,7 @@ def test_every_warning_of_a_scan_is_printed_once_counted(tmp_path):
     assert warnings == [f"smokeclean: warning: world: {SCANS} scans: aerosol: no points left in "
                         "the all band (first 000000)"]
     rows = json.loads((tmp_path / "out" / "world" / "summary.json").read_text())["scans"]
-    assert [row["removed"] for row in rows[:SCANS]] == [0] * SCANS
+    assert [row["removed_points"] for row in rows[:SCANS]] == [0] * SCANS
 
 
 def test_a_dangling_link_among_the_scans_is_an_error_line(tmp_path):

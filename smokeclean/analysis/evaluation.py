@@ -9,7 +9,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,8 +32,7 @@ class Score:
 
     def row(self) -> dict:
         out = {"file": self.file, "method": self.method, "scans": len(self.milliseconds)}
-        out.update(asdict(self.counts))
-        out.update(self.counts.metrics())
+        out.update(self.counts.record())
         out["ms_per_scan"] = self.ms_median
         return out
 
@@ -121,10 +120,11 @@ def _fmt(value: float, kind: str) -> str:
     return f"{value:.3f}"
 
 
-MD_COLUMNS = (("method", "method", "text"), ("aerosol pts", "aerosol", "int"),
+MD_COLUMNS = (("method", "method", "text"), ("aerosol pts", "aerosol_points", "int"),
               ("P", "precision", "ratio"), ("R", "recall", "ratio"), ("F1", "f1", "ratio"),
-              ("env kept %", "env_kept", "pct"), ("env <{near} m kept %", "env_kept_near", "pct"),
-              ("objects kept %", "objects_kept_frac", "pct"), ("ms/scan", "ms_per_scan", "ms"))
+              ("env kept %", "environment_kept_share", "pct"),
+              ("env <{near} m kept %", "environment_near_kept_share", "pct"),
+              ("objects kept %", "objects_kept_share", "pct"), ("ms/scan", "ms_per_scan", "ms"))
 
 
 def markdown_table(scores: Sequence[Score], near_m: float = NEAR_M, with_file: bool = False) -> str:
@@ -181,9 +181,10 @@ def to_json(ev: Evaluation) -> str:
             "precision": "TP / (TP + FP), null when nothing is removed",
             "recall": "TP / (TP + FN), null when there is no aerosol",
             "f1": "2 TP / (2 TP + FP + FN), 1.0 when there is no aerosol and nothing is removed",
-            "env_kept": "kept environment points / environment points",
-            "env_kept_near": f"the same within {ev.near_m:g} m of the sensor",
-            "objects_kept_frac": "kept small-object points / small-object points",
+            "environment_kept_share": "kept environment points / environment points",
+            "environment_near_kept_share": f"the same within {ev.near_m:g} m of the sensor",
+            "objects_kept_share": "kept small-object points / small-object points",
+            "*_points": "a count of points",
             "pooled": "counts summed over files, ratios taken once",
             "ms_per_scan": "median wall time of the pipeline run, I/O excluded",
         },

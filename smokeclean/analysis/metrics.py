@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -34,6 +34,19 @@ NEAR_M = 5.0
 COUNT_FIELDS = ("points", "aerosol", "tp", "fp", "fn", "environment", "environment_kept",
                 "environment_near", "environment_near_kept", "objects", "objects_kept")
 METRIC_FIELDS = ("precision", "recall", "f1", "env_kept", "env_kept_near", "objects_kept_frac")
+
+# How reports and tables name each count and metric: a count of points ends in ``_points``, a
+# share of a class (0 to 1) in ``_share``; precision, recall and F1 keep their names.
+RECORD_NAMES = {"points": "points", "aerosol": "aerosol_points", "tp": "tp_points",
+                "fp": "fp_points", "fn": "fn_points", "environment": "environment_points",
+                "environment_kept": "environment_kept_points",
+                "environment_near": "environment_near_points",
+                "environment_near_kept": "environment_near_kept_points",
+                "objects": "objects_points", "objects_kept": "objects_kept_points",
+                "precision": "precision", "recall": "recall", "f1": "f1",
+                "env_kept": "environment_kept_share",
+                "env_kept_near": "environment_near_kept_share",
+                "objects_kept_frac": "objects_kept_share"}
 
 
 def _ratio(num: int, den: int) -> float:
@@ -86,6 +99,12 @@ class Counts:
 
     def metrics(self) -> dict[str, float]:
         return {name: getattr(self, name) for name in METRIC_FIELDS}
+
+    def record(self) -> dict:
+        """Every count and metric under the name reports and tables give it
+        (:data:`RECORD_NAMES`: counts ``*_points``, shares ``*_share``)."""
+        return {RECORD_NAMES[name]: getattr(self, name) for name in (*COUNT_FIELDS,
+                                                                     *METRIC_FIELDS)}
 
 
 def pooled(counts: Iterable[Counts]) -> Counts:
@@ -145,5 +164,4 @@ def count(labels: np.ndarray, removed: np.ndarray, positions: np.ndarray | None 
 def label_scores(labels: np.ndarray, removed: np.ndarray) -> dict:
     """The counts and metrics of one prediction (default labels, no near field) as one flat
     mapping: what a report holds for a cloud that carries ground truth."""
-    counts = count(labels, removed)
-    return {**asdict(counts), **counts.metrics()}
+    return count(labels, removed).record()

@@ -3,7 +3,8 @@
 :class:`~smokeclean.maps.clean.MapResult`) and :func:`carve_report` (a
 :class:`~smokeclean.maps.carve.CarveResult`).
 
-Every report holds the same core (:func:`_head`, :func:`_outcome`): the version, the input, its
+Every report holds the same core (:func:`_head`, :func:`_outcome`): its schema (name and version,
+:mod:`smokeclean.outputs.schema`), smokeclean's version, the input, its
 points and fields, what each stage removed, the totals, the aerosol scores when the cloud
 carries ground truth (a ``label`` field), the notes and the warnings. :func:`write_set
 <smokeclean.outputs.files.write_set>` adds the files written with it.
@@ -16,6 +17,7 @@ from pathlib import Path
 
 from smokeclean import __version__
 from smokeclean.analysis.metrics import label_scores
+from smokeclean.outputs.schema import CARVE_REPORT, MAP_REPORT, SCAN_REPORT, schema_tag
 from smokeclean.pipeline import Result, StageReport
 from smokeclean.stages import CARVE, Partition
 from smokeclean.tables import json_safe
@@ -31,7 +33,7 @@ def scan_report(result: Result, input_path: str | Path | None = None,
     details = stage.details if stage is not None else None
     fit = getattr(details, "fit", None)
     return json_safe({
-        **_head(result, input_path),
+        **_head(SCAN_REPORT, result, input_path),
         "intensity_field": result.intensity_field,
         **_config(result.config),
         "r_min_m": result.r_min_m,
@@ -53,7 +55,7 @@ def map_report(result, input_path: str | Path | None, trajectory: dict | None) -
     the trajectory, the fitted parameters, the tiling, the point-to-origin ranges and every
     stage's counts over the whole map."""
     return json_safe({
-        **_head(result, input_path),
+        **_head(MAP_REPORT, result, input_path),
         "intensity_field": result.intensity_field,
         **_config(result.config),
         "trajectory": trajectory,
@@ -72,7 +74,7 @@ def carve_report(result, session: str | Path | None) -> dict:
     carving options, the carve stage's counts and how many points any scan passed through."""
     removed = int(result.smoke_mask.sum())
     return json_safe({
-        **_head(result, session),
+        **_head(CARVE_REPORT, result, session),
         "scans": result.scans,
         "config": {"carve": dataclasses.asdict(result.settings)},
         "stages": [{"name": "carve", "code": CARVE, "points_in": len(result.cloud),
@@ -83,9 +85,10 @@ def carve_report(result, session: str | Path | None) -> dict:
     })
 
 
-def _head(result: Partition, input_path: str | Path | None) -> dict:
+def _head(schema: str, result: Partition, input_path: str | Path | None) -> dict:
     cloud = result.cloud
     return {
+        "schema": schema_tag(schema),
         "smokeclean_version": __version__,
         "input": str(input_path) if input_path is not None else None,
         "points": len(cloud),
@@ -109,7 +112,7 @@ def _outcome(result: Partition, notes: list[str], warnings: list[str], **totals)
     return {
         "removed_by": {k: v for k, v in result.removed_by().items() if v},
         "totals": {"points": len(cloud), "kept": len(cloud) - removed, "removed": removed,
-                   "removed_fraction": removed / len(cloud) if len(cloud) else 0.0,
+                   "removed_share": removed / len(cloud) if len(cloud) else 0.0,
                    **totals, "milliseconds": round(result.milliseconds, 3)},
         "scores": scores,
         "notes": list(notes),

@@ -15,12 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
+from smokeclean import __version__
 from smokeclean.io.atomic import atomic_path
+from smokeclean.outputs.schema import BATCH_SUMMARY, schema_tag
 from smokeclean.stages import KEPT, STAGE_NAMES
 from smokeclean.tables import json_safe
 
-REMOVED_COLUMNS = [f"removed_{name}" for code, name in sorted(STAGE_NAMES.items()) if code != KEPT]
-COLUMNS = ["scan", "index", "time_s", "status", "points", "removed", "velocity_mps",
+# Each column names its unit: counts of points end in _points, shares (0 to 1) in _share.
+REMOVED_COLUMNS = {f"removed_{name}_points": name for code, name in sorted(STAGE_NAMES.items())
+                   if code != KEPT}
+COLUMNS = ["scan", "index", "time_s", "status", "points", "removed_points", "removed_share",
+           "velocity_mps",
            "velocity_from", "r_min_m", "r_max_m", "intensity_field", "I_th", "intensity_branch",
            "milliseconds", *REMOVED_COLUMNS, "warnings"]
 
@@ -35,7 +40,8 @@ def summary_row(name: str, index: int, time_s: float | None, report: dict | None
         return row
     totals = report["totals"]
     removed_by = report.get("removed_by", {})
-    row.update(status="ok", points=totals["points"], removed=totals["removed"],
+    row.update(status="ok", points=totals["points"], removed_points=totals["removed"],
+               removed_share=totals["removed"] / totals["points"] if totals["points"] else 0.0,
                velocity_mps=report["config"]["range"]["velocity_mps"],
                velocity_from=report.get("velocity_from"), r_min_m=report["r_min_m"],
                r_max_m=report["r_max_m"], intensity_field=report.get("intensity_field"),
@@ -43,8 +49,8 @@ def summary_row(name: str, index: int, time_s: float | None, report: dict | None
                intensity_branch=report.get("intensity_branch"),
                milliseconds=totals["milliseconds"],
                warnings="; ".join(report.get("warnings", [])))
-    for column in REMOVED_COLUMNS:
-        row[column] = removed_by.get(column[len("removed_"):], 0)
+    for column, stage in REMOVED_COLUMNS.items():
+        row[column] = removed_by.get(stage, 0)
     return row
 
 
@@ -61,11 +67,14 @@ def write_if_changed(path: Path, text: str) -> bool:
 
 
 def summary_texts(header: dict, rows: list[dict]) -> tuple[str, str]:
-    """(summary.json, summary.csv) contents."""
+    """(summary.json, summary.csv) contents; the JSON follows schema
+    :data:`~smokeclean.outputs.schema.BATCH_SUMMARY`."""
     ok = [r for r in rows if r["status"] == "ok"]
     totals = {"scans": len(rows), "ok": len(ok), "failed": len(rows) - len(ok),
-              "points": sum(r["points"] for r in ok), "removed": sum(r["removed"] for r in ok)}
-    data = json_safe({**header, "totals": totals, "scans": rows})
+              "points": sum(r["points"] for r in ok),
+              "removed_points": sum(r["removed_points"] for r in ok)}
+    data = json_safe({"schema": schema_tag(BATCH_SUMMARY), "smokeclean_version": __version__,
+                      **header, "totals": totals, "scans": rows})
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
     writer.writeheader()
