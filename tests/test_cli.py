@@ -99,7 +99,7 @@ def test_several_inputs_one_bad_the_others_still_run(scan, tmp_path):
     result = invoke("filter", scan, missing, other, "-o", tmp_path / "out")
     assert result.exit_code == 1
     assert (tmp_path / "out" / "scan.clean.pcd").exists()
-    assert (tmp_path / "out" / "other.clean.pcd").exists()
+    assert (tmp_path / "out" / "other.clean.ply").exists()  # in the input's own format
     assert not list((tmp_path / "out").glob("missing*"))
     assert "missing.pcd" in result.stderr and "1 of 3 inputs failed" in result.stderr
 

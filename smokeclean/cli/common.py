@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import signal
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
@@ -153,3 +154,27 @@ def resolve_config(preset, config_path, velocity_mps, sets, intensity_field=None
     if velocity_mps is not None:
         overrides["range.velocity_mps"] = velocity_mps
     return resolve(preset, config_path, overrides)
+
+
+def deprecated_alias(old: str, new: str, old_value, new_value):
+    """The value of option ``new``, or of its former spelling ``old`` (kept working, with a
+    warning line saying so); both given is an error."""
+    if old_value is None or old_value is False or old_value == ():
+        return new_value
+    if new_value not in (None, False, ()):
+        raise click.UsageError(f"{old} is the former name of {new}; give {new} only")
+    warning_line(f"{old} is deprecated; use {new}")
+    return old_value
+
+
+@contextmanager
+def scan_pool(jobs: int):
+    """A :func:`smokeclean.workers.worker_pool` of ``jobs`` processes (their workers stop with
+    this command), or None (this process) for one job."""
+    if jobs <= 1:
+        yield None
+        return
+    from smokeclean.workers import worker_pool
+
+    with worker_pool(jobs) as pool:
+        yield pool

@@ -9,12 +9,14 @@ import click
 
 from smokeclean.cli.common import (
     config_options,
+    deprecated_alias,
     error_line,
     guarded,
     info_line,
     progress,
     report_failures,
     resolve_config,
+    scan_pool,
     warning_line,
 )
 from smokeclean.cli.picture_options import (
@@ -24,7 +26,7 @@ from smokeclean.cli.picture_options import (
     whole_view_option,
 )
 
-FORMAT_CHOICES = ("pcd", "ply", "bin")
+FORMAT_CHOICES = ("pcd", "ply", "bin", "las", "laz")
 
 
 def summary_line(summary) -> str:
@@ -53,50 +55,71 @@ def print_outcome(outcome) -> None:
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("-o", "--out", "out_dir", type=click.Path(path_type=Path), default=Path("."),
               show_default=True, help="Output folder (created if missing).")
+@click.option("-j", "--jobs", type=click.IntRange(1, 512), default=1, show_default=True,
+              help="Worker processes, one scan each (they stop with this command).")
 @config_options
-@click.option("--format", "input_format", type=click.Choice(FORMAT_CHOICES),
+@click.option("--input-format", "input_format", type=click.Choice(FORMAT_CHOICES),
               help="Read inputs as this format whatever their extension.")
+@click.option("--format", "old_input_format", type=click.Choice(FORMAT_CHOICES), hidden=True)
+@click.option("--output-format", "output_format", type=click.Choice(FORMAT_CHOICES),
+              help="Write the cleaned, smoke and marked clouds in this format. [default: each "
+                   "input's own]")
 @click.option("--marked", is_flag=True,
-              help="Also write <stem>.marked.pcd: every point plus a 'stage' field (0 kept).")
+              help="Also write <stem>.marked.<ext>: every point plus a 'stage' field (0 kept); "
+                   "as LAS/LAZ removed points get Classification 7 (low noise); a KITTI .bin "
+                   "input's is PCD.")
 @figures_option(default=True)
 @screenshots_option
 @whole_view_option
 @guarded
-def filter_command(inputs, out_dir, preset, config_path, velocity_mps, intensity_field, sets,
-                   input_format, marked, figures, screenshots, whole_view):
+def filter_command(inputs, out_dir, jobs, preset, config_path, velocity_mps, intensity_field,
+                   sets, input_format, old_input_format, output_format, marked, figures,
+                   screenshots, whole_view):
     """Clean LiDAR scans: remove smoke and dust, keep everything else.
 
-    For each INPUT (PCD, PLY or KITTI .bin) writes into the output folder
-    <stem>.clean.pcd (kept points), <stem>.smoke.pcd (removed points; together they
-    partition the input, every field kept), <stem>.weibull.png (intensity histogram with
-    the fitted Weibull and I_th) and <stem>.report.json (config, per-stage counts and times);
-    with --screenshots also <stem>.png (raw | cleaned | smoke, zoomed on the removed points).
+    Each INPUT is a scan file (PCD, PLY, KITTI .bin, LAS or LAZ) or a folder of them (a session
+    folder: its scans/ or velodyne/); a file given twice is cleaned once. For each scan writes
+    into the output folder, in the scan's own format (--output-format: another),
+    <stem>.clean.<ext> (kept points) and <stem>.smoke.<ext> (removed points; together they
+    partition the input, every field kept, a LAS header as it was), <stem>.weibull.png
+    (intensity histogram with the fitted Weibull and I_th) and <stem>.report.json (config,
+    per-stage counts and times; see docs/reports.md); with --screenshots also <stem>.png
+    (raw | cleaned | smoke, zoomed on the removed points).
 
     \b
     Examples:
       smokeclean filter scan.pcd -o out/
-      smokeclean filter scans/*.pcd -o out/ --preset paper --velocity 2.0
-      smokeclean filter scan.bin -o out/ --set doscor.radius_m=0.1 --screenshots
+      smokeclean filter scans/ -o out/ -j 2 --preset paper --velocity 2.0
+      smokeclean filter 000042.bin -o out/ --set doscor.radius_m=0.1 --screenshots
+      smokeclean filter survey.laz -o out/ --marked
     """
+    from smokeclean.io import guess_format
     from smokeclean.io.atomic import check_folder_writable, remove_stale_temporaries
     from smokeclean.outputs.files import Pictures, check_outputs
+    from smokeclean.sessions.discovery import scan_files
     from smokeclean.sessions.runner import run_each
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
+    input_format = deprecated_alias("--format", "--input-format", old_input_format,
+                                    input_format)
     _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
-    check_outputs(list(inputs), out_dir)
+    files = scan_files(inputs, input_format)
+    check_outputs(files, out_dir, ext_of=lambda path: output_format or guess_format(
+        path, input_format))
     check_folder_writable(out_dir)
     remove_stale_temporaries(out_dir)
     if screenshots:
         require_rendering("--screenshots")
     job = partial(ScanJob, out_dir=out_dir, config=config, input_format=input_format,
-                  marked=marked, pictures=Pictures(figures, screenshots, whole_view))
+                  output_format=output_format, marked=marked,
+                  pictures=Pictures(figures, screenshots, whole_view))
     outcomes = []
-    for outcome in progress(run_each([job(path) for path in inputs], clean_scan_file),
-                            unit=" scans", total=len(inputs)):
-        print_outcome(outcome)
-        outcomes.append(outcome)
-    report_failures(outcomes, len(inputs))
+    with scan_pool(min(jobs, len(files))) as pool:
+        for outcome in progress(run_each([job(path) for path in files], clean_scan_file,
+                                         executor=pool), unit=" scans", total=len(files)):
+            print_outcome(outcome)
+            outcomes.append(outcome)
+    report_failures(outcomes, len(files))
 
 
 COMMANDS = [filter_command]

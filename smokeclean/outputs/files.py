@@ -3,7 +3,8 @@ writing of a set.
 
 This is the single place that decides output names: ``<stem>.clean.<ext>``,
 ``<stem>.smoke.<ext>``, ``<stem>.weibull.png``, ``<stem>.report.json`` and, when asked,
-``<stem>.marked.<ext>`` and ``<stem>.png`` (``ext`` is ``pcd`` unless a map asks for another).
+``<stem>.marked.<ext>`` and ``<stem>.png`` (``ext``: the output format, by default the input's;
+the marked cloud of a KITTI ``.bin``, which holds no other field, is PCD).
 """
 
 from __future__ import annotations
@@ -36,18 +37,27 @@ class Pictures:
         return asdict(self)
 
 
+def marked_format(ext: str) -> str:
+    """The format of the marked cloud of a set written as ``ext``: the same, but PCD for a KITTI
+    ``.bin`` (x, y, z and intensity only: no room for the ``stage`` field)."""
+    return "pcd" if ext == "bin" else ext
+
+
 def output_paths(input_path: Path, out_dir: Path, marked: bool = False,
                  screenshot: bool = False, ext: str = "pcd") -> dict[str, Path]:
     stem = input_path.name.rsplit(".", 1)[0] if "." in input_path.name else input_path.name
     wanted = {k: v for k, v in SUFFIXES.items()
               if (k != "marked" or marked) and (k != "screenshot" or screenshot)}
-    return {kind: out_dir / f"{stem}{suffix.format(ext=ext)}" for kind, suffix in wanted.items()}
+    exts = {kind: marked_format(ext) if kind == "marked" else ext for kind in wanted}
+    return {kind: out_dir / f"{stem}{suffix.format(ext=exts[kind])}"
+            for kind, suffix in wanted.items()}
 
 
-def check_outputs(inputs: list[Path], out_dir: Path, also_read: list[Path] = ()) -> None:
+def check_outputs(inputs: list[Path], out_dir: Path, also_read: list[Path] = (),
+                  ext_of=lambda path: "pcd") -> None:
     """Refuse before any work: an output folder that is a file, outputs that would overwrite an
     input (or ``also_read``, e.g. a trajectory), and two inputs that would write the same
-    outputs."""
+    outputs; ``ext_of(input)`` is the format its clouds are written in."""
     from smokeclean.outputs.overlap import check_apart
 
     if out_dir.exists() and not out_dir.is_dir():
@@ -55,7 +65,7 @@ def check_outputs(inputs: list[Path], out_dir: Path, also_read: list[Path] = ())
     seen: dict[Path, Path] = {}
     targets = []
     for path in inputs:
-        for target in output_paths(path, out_dir, True, True).values():
+        for target in output_paths(path, out_dir, True, True, ext_of(path)).values():
             targets.append(("output", target))
             target = target.resolve()
             if target in seen and seen[target] != path.resolve():
@@ -124,7 +134,8 @@ def write_set(paths: dict[str, Path], clouds: dict, report: dict, *,
 def partition_clouds(result, *, ext: str = "pcd", marked: bool = False) -> dict:
     """The clouds of a result's set: ``clean`` and ``smoke`` (one mask, every field), and with
     ``marked`` every point with its ``stage`` field; as LAS/LAZ its removed points also get
-    Classification 7 (low noise), as PDAL and CloudCompare users expect."""
+    Classification 7 (low noise), as PDAL and CloudCompare users expect (``ext``: the set's
+    format)."""
     clouds = {"clean": result.clean, "smoke": result.smoke}
     if marked:
         clouds["marked"] = _marked(result.cloud, result.stage, ext)
@@ -133,7 +144,7 @@ def partition_clouds(result, *, ext: str = "pcd", marked: bool = False) -> dict:
 
 def _marked(cloud, stage, ext: str):
     marked = cloud.with_field("stage", stage)
-    if ext in ("las", "laz"):
+    if marked_format(ext) in ("las", "laz"):
         from smokeclean.io.las import mark_low_noise
 
         marked = mark_low_noise(marked, stage != 0)
@@ -154,14 +165,14 @@ def check_partition_writable(cloud, input_path: Path, out_dir: Path, *, ext: str
         check_writable(_marked(cloud, np.zeros(len(cloud), np.uint8), ext), paths["marked"])
 
 
-def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bool = False,
-                  pictures: Pictures = Pictures()) -> dict[str, Path]:
-    """Write every output of one scan (:func:`write_set`) with the ``pictures`` asked for;
-    returns kind -> path."""
+def write_outputs(result: Result, input_path: Path, out_dir: Path, *, ext: str = "pcd",
+                  marked: bool = False, pictures: Pictures = Pictures()) -> dict[str, Path]:
+    """Write every output of one scan (:func:`write_set`) as ``ext`` clouds
+    (:func:`partition_clouds`) with the ``pictures`` asked for; returns kind -> path."""
     from smokeclean.outputs.report import scan_report
     from smokeclean.outputs.weibull_figure import write_weibull_figure
 
-    paths = output_paths(input_path, out_dir, marked, pictures.screenshot)
+    paths = output_paths(input_path, out_dir, marked, pictures.screenshot, ext)
     if not pictures.figure:
         del paths["weibull"]
     drawn = {}
@@ -173,7 +184,7 @@ def write_outputs(result: Result, input_path: Path, out_dir: Path, *, marked: bo
         drawn["screenshot"] = lambda path: render_comparison(
             result.cloud.positions, result.stage, STAGE_NAMES, path,
             zoom=not pictures.whole_view)
-    return write_set(paths, partition_clouds(result, marked=marked),
+    return write_set(paths, partition_clouds(result, ext=ext, marked=marked),
                      scan_report(result, input_path), files=drawn)
 
 

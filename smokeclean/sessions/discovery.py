@@ -26,7 +26,7 @@ from smokeclean.sessions.folder import (
 )
 from smokeclean.sessions.source import ScanSource
 
-__all__ = ["discover_session", "expand_inputs", "find_sessions", "session_groups"]
+__all__ = ["discover_session", "expand_inputs", "find_sessions", "scan_files", "session_groups"]
 
 
 def session_groups(paths) -> list[list[Path]]:
@@ -92,3 +92,30 @@ def find_sessions(paths, poses: str | Path | None = None) -> list[ScanSource]:
     if loose:
         sessions.append(loose_session(loose))
     return sessions
+
+
+def scan_files(paths, input_format: str | None = None) -> list[Path]:
+    """The scan files of ``paths`` for ``smokeclean filter``, each once (also when given twice,
+    or by a folder and by name): a file as given (a missing one too: reading it fails alone); a
+    folder its cloud files, or those of its ``scans/`` or ``velodyne/`` (a session folder), in
+    name order. Without ``input_format``, a file given by name must have a cloud extension."""
+    from smokeclean.io import EXTENSIONS
+
+    files: dict[Path, Path] = {}
+    for path in map(Path, paths):
+        if path.is_dir():
+            folder = next((path / name for name in ("scans", "velodyne")
+                           if (path / name).is_dir() and cloud_files(path / name)), path)
+            found = cloud_files(folder)
+            if not found:
+                raise InputError(f"{path} holds no {', '.join(sorted(EXTENSIONS))} files, "
+                                 "nor a scans/ or velodyne/ folder of them")
+        else:  # a missing file fails alone, with the reader's own line
+            if input_format is None and path.suffix.lower() not in EXTENSIONS:
+                raise InputError(f"{path}: unknown extension '{path.suffix or '(none)'}'; "
+                                 f"known extensions are {', '.join(sorted(EXTENSIONS))}; "
+                                 "pass --input-format to read it as one of them")
+            found = [path]
+        for file in found:
+            files.setdefault(file.resolve(), file)
+    return list(files.values())

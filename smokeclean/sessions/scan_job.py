@@ -14,13 +14,15 @@ from smokeclean.pipeline import Result
 
 @dataclass(frozen=True)
 class ScanJob:
-    """Clean ``path`` with ``config`` into ``out_dir``. With ``label_field`` present in the cloud,
-    the summary also scores the result against it (label 1 aerosol, 2 small object)."""
+    """Clean ``path`` with ``config`` into ``out_dir``, its clouds written as ``output_format``
+    (None: the input's format). With ``label_field`` present in the cloud, the summary also
+    scores the result against it (label 1 aerosol, 2 small object)."""
 
     path: Path
     out_dir: Path
     config: Config
     input_format: str | None = None
+    output_format: str | None = None
     marked: bool = False
     pictures: Pictures = Pictures()
     label_field: str | None = "label"
@@ -65,12 +67,17 @@ def summarise(result: Result, name: str, outputs: dict[str, Path],
 
 
 def clean_scan_file(job: ScanJob) -> ScanSummary:
-    """Read, clean and write one scan; a bad file raises a SmokecleanError (one line)."""
-    from smokeclean.io import load
-    from smokeclean.outputs.files import write_outputs
+    """Read, clean and write one scan; a bad file, or a cloud the output format cannot hold,
+    raises a SmokecleanError (one line) before anything is written."""
+    from smokeclean.io import guess_format, load
+    from smokeclean.outputs.files import check_partition_writable, write_outputs
     from smokeclean.pipeline import run
 
-    result = run(load(job.path, format=job.input_format), job.config)
-    paths = write_outputs(result, job.path, job.out_dir, marked=job.marked,
+    input_format = guess_format(job.path, job.input_format)
+    cloud = load(job.path, format=input_format)
+    ext = job.output_format or input_format
+    check_partition_writable(cloud, job.path, job.out_dir, ext=ext, marked=job.marked)
+    result = run(cloud, job.config)
+    paths = write_outputs(result, job.path, job.out_dir, ext=ext, marked=job.marked,
                           pictures=job.pictures)
     return summarise(result, job.path.name, paths, job.label_field)

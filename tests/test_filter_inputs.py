@@ -1,0 +1,161 @@
+"""smokeclean filter on folders, with -j, each file once, its outputs in the input's format."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import smokeclean
+from smokeclean.cli import cli
+
+from conftest import box_tunnel_scan
+from test_pipeline import assert_partition
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def _digest(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _kitti_scan(path, seed=0):
+    cloud = box_tunnel_scan(beams=16, columns=256, seed=seed)
+    kitti = smokeclean.Cloud.from_arrays(cloud.positions.astype(np.float32),
+                                         intensity=cloud.column("intensity") / 255)
+    smokeclean.save(kitti, path)
+    return path
+
+
+def _las_scan(path):
+    """A LAS scan with integer intensity, offsets, scales and a custom VLR (written by laspy)."""
+    import laspy
+
+    cloud = box_tunnel_scan(beams=16, columns=256)
+    header = laspy.LasHeader(point_format=1, version="1.2")
+    header.scales = np.array([0.001, 0.001, 0.001])
+    header.offsets = np.array([0.5, -0.25, 0.125])
+    header.vlrs.append(laspy.VLR("smokeclean-test", 7, "a custom record", b"\x05\x06"))
+    data = laspy.LasData(header)
+    data.x, data.y, data.z = (cloud.positions[:, k].astype(np.float64)
+                              for k in range(3))
+    data.intensity = np.round(cloud.column("intensity")).astype(np.uint16)
+    data.classification = np.full(len(cloud), 2, np.uint8)
+    data.write(str(path))
+    return path
+
+
+def test_a_kitti_bin_comes_back_as_bin(tmp_path):
+    scan = _kitti_scan(tmp_path / "000000.bin")
+    result = invoke("filter", scan, "-o", tmp_path / "out", "--marked")
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "out"
+    clean, smoke = smokeclean.load(out / "000000.clean.bin"), smokeclean.load(
+        out / "000000.smoke.bin")
+    assert_partition(smokeclean.load(scan), clean, smoke)
+    assert len(smoke) > 0
+    marked = smokeclean.load(out / "000000.marked.pcd")  # .bin holds no stage field
+    assert int((marked.column("stage") != 0).sum()) == len(smoke)
+    assert not list(out.glob("*.clean.pcd"))
+
+
+def test_output_format_chooses_another(tmp_path):
+    scan = _kitti_scan(tmp_path / "000000.bin")
+    result = invoke("filter", scan, "-o", tmp_path / "out", "--output-format", "ply")
+    assert result.exit_code == 0, result.output
+    assert_partition(smokeclean.load(scan), smokeclean.load(tmp_path / "out/000000.clean.ply"),
+                     smokeclean.load(tmp_path / "out/000000.smoke.ply"))
+
+
+def test_a_las_scan_keeps_its_header_and_marks_removed_points_class_7(tmp_path):
+    import laspy
+
+    scan = _las_scan(tmp_path / "scan.las")
+    result = invoke("filter", scan, "-o", tmp_path / "out", "--marked")
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "out"
+    original = laspy.read(str(scan))
+    clean, smoke = laspy.read(str(out / "scan.clean.las")), laspy.read(str(out / "scan.smoke.las"))
+    assert len(clean.points) + len(smoke.points) == len(original.points) and len(smoke.points)
+    for part in (clean, smoke):
+        assert part.header.point_format.id == 1
+        np.testing.assert_array_equal(part.header.offsets, original.header.offsets)
+        np.testing.assert_array_equal(part.header.scales, original.header.scales)
+        assert any(v.user_id == "smokeclean-test" and v.record_data == b"\x05\x06"
+                   for v in part.header.vlrs)
+    assert_partition(smokeclean.load(scan), smokeclean.load(out / "scan.clean.las"),
+                     smokeclean.load(out / "scan.smoke.las"))
+    marked = laspy.read(str(out / "scan.marked.las"))
+    removed = np.asarray(marked["stage"]) != 0
+    assert removed.sum() == len(smoke.points)
+    assert (np.asarray(marked.classification)[removed] == 7).all()
+    assert (np.asarray(marked.classification)[~removed] == 2).all()
+
+
+def _session(tmp_path, scans=3):
+    session = tmp_path / "sess"
+    (session / "scans").mkdir(parents=True)
+    for k in range(scans):
+        smokeclean.save(box_tunnel_scan(beams=16, columns=256, seed=k),
+                        session / "scans" / f"{k:06d}.pcd")
+    return session
+
+
+def test_filter_takes_a_session_folder_and_jobs(tmp_path):
+    session = _session(tmp_path)
+    one = invoke("filter", session, "-o", tmp_path / "one", "--no-figures")
+    two = invoke("filter", session / "scans", "-o", tmp_path / "two", "-j", "2", "--no-figures")
+    assert one.exit_code == 0 and two.exit_code == 0, one.output + two.output
+    assert sorted(line.split(":")[0] for line in two.stdout.splitlines()) == \
+        ["000000.pcd", "000001.pcd", "000002.pcd"]
+    for k in range(3):
+        for kind in ("clean", "smoke"):
+            name = f"{k:06d}.{kind}.pcd"
+            assert _digest(tmp_path / "one" / name) == _digest(tmp_path / "two" / name)
+
+
+def test_a_file_given_twice_is_cleaned_once(tmp_path):
+    session = _session(tmp_path, scans=2)
+    first = session / "scans" / "000000.pcd"
+    result = invoke("filter", first, session / "scans", first, "-o", tmp_path / "out",
+                    "--no-figures")
+    assert result.exit_code == 0, result.output
+    assert [line.split(":")[0] for line in result.stdout.splitlines()] == \
+        ["000000.pcd", "000001.pcd"]
+
+
+def test_unknown_extension_names_the_option_not_an_argument(tmp_path):
+    path = tmp_path / "scan"
+    smokeclean.save(box_tunnel_scan(beams=8, columns=64), tmp_path / "scan.pcd")
+    (tmp_path / "scan.pcd").rename(path)
+    result = invoke("filter", path, "-o", tmp_path / "out")
+    assert result.exit_code == 1 and "format=" not in result.stderr
+    assert "'(none)'" in result.stderr and "--input-format" in result.stderr
+    assert not (tmp_path / "out").exists()
+    again = invoke("filter", path, "-o", tmp_path / "out", "--input-format", "pcd",
+                   "--no-figures")
+    assert again.exit_code == 0, again.output
+    assert (tmp_path / "out" / "scan.clean.pcd").is_file()
+
+
+def test_the_former_format_option_still_reads_with_a_warning(tmp_path):
+    path = tmp_path / "scan.dat"
+    smokeclean.save(box_tunnel_scan(beams=8, columns=64), tmp_path / "scan.pcd")
+    (tmp_path / "scan.pcd").rename(path)
+    result = invoke("filter", path, "-o", tmp_path / "out", "--format", "pcd", "--no-figures")
+    assert result.exit_code == 0, result.output
+    assert "--format is deprecated; use --input-format" in result.stderr
+
+
+@pytest.mark.parametrize("fmt", ["bin", "las"])
+def test_output_format_refused_before_work_when_it_cannot_hold_the_cloud(tmp_path, fmt):
+    # float32 intensity (LAS holds integers), ring and label fields (.bin holds x y z i)
+    smokeclean.save(box_tunnel_scan(beams=8, columns=64), tmp_path / "scan.pcd")
+    result = invoke("filter", tmp_path / "scan.pcd", "-o", tmp_path / "out", "--output-format",
+                    fmt)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
