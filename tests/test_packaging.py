@@ -51,6 +51,9 @@ def test_the_wheel_gets_the_hook_at_its_top(tmp_path):
     assert (built / "smokeclean-libusb.pth").read_text() == PTH.read_text()
     assert (built / "_smokeclean_libusb.py").exists()
     assert (built / "smokeclean" / "_open3d.py").exists()
+    shipped = {path.name for path in (built / "smokeclean" / "outputs" / "schemas").iterdir()}
+    assert shipped == {path.name for path in (ROOT / "smokeclean" / "outputs" / "schemas")
+                       .glob("*.json")} and "smokeclean-scan-report.json" in shipped
     assert PTH.read_text().startswith("import _smokeclean_libusb; ")
 
 

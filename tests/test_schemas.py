@@ -88,12 +88,3 @@ def test_scores_name_counts_and_shares(written):
     assert scores["tp_points"] + scores["fn_points"] == scores["aerosol_points"] > 0
     assert scores["environment_kept_share"] == pytest.approx(
         scores["environment_kept_points"] / scores["environment_points"])
-
-
-def test_the_schemas_ship_in_the_wheel_data():
-    from pathlib import Path
-
-    pyproject = (Path(__file__).parents[1] / "pyproject.toml").read_text()
-    assert '"outputs/schemas/*.json"' in pyproject.split("[tool.setuptools.package-data]")[1]
-    for name in VERSIONS:
-        assert schema_document(name)["$id"].endswith(name)
