@@ -159,3 +159,22 @@ def test_output_format_refused_before_work_when_it_cannot_hold_the_cloud(tmp_pat
                     fmt)
     assert result.exit_code == 1 and "Traceback" not in result.output
     assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
+
+
+def test_batch_marked_writes_each_scans_marked_cloud_in_its_format(tmp_path):
+    import laspy
+
+    session = tmp_path / "sess"
+    (session / "scans").mkdir(parents=True)
+    for k in range(2):
+        _las_scan(session / "scans" / f"{k:06d}.las")
+    result = invoke("batch", session, "-o", tmp_path / "out", "-j", "1", "--marked")
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "out" / "sess"
+    for k in range(2):
+        smoke = smokeclean.load(out / "smoke" / "scans" / f"{k:06d}.las")
+        marked = laspy.read(str(out / "reports" / f"{k:06d}.marked.las"))
+        removed = np.asarray(marked["stage"]) != 0
+        assert removed.sum() == len(smoke) > 0
+        assert (np.asarray(marked.classification)[removed] == 7).all()
+        assert (np.asarray(marked.classification)[~removed] == 2).all()

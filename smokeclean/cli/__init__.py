@@ -39,10 +39,22 @@ def _register() -> None:
         view_cmd,
     )
 
+    _add_verbosity(cli)  # smokeclean -q COMMAND, as well as smokeclean COMMAND -q
     for module in (demo_cmd, filter_cmd, batch_cmd, map_cmd, config_cmd, eval_cmd, apf_cmd,
                    sim_cmd, view_cmd):
         for command in module.COMMANDS:
+            _add_verbosity(command)
             cli.add_command(command)
+
+
+def _add_verbosity(command) -> None:
+    """-q/--quiet and -v/--verbose on ``command`` and, for a group, on each of its commands."""
+    from smokeclean.cli.common import verbosity_options
+
+    command.params.extend(verbosity_options())
+    if command is not cli:
+        for sub in getattr(command, "commands", {}).values():
+            _add_verbosity(sub)
 
 
 _register()

@@ -10,6 +10,7 @@ from smokeclean.cli.common import (
     config_options,
     error_line,
     guarded,
+    info_line,
     progress,
     report_failures,
     resolve_config,
@@ -104,7 +105,7 @@ def apf_command(inputs, preset, config_path, velocity_mps, intensity_field, sets
             from smokeclean.analysis.apf_plot import write_force_plot
 
             write_force_plot(series, figure_path, preset, params.as_dict())
-            click.echo(f"wrote {figure_path}", err=True)
+            info_line(f"wrote {figure_path}", err=True)
     report_failures(outcomes, len(outcomes), "scans")
 
 

@@ -9,11 +9,14 @@ from pathlib import Path
 import click
 
 from smokeclean.cli.common import (
+    VERBOSE,
     config_options,
     error_line,
     guarded,
     info_line,
     resolve_config,
+    stage_lines,
+    verbosity,
     warning_line,
 )
 from smokeclean.cli.picture_options import (
@@ -88,12 +91,16 @@ def _executor(jobs: int, dask: str | None):
                    "unchanged].")
 @click.option("--dask", metavar="ADDRESS|local",
               help="Run the scans on a Dask cluster (scheduler address, or 'local').")
+@click.option("--marked", is_flag=True,
+              help="Also write reports/<scan>.marked.<ext>: every point of the scan plus a "
+                   "'stage' field (0 kept), in the scan's format (a bag's and a KITTI .bin's: "
+                   "PCD); as LAS/LAZ removed points get Classification 7 (low noise).")
 @figures_option(default=False)
 @screenshots_option
 @whole_view_option
 @guarded
 def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, intensity_field,
-                  sets, topic, poses_path, rate_hz, force, drop_failed, dask, figures,
+                  sets, topic, poses_path, rate_hz, force, drop_failed, dask, marked, figures,
                   screenshots, whole_view):
     """Clean whole mapping sessions: folders of scans (with poses.txt / times.txt), the KITTI
     odometry layout, or ROS bags (.bag, ROS2 folder, .mcap, the split files of one ROS1
@@ -128,7 +135,7 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     _, config = resolve_config(preset, config_path, None, sets, intensity_field)
     if screenshots:
         require_rendering("--screenshots")
-    pictures = Pictures(figures, screenshots, whole_view)
+    pictures = Pictures(figures, screenshots, whole_view, marked)
     groups = session_groups(sessions)
     if poses_path is not None and len(groups) > 1:
         raise SmokecleanError("--poses names the poses of one session; give one session")
@@ -173,12 +180,27 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
             if run.error is not None:
                 error_line(_naming(run.error, session.name))
                 failed.append(session.root)
+            _stage_lines(run)
             passed = (" (left out of clean/)" if drop_failed else
                       " (passed through into clean/)") if run.failed else ""
             info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
                       f"up to date {len(run.up_to_date)}, failed {len(run.failed)}{passed} -> "
                       f"{run.out.root}")
     _fail_with_counts(len(failed), len(groups), failed_scans)
+
+
+def _stage_lines(run) -> None:
+    """With -v: each scan cleaned in this run, what each of its stages saw and removed, and its
+    intensity gate (from the scan's report)."""
+    if verbosity() < VERBOSE:
+        return
+    for name in run.done:
+        report = run.reports.get(name)
+        if report is not None:
+            info_line(f"  {name}: {report['points']} points, removed "
+                      f"{report['totals']['removed']}")
+            stage_lines(report["stages"], report.get("I_th"), report.get("intensity_branch"),
+                        indent="    ")
 
 
 def _each(warnings: dict[str, list[str]]) -> list[tuple[str, str]]:

@@ -12,38 +12,102 @@ import click
 
 from smokeclean.errors import SmokecleanError
 
+# Where a run's verbosity lives: the click context's meta, shared by the group's and the
+# command's contexts, so every invocation starts at the normal level.
+_VERBOSITY = "smokeclean.verbosity"
+QUIET, NORMAL, VERBOSE = -1, 0, 1
+
+
+def verbosity() -> int:
+    """QUIET (-q: errors only, no progress bars), NORMAL or VERBOSE (-v: per-stage lines)."""
+    context = click.get_current_context(silent=True)
+    return context.meta.get(_VERBOSITY, NORMAL) if context is not None else NORMAL
+
+
+def _set_verbosity(context, parameter, value) -> None:
+    if not value:
+        return
+    level = QUIET if parameter.name == "quiet" else VERBOSE
+    if context.meta.get(_VERBOSITY, level) != level:
+        raise click.UsageError("-q/--quiet and -v/--verbose exclude each other; give one")
+    context.meta[_VERBOSITY] = level
+
+
+def verbosity_options() -> list[click.Option]:
+    """-q/--quiet and -v/--verbose, which every command takes (cli/__init__.py adds them)."""
+    return [click.Option(["-q", "--quiet"], is_flag=True, expose_value=False, is_eager=True,
+                         callback=_set_verbosity,
+                         help="Print errors only, no progress bars."),
+            click.Option(["-v", "--verbose"], is_flag=True, expose_value=False, is_eager=True,
+                         callback=_set_verbosity,
+                         help="Also print what each stage saw and removed, and the intensity "
+                              "gate's branch and I_th.")]
+
 
 def error_line(message: str) -> None:
-    """Print one error line on stderr (above a progress bar, if one is showing)."""
+    """Print one error line on stderr (above a progress bar, if one is showing); always."""
     from tqdm import tqdm
 
     tqdm.write(f"smokeclean: error: {message}", file=sys.stderr)
 
 
 def warning_line(message: str) -> None:
-    """Print one warning line on stderr (above a progress bar, if one is showing)."""
+    """Print one warning line on stderr (above a progress bar, if one is showing); not with
+    -q."""
     from tqdm import tqdm
 
-    tqdm.write(f"smokeclean: warning: {message}", file=sys.stderr)
+    if verbosity() > QUIET:
+        tqdm.write(f"smokeclean: warning: {message}", file=sys.stderr)
 
 
-def info_line(message: str) -> None:
-    """Print one line on stdout (above a progress bar, if one is showing)."""
+def info_line(message: str, err: bool = False) -> None:
+    """Print one line on stdout, or stderr with ``err`` (above a progress bar, if one is
+    showing); not with -q."""
     from tqdm import tqdm
 
-    tqdm.write(message, file=sys.stdout)
+    if verbosity() > QUIET:
+        tqdm.write(message, file=sys.stderr if err else sys.stdout)
+
+
+def detail_line(message: str) -> None:
+    """Print one line on stdout with -v only."""
+    if verbosity() >= VERBOSE:
+        info_line(message)
+
+
+def result_text(text: str, nl: bool = True) -> None:
+    """The command's result on stdout (a table, a config), printed also with -q."""
+    click.echo(text, nl=nl)
+
+
+def stage_lines(stages, threshold: float | None = None, branch: str | None = None,
+                indent: str = "  ") -> None:
+    """With -v: what each stage saw and removed (``stages``: a report's entries, each with
+    ``name``, ``points_in``, ``removed`` and maybe ``skipped``), then the intensity gate's
+    I_th and the branch that found it."""
+    if verbosity() < VERBOSE:
+        return
+    for stage in stages:
+        if stage.get("skipped"):
+            info_line(f"{indent}{stage['name']}: skipped: {stage['skipped']}")
+        else:
+            info_line(f"{indent}{stage['name']}: saw {stage['points_in']} points, removed "
+                      f"{stage['removed']}")
+    if threshold is not None or branch is not None:
+        found = f"{threshold:.6g}" if threshold is not None else "none"
+        info_line(f"{indent}intensity gate: I_th {found} (branch {branch or 'none'})")
 
 
 def progress(items, unit: str, total: int | None = None, position: int = 0):
-    """A progress bar on stderr over ``items``: shown for more than one item on a terminal;
-    ``position`` 1 nests it under a bar at 0."""
+    """A progress bar on stderr over ``items``: shown for more than one item on a terminal
+    (never with -q); ``position`` 1 nests it under a bar at 0."""
     from tqdm import tqdm
 
     if total is None:
         items = list(items)
         total = len(items)
     return tqdm(items, unit=unit, file=sys.stderr, leave=False, total=total, position=position,
-                disable=True if total < 2 else None)
+                disable=True if total < 2 or verbosity() == QUIET else None)
 
 
 def report_failures(outcomes, total: int, what: str = "inputs") -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import config_options, guarded, resolve_config
+from smokeclean.cli.common import config_options, guarded, resolve_config, result_text
 
 
 @click.command("presets")
@@ -16,7 +16,7 @@ def presets_command():
 
     width = max(map(len, PRESETS))
     for name, (summary, _) in PRESETS.items():
-        click.echo(f"{name:<{width}}  {summary}")
+        result_text(f"{name:<{width}}  {summary}")
 
 
 @click.command("config")
@@ -33,7 +33,7 @@ def config_command(preset, config_path: Path | None, velocity_mps, intensity_fie
     from smokeclean.config import dump_yaml
 
     name, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
-    click.echo(dump_yaml(config, name), nl=False)
+    result_text(dump_yaml(config, name), nl=False)
 
 
 COMMANDS = [presets_command, config_command]

@@ -9,9 +9,11 @@ import click
 
 from smokeclean.cli.common import (
     guarded,
+    info_line,
     intensity_field_option,
     intensity_override,
     report_failures,
+    stage_lines,
     warning_line,
 )
 
@@ -59,20 +61,21 @@ def demo_command(out_dir: Path, preset: str, intensity_field: str | None):
     report_failures(outcomes, 1)
     summary = outcomes[0].value
     scores = summary.scores
-    click.echo(f"sample: {sample.name}, {summary.points} points, {scores.aerosol} labelled "
+    info_line(f"sample: {sample.name}, {summary.points} points, {scores.aerosol} labelled "
                "aerosol")
     for warning in summary.warnings:
         warning_line(warning)
-    click.echo(f"preset {name}: removed {summary.removed} points in "
+    stage_lines(summary.stages, summary.intensity_threshold, summary.intensity_branch)
+    info_line(f"preset {name}: removed {summary.removed} points in "
                f"{summary.milliseconds:.0f} ms")
-    click.echo(f"aerosol precision {scores.precision:.3f}  recall {scores.recall:.3f}  "
+    info_line(f"aerosol precision {scores.precision:.3f}  recall {scores.recall:.3f}  "
                f"F1 {scores.f1:.3f}")
-    click.echo(f"environment kept {scores.env_kept:.2%} (within 5 m: "
+    info_line(f"environment kept {scores.env_kept:.2%} (within 5 m: "
                f"{scores.env_kept_near:.2%}), small objects kept {scores.objects_kept_frac:.2%}")
     for kind, path in summary.outputs.items():
-        click.echo(f"  {kind:<10} {path}")
+        info_line(f"  {kind:<10} {path}")
     if not can_render:
-        click.echo(f"  no picture: {why_not}")
+        info_line(f"  no picture: {why_not}")
 
 
 COMMANDS = [demo_command]

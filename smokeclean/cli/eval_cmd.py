@@ -10,10 +10,12 @@ import click
 from smokeclean.cli.common import (
     error_line,
     guarded,
+    info_line,
     intensity_field_option,
     intensity_override,
     progress,
     report_failures,
+    result_text,
 )
 
 ALL_METHODS = "paper,default,ror,sor,dror,dsor,lior,lidror"
@@ -44,13 +46,13 @@ def resolve_methods(text: str, overrides: dict | None = None) -> list[tuple[str,
 def write_or_echo(text: str, out: Path | None) -> None:
     """``text`` to stdout, or atomically to ``out`` with a line saying so on stderr."""
     if out is None:
-        click.echo(text, nl=False)
+        result_text(text, nl=False)
         return
     from smokeclean.io.atomic import atomic_path
 
     with atomic_path(out) as tmp:
         tmp.write_text(text)
-    click.echo(f"wrote {out}", err=True)
+    info_line(f"wrote {out}", err=True)
 
 
 @click.command("eval")

@@ -17,6 +17,7 @@ from smokeclean.cli.common import (
     report_failures,
     resolve_config,
     scan_pool,
+    stage_lines,
     warning_line,
 )
 from smokeclean.cli.picture_options import (
@@ -45,6 +46,7 @@ def print_outcome(outcome) -> None:
         return
     summary = outcome.value
     info_line(summary_line(summary))
+    stage_lines(summary.stages, summary.intensity_threshold, summary.intensity_branch)
     for note in summary.notes:
         info_line(f"  note: {note}")
     for warning in summary.warnings:

@@ -8,10 +8,12 @@ import click
 
 from smokeclean.cli.common import (
     config_options,
+    detail_line,
     guarded,
     info_line,
     progress,
     resolve_config,
+    stage_lines,
     warning_line,
 )
 from smokeclean.errors import SmokecleanError
@@ -27,6 +29,11 @@ def _print_result(name: str, result, paths: dict) -> None:
     info_line(f"{name}: {len(result.cloud)} points, removed {removed} ({share:.2f} %: "
               f"{by_stage}) in {result.tiles} tiles, {result.milliseconds / 1000:.1f} s -> "
               f"{paths['clean']}")
+    stage_lines(result.stages)
+    for stage, fitted in result.fitted.items():
+        detail_line(f"  {stage} fitted once on the map: "
+                    + ", ".join(f"{key} {value:.6g}" if isinstance(value, float) else
+                                f"{key} {value}" for key, value in fitted.items()))
     for warning in result.warnings:
         warning_line(f"{name}: {warning}")
 

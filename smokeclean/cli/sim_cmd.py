@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded, warning_line
+from smokeclean.cli.common import guarded, info_line, result_text, warning_line
 
 SENSOR_NAMES = ("vlp16", "hdl32", "vlp32c", "os1-64", "os0-128")
 MAP_KINDS = ("pcl", "dlo", "dlio", "liosam", "fastlio", "first")
@@ -112,7 +112,7 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
     cloud = simulate_scan(sensor, scene, aerosol, seed=seed, intensity_model=intensity_model)
     smokeclean.save(cloud, output)
     seconds = time.perf_counter() - start
-    click.echo(f"{output}: {len(cloud)} points, {100 * _share([cloud]):.1f} % aerosol, "
+    info_line(f"{output}: {len(cloud)} points, {100 * _share([cloud]):.1f} % aerosol, "
                f"{seconds:.2f} s")
 
 
@@ -145,7 +145,7 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
     write_session(result, output, overwrite=overwrite)
     seconds = time.perf_counter() - start
     points = sum(len(c) for c in result.scans)
-    click.echo(f"{output}: {frames} scans, {points} points, {100 * _share(result.scans):.1f} % "
+    info_line(f"{output}: {frames} scans, {points} points, {100 * _share(result.scans):.1f} % "
                f"aerosol, map {len(result.map)} points, {seconds:.2f} s")
 
 
@@ -202,7 +202,7 @@ def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aeroso
              "dark_objects": dark_objects}
     write_map(slam_map, output, about)
     facts = summary(slam_map)
-    click.echo(f"{output / slam_map.map_file}: {facts['points']} points, "
+    info_line(f"{output / slam_map.map_file}: {facts['points']} points, "
                f"{100 * facts['aerosol_share']:.1f} % aerosol, {len(slam_map.keyframes)} of "
                f"{frames} scans, trajectory {output / slam_map.trajectory_file}, "
                f"{time.perf_counter() - start:.2f} s")
@@ -233,7 +233,7 @@ def stats(clouds: tuple[Path, ...], pool: bool) -> None:
         rows = [(f"{len(loaded)} pooled", cloud_stats(loaded))]
     else:
         rows = [(path.stem, cloud_stats([cloud])) for path, cloud in zip(clouds, loaded)]
-    click.echo(stats_table(rows))
+    result_text(stats_table(rows))
 
 
 COMMANDS = [sim]

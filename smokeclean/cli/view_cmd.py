@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded
+from smokeclean.cli.common import guarded, info_line, warning_line
 from smokeclean.cli.picture_options import whole_view_option
 from smokeclean.errors import ConfigError, InputError
 
@@ -158,7 +158,7 @@ def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names,
     if len(empty) == len(environment) + len(smoke_clouds):
         raise InputError(f"every cloud is empty (0 points): {', '.join(empty)}; nothing to draw")
     for name in empty:
-        click.echo(f"{name} is empty (0 points); drawing the others", err=True)
+        warning_line(f"{name} is empty (0 points); drawing the others")
     environment = [(p, c) for p, c in environment if len(c)]
     smoke_clouds = [(p, c) for p, c in smoke_clouds if len(c)]
     layers, legend, focus = _layers(environment, smoke_clouds, color, stage_names)
@@ -170,14 +170,14 @@ def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names,
         render.save_view(chosen, save_view)
     if screenshot is None:
         if headless:
-            click.echo(f"wrote {save_view}", err=True)
+            info_line(f"wrote {save_view}", err=True)
             return
         render.show_interactive(layers, title=" + ".join(p.name for p in paths + smoke_paths),
                                 camera=chosen, size=picture_size)
         return
     render.render_cloud(positions, colours, screenshot, camera=camera, size=picture_size,
                         legend=legend or None, point_size=point_size, focus=focus)
-    click.echo(f"wrote {screenshot}", err=True)
+    info_line(f"wrote {screenshot}", err=True)
 
 
 COMMANDS = [view]

@@ -24,17 +24,23 @@ SUFFIXES = {"clean": ".clean.{ext}", "smoke": ".smoke.{ext}", "weibull": ".weibu
 
 @dataclass(frozen=True)
 class Pictures:
-    """The pictures of a scan's set: ``figure`` the intensity figure (``<stem>.weibull.png``),
-    ``screenshot`` the rendered raw | cleaned | smoke picture (``<stem>.png``), zoomed on the
-    removed points unless ``whole_view``."""
+    """The files of a scan's set beside its clouds and report: ``figure`` the intensity figure
+    (``<stem>.weibull.png``), ``screenshot`` the rendered raw | cleaned | smoke picture
+    (``<stem>.png``), zoomed on the removed points unless ``whole_view``; ``marked`` (batch)
+    the marked cloud (``<stem>.marked.<ext>``, :func:`marked_writer`)."""
 
     figure: bool = True
     screenshot: bool = False
     whole_view: bool = False
+    marked: bool = False
 
     def record(self) -> dict:
-        """As a report's ``made_from`` keeps it."""
-        return asdict(self)
+        """As a report's ``made_from`` keeps it (``marked`` only when asked for, so the sets of
+        runs before it had the option are still up to date)."""
+        record = asdict(self)
+        if not self.marked:
+            del record["marked"]
+        return record
 
 
 def marked_format(ext: str) -> str:
@@ -149,6 +155,15 @@ def _marked(cloud, stage, ext: str):
 
         marked = mark_low_noise(marked, stage != 0)
     return marked
+
+
+def marked_writer(result, ext: str):
+    """``(file extension, writer)`` of the marked cloud of ``result`` written for a set of
+    ``ext`` clouds (:func:`marked_format`; LAS/LAZ with Classification 7)."""
+    from smokeclean.io import save
+
+    fmt = marked_format(ext)
+    return fmt, lambda path: save(_marked(result.cloud, result.stage, fmt), path)
 
 
 def check_partition_writable(cloud, input_path: Path, out_dir: Path, *, ext: str = "pcd",

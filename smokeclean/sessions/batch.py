@@ -196,8 +196,16 @@ def run_task(task: ScanTask) -> list[Outcome]:
 
 
 def _pictures(ref: ScanRef, result, out: SessionOutput, pictures: Pictures) -> dict:
-    """The pictures asked for in the scan's set, beside its report: kind -> (path, writer)."""
+    """The pictures (and the marked cloud, in the scan's format) asked for in the scan's set,
+    beside its report: kind -> (path, writer)."""
     drawn = {}
+    if pictures.marked:
+        from smokeclean.io import EXTENSIONS
+        from smokeclean.outputs.files import marked_writer
+
+        ext, write = marked_writer(result, EXTENSIONS.get(
+            ref.path.suffix.lower() if ref.path else "", "pcd"))
+        drawn["marked"] = (out.reports / f"{ref.name}.marked.{ext}", write)
     if pictures.figure:
         from smokeclean.outputs.weibull_figure import write_weibull_figure
 

@@ -48,6 +48,8 @@ class ScanSummary:
     warnings: tuple[str, ...] = ()
     outputs: dict[str, Path] = field(default_factory=dict)
     scores: Counts | None = None
+    # Per stage: name, points_in (points it saw), removed and, when it did not run, skipped.
+    stages: tuple[dict, ...] = ()
 
 
 def summarise(result: Result, name: str, outputs: dict[str, Path],
@@ -63,7 +65,9 @@ def summarise(result: Result, name: str, outputs: dict[str, Path],
                        {k: v for k, v in result.removed_by().items() if v}, result.r_min_m,
                        result.r_max_m, getattr(details, "threshold", None),
                        getattr(details, "branch", None), result.milliseconds,
-                       tuple(result.notes), tuple(result.warnings), outputs, scores)
+                       tuple(result.notes), tuple(result.warnings), outputs, scores,
+                       tuple({"name": s.name, "points_in": s.points_in, "removed": s.removed,
+                              "skipped": s.skipped} for s in result.stages))
 
 
 def clean_scan_file(job: ScanJob) -> ScanSummary:
