@@ -82,9 +82,9 @@ def test_apf_cli_session(tmp_path):
     for i in range(3):
         _scan(session / "scans" / f"{i:06d}.pcd", i)
     (session / "poses.txt").write_text("".join(f"{0.1 * i} 0 0 0 0 0 0 1\n" for i in range(3)))
-    out = CliRunner().invoke(apf_command, [str(session), "--preset", "lior", "--format", "json",
-                                           "-o", str(tmp_path / "apf.json"),
-                                           "--plot", str(tmp_path / "apf.png")],
+    out = CliRunner().invoke(apf_command, [str(session), "--preset", "lior", "--table-format",
+                                           "json", "--table", str(tmp_path / "apf.json"),
+                                           "--figure", str(tmp_path / "apf.png")],
                              catch_exceptions=False)
     assert out.exit_code == 0, out.output
     data = json.loads((tmp_path / "apf.json").read_text())
@@ -125,8 +125,8 @@ def test_apf_reads_a_bag_like_the_same_scans_in_a_folder(tmp_path):
     path = bag.write(tmp_path / "bag")
     outputs = {}
     for name, given in (("folder", session), ("bag", path)):
-        out = CliRunner().invoke(apf_command, [str(given), "--preset", "lior", "--format",
-                                               "json", "-o", str(tmp_path / f"{name}.json")],
+        out = CliRunner().invoke(apf_command, [str(given), "--preset", "lior", "--table-format",
+                                               "json", "--table", str(tmp_path / f"{name}.json")],
                                  catch_exceptions=False)
         assert out.exit_code == 0, out.output
         outputs[name] = json.loads((tmp_path / f"{name}.json").read_text())["sequences"][0]

@@ -178,10 +178,10 @@ def test_the_process_pool_gives_the_in_process_result(tmp_path):
 
 def test_kill_9_then_resume_equals_an_uninterrupted_run(tmp_path):
     folder = _session(tmp_path / "run1")
-    assert invoke(folder, "-o", tmp_path / "clean", "-j", "1", "--histograms").exit_code == 0
+    assert invoke(folder, "-o", tmp_path / "clean", "-j", "1", "--figures").exit_code == 0
     out = tmp_path / "killed"
     command = [sys.executable, "-m", "smokeclean", "batch", str(folder), "-o", str(out), "-j",
-               "1", "--histograms"]
+               "1", "--figures"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     while not list(out.glob("run1/reports/*.report.json")) and time.time() < deadline:
@@ -400,12 +400,12 @@ def test_outputs_rewritten_with_the_same_bytes_are_up_to_date(tmp_path):
     times) was redone by the next rerun."""
     folder = _session(tmp_path / "run1")
     out = tmp_path / "out"
-    assert invoke(folder, "-o", out, "-j", "1", "--histograms").exit_code == 0
+    assert invoke(folder, "-o", out, "-j", "1", "--figures").exit_code == 0
     later = time.time() + 5
     for path in (out / "run1").rglob("*"):
         if path.is_file() and not path.name.endswith(".report.json"):
             os.utime(path, (later, later))
-    again = invoke(folder, "-o", out, "-j", "1", "--histograms")
+    again = invoke(folder, "-o", out, "-j", "1", "--figures")
     assert f"cleaned 0, up to date {SCANS}" in again.output
 
 

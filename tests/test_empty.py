@@ -59,8 +59,8 @@ def test_eval_counts_an_empty_file_as_nothing(tmp_path):
     empty = _empty(tmp_path / "e.pcd")
     full = tmp_path / "full.pcd"
     smokeclean.save(box_tunnel_scan(beams=8, columns=256), full)
-    both = invoke("eval", empty, full, "--methods", "ror", "--format", "csv")
-    alone = invoke("eval", full, "--methods", "ror", "--format", "csv")
+    both = invoke("eval", empty, full, "--methods", "ror", "--table-format", "csv")
+    alone = invoke("eval", full, "--methods", "ror", "--table-format", "csv")
     assert both.exit_code == 0 and alone.exit_code == 0
     assert both.stdout.splitlines()[-1].split(",")[3:-1] == \
         alone.stdout.splitlines()[-1].split(",")[3:-1]

@@ -101,7 +101,8 @@ def _invoke(args):
 def test_eval_cli_md_csv_json(tmp_path):
     a = _labelled(tmp_path / "a.pcd", 0)
     b = _labelled(tmp_path / "b.pcd", 1, smoke=30)
-    out = _invoke([a, b, "--methods", "ror,lior", "--format", "json", "-o", tmp_path / "s.json"])
+    out = _invoke([a, b, "--methods", "ror,lior", "--table-format", "json", "--table",
+                   tmp_path / "s.json"])
     assert out.exit_code == 0, out.output
     data = json.loads((tmp_path / "s.json").read_text())
     assert data["methods"] == ["ror", "lior"] and len(data["per_file"]) == 4
@@ -112,7 +113,7 @@ def test_eval_cli_md_csv_json(tmp_path):
         assert pool["tp_points"] == sum(r["tp_points"] for r in rows)
         assert 0 <= pool["environment_kept_share"] <= 1  # a share, beside counts of points
 
-    out = _invoke([tmp_path, "--methods", "lior", "--format", "csv"])  # a folder: both files
+    out = _invoke([tmp_path, "--methods", "lior", "--table-format", "csv"])  # a folder: both files
     assert out.exit_code == 0, out.output
     rows = list(csv.DictReader(io.StringIO(out.output)))
     assert [r["file"] for r in rows] == [str(a), str(b), "pooled"]

@@ -162,8 +162,8 @@ def test_batch_names_the_field_in_every_report_and_the_summary(tmp_path, tunnel_
 def test_eval_and_map_read_the_named_field(tmp_path, tunnel_scan):
     scan = tmp_path / "os.pcd"
     smokeclean.save(ouster_like(tunnel_scan), scan)
-    auto = json.loads(invoke("eval", scan, "--methods", "default", "--format", "json").stdout)
-    named = invoke("eval", scan, "--methods", "default", "--format", "json",
+    auto = json.loads(invoke("eval", scan, "--methods", "default", "--table-format", "json").stdout)
+    named = invoke("eval", scan, "--methods", "default", "--table-format", "json",
                    "--intensity-field", "intensity")
     assert named.exit_code == 0, named.output
     named = json.loads(named.stdout)

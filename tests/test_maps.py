@@ -301,7 +301,7 @@ def test_a_map_without_a_trajectory_is_cleaned_origin_free():
 
 def test_map_round_trip_with_labels_and_las_classification(tmp_path):
     result = invoke(DATA / "map.pcd", "--trajectory", DATA / "poses.txt", "-o", tmp_path,
-                    "--preset", "dror", "--format", "laz", "--marked")
+                    "--preset", "dror", "--output-format", "laz", "--marked")
     assert result.exit_code == 0, result.output
     original = smokeclean.load(DATA / "map.pcd")
     clean = smokeclean.load(tmp_path / "map.clean.laz")
@@ -378,8 +378,8 @@ def test_map_as_las_refuses_a_float_intensity_before_cleaning(tmp_path, monkeypa
 
     monkeypatch.setattr(smokeclean.maps.clean, "clean_map", never)
     for extra in ([], ["--marked"]):
-        result = invoke(tmp_path / "voxel_map.pcd", "--format", "las", "-o", tmp_path / "out",
-                        *extra)
+        result = invoke(tmp_path / "voxel_map.pcd", "--output-format", "las", "-o",
+                        tmp_path / "out", *extra)
         assert result.exit_code == 1 and "intensity" in result.stderr
         assert result.stderr.count("\n") == 1 and not (tmp_path / "out").exists()
 

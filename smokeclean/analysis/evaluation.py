@@ -10,6 +10,7 @@ import math
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -19,12 +20,14 @@ from smokeclean.analysis.metrics import NEAR_M, Counts, count, pooled
 
 @dataclass
 class Score:
-    """One method on one file (``file``) or pooled over files (``file`` = "pooled")."""
+    """One method on one file (``file``) or pooled over files (``file`` = "pooled"; "pooled
+    maps" for the maps among them, ``kind`` ``map``)."""
 
     method: str
     file: str
     counts: Counts
     milliseconds: list[float]
+    kind: str = "scan"
 
     @property
     def ms_median(self) -> float:
@@ -48,12 +51,18 @@ class Evaluation:
     @classmethod
     def of(cls, methods: Sequence[str], per_file: list[Score],
            near_m: float = NEAR_M) -> Evaluation:
-        """Pool per-file scores: counts summed per method, the times kept."""
+        """Pool per-file scores: counts summed per method, the times kept; scans and maps
+        apart (a map's points are not a scan's)."""
         files = list(dict.fromkeys(s.file for s in per_file))
-        totals = [Score(m, "pooled", pooled(s.counts for s in per_file if s.method == m),
-                        [ms for s in per_file if s.method == m for ms in s.milliseconds])
-                  for m in methods]
-        return cls(list(methods), files, per_file, totals, near_m)
+        methods = list(dict.fromkeys([*methods, *(s.method for s in per_file)]))
+        totals = []
+        for kind, name in (("scan", "pooled"), ("map", "pooled maps")):
+            for m in methods:
+                group = [s for s in per_file if s.method == m and s.kind == kind]
+                if group or (kind == "scan" and not any(s.method == m for s in per_file)):
+                    totals.append(Score(m, name, pooled(s.counts for s in group),
+                                        [ms for s in group for ms in s.milliseconds], kind))
+        return cls(methods, files, per_file, totals, near_m)
 
 
 def score_cloud(file_name: str, cloud, methods: Sequence[tuple[str, object]], *,
@@ -96,6 +105,143 @@ def score_file(path, methods: Sequence[tuple[str, object]], *, label_field: str 
         raise MissingFieldError(label_field, cloud.field_names,
                                 f"{path} carries no ground truth; pass --label-field NAME")
     return score_cloud(str(path), cloud, methods, label_field=label_field, **options)
+
+
+def is_cleaned_session(path) -> bool:
+    """A session folder ``smokeclean batch`` wrote (``OUTDIR/<session>``: ``summary.json``
+    beside the ``clean/`` and ``smoke/`` trees)."""
+    path = Path(path)
+    return (path / "summary.json").is_file() and (path / "clean").is_dir() and \
+        (path / "smoke").is_dir()
+
+
+def is_session(path) -> bool:
+    """A session to read as one: a folder with ``scans/`` or ``velodyne/``, or a bag."""
+    from smokeclean.sessions.bag import is_bag
+
+    path = Path(path)
+    return is_bag(path) or (path / "scans").is_dir() or (path / "velodyne").is_dir()
+
+
+@dataclass
+class SessionScores:
+    """What scoring one session gave: the scores (a row per scan and method, and the map's),
+    the scans that could not be read (one line each) and notes (what was left out)."""
+
+    scores: list[Score]
+    errors: list[str]
+    notes: list[str]
+
+
+def score_session(path, methods: Sequence[tuple[str, object]], *, label_field: str = "label",
+                  **options) -> SessionScores:
+    """Every method on every labelled scan of the session at ``path``, each scan with the
+    config ``smokeclean batch`` gives it (velocity from the poses, r_min chosen once per second),
+    and on the session's ``map.pcd`` when it is labelled (cleaned as ``smokeclean map`` does,
+    with the session's trajectory). Unlabelled scans are left out with a note."""
+    from smokeclean.errors import SmokecleanError
+    from smokeclean.sessions.batch import choose_r_min, plan_session
+    from smokeclean.sessions.discovery import discover_session
+
+    session = discover_session(path)
+    every = list(range(len(session.scans)))
+    configs = {name: {plan.ref.name: plan.config for plan in choose_r_min(
+        session, plan_session(session, config, config.range.velocity_mps), every)}
+        for name, config in methods}
+    scores, errors, unlabelled = [], [], 0
+    for ref, cloud, _ in session.read(session.scans):
+        if isinstance(cloud, SmokecleanError):
+            errors.append(str(cloud))
+            continue
+        if not cloud.has(label_field):
+            unlabelled += 1
+            continue
+        for name, _ in methods:
+            scores += score_cloud(f"{session.name}/{ref.name}", cloud,
+                                  [(name, configs[name][ref.name])], label_field=label_field,
+                                  **options)
+    notes = [f"{session.name}: {unlabelled} of {len(session.scans)} scans carry no "
+             f"'{label_field}' field; left out"] if unlabelled else []
+    if unlabelled == len(session.scans) and not errors:
+        raise SmokecleanError(f"{path}: no scan carries a '{label_field}' field; pass "
+                              "--label-field NAME")
+    scores += _map_scores(session, methods, label_field=label_field, **options)
+    return SessionScores(scores, errors, notes)
+
+
+def _map_scores(session, methods, *, label_field: str, **options) -> list[Score]:
+    """The methods on the session's ``map.pcd``, when it carries labels (kind ``map``)."""
+    from functools import partial
+
+    from smokeclean.io import load
+    from smokeclean.maps.clean import clean_map
+
+    path = session.root / "map.pcd"
+    if not path.is_file():
+        return []
+    cloud = load(path)
+    if not cloud.has(label_field) or not len(cloud):
+        return []
+    positions = session.trajectory.positions_m if session.trajectory is not None else None
+    scores = score_cloud(f"{session.name}/map.pcd", cloud, methods, label_field=label_field,
+                         run=partial(clean_map, trajectory_positions_m=positions), **options)
+    for score in scores:
+        score.kind = "map"
+    return scores
+
+
+def score_cleaned_session(path, *, label_field: str = "label", aerosol_labels=(1,),
+                          object_labels=(2,), near_m: float = NEAR_M) -> SessionScores:
+    """The scores of a session ``smokeclean batch`` cleaned: each scan's kept points (its
+    ``clean/`` tree) and removed points (``smoke/``) against their labels, under the method
+    ``<preset> (batch)``, with each scan's run time from its report."""
+    from smokeclean.cloud import Cloud
+    from smokeclean.errors import InputError, SmokecleanError
+    from smokeclean.sessions.discovery import discover_session
+
+    path = Path(path)
+    summary = json.loads((path / "summary.json").read_text())
+    trees = summary.get("trees", {"clean": "clean", "smoke": "smoke"})
+    kept_session = discover_session(path / trees["clean"])
+    removed_session = discover_session(path / trees["smoke"])
+    method = f"{summary.get('preset', 'unknown')} (batch)"
+    removed_by_name = {ref.name: ref for ref in removed_session.scans}
+    scores, errors, left_out = [], [], []
+    for ref, kept, _ in kept_session.read(kept_session.scans):
+        if ref.name not in removed_by_name:
+            left_out.append(ref.name)  # failed in the run: passed through, not cleaned
+            continue
+        try:
+            removed = removed_session.read_one(removed_by_name[ref.name])
+            if isinstance(kept, SmokecleanError):
+                raise kept
+            for part in (kept, removed):
+                part.column(label_field, "pass --label-field with the name of the ground-truth "
+                                         "field")
+            if kept.field_names != removed.field_names:
+                raise InputError(f"{path}: scan {ref.name} has other fields in clean/ than in "
+                                 "smoke/")
+        except SmokecleanError as error:
+            errors.append(str(error))
+            continue
+        both = Cloud({n: np.concatenate([kept.fields[n], removed.fields[n]])
+                      for n in kept.field_names})
+        mask = np.r_[np.zeros(len(kept), bool), np.ones(len(removed), bool)]
+        counts = count(both.column(label_field), mask, both.positions,
+                       aerosol_labels=aerosol_labels, object_labels=object_labels,
+                       near_m=near_m)
+        scores.append(Score(method, f"{summary.get('session', path.name)}/{ref.name}", counts,
+                            _report_milliseconds(path / "reports" / f"{ref.name}.report.json")))
+    notes = [f"{path}: {len(left_out)} scans failed in the batch run and were not cleaned "
+             f"(first {left_out[0]}); left out"] if left_out else []
+    return SessionScores(scores, errors, notes)
+
+
+def _report_milliseconds(report_path) -> list[float]:
+    try:
+        return [float(json.loads(report_path.read_text())["totals"]["milliseconds"])]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
 
 
 def evaluate(clouds: Iterable[tuple[str, object]], methods: Sequence[tuple[str, object]], *,
@@ -148,9 +294,11 @@ def to_markdown(ev: Evaluation) -> str:
         parts.append(f"Per file ({len(ev.files)} files)\n")
         parts.append(markdown_table(ev.per_file, ev.near_m, with_file=True))
         parts.append("")
+    maps = any(s.kind == "map" for s in ev.pooled)
     parts.append(f"Pooled over {len(ev.files)} file{'s' if len(ev.files) != 1 else ''} "
-                 "(counts summed; ms/scan is the median)\n")
-    parts.append(markdown_table(ev.pooled, ev.near_m))
+                 "(counts summed; ms/scan is the median" +
+                 ("; maps pooled apart from scans)\n" if maps else ")\n"))
+    parts.append(markdown_table(ev.pooled, ev.near_m, with_file=maps))
     return "\n".join(parts) + "\n"
 
 

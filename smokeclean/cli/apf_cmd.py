@@ -12,6 +12,7 @@ from smokeclean.cli.common import (
     guarded,
     info_line,
     progress,
+    renamed_option,
     report_failures,
     resolve_config,
 )
@@ -37,10 +38,14 @@ from smokeclean.cli.picture_options import figure_option
 @click.option("--aerosol-label", "aerosol_labels", type=int, multiple=True, default=(1,),
               show_default=True)
 @figure_option
-@click.option("--format", "fmt", type=click.Choice(("md", "json")), default="md",
-              show_default=True)
-@click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the table / JSON here instead of stdout.")
+@click.option("--table-format", "fmt", type=click.Choice(("md", "json")),
+              help="The table's format. [default: md]")
+@renamed_option("--format", "--table-format", "fmt", default="md",
+                type=click.Choice(("md", "json")))
+@click.option("--table", "out", type=click.Path(dir_okay=False, path_type=Path),
+              metavar="FILE", help="Write the table (or JSON) to FILE instead of stdout.")
+@renamed_option(("-o", "--out"), "--table", "out",
+                type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--poses", "poses_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Trajectory of a single session (TUM, KITTI with the session's times.txt, "
                    "LIO-SAM transformations.pcd, KISS-ICP _poses.npy).")
@@ -62,7 +67,7 @@ def apf_command(inputs, preset, config_path, velocity_mps, intensity_field, sets
     Examples:
       smokeclean apf data/session_vlp16_tunnel_smoke --figure apf.png
       smokeclean apf data/os1-64_tunnel_smoke.pcd --radius 1.5 --form khatib
-      smokeclean apf session/ --preset paper --format json -o apf.json
+      smokeclean apf session/ --preset paper --table-format json --table apf.json
     """
     from smokeclean.analysis.apf import ApfParams, force_series
     from smokeclean.analysis.apf_text import apf_json, apf_markdown

@@ -220,15 +220,33 @@ def resolve_config(preset, config_path, velocity_mps, sets, intensity_field=None
     return resolve(preset, config_path, overrides)
 
 
-def deprecated_alias(old: str, new: str, old_value, new_value):
-    """The value of option ``new``, or of its former spelling ``old`` (kept working, with a
-    warning line saying so); both given is an error."""
-    if old_value is None or old_value is False or old_value == ():
-        return new_value
-    if new_value not in (None, False, ()):
-        raise click.UsageError(f"{old} is the former name of {new}; give {new} only")
-    warning_line(f"{old} is deprecated; use {new}")
-    return old_value
+def renamed_option(old: str | tuple[str, ...], new: str, dest: str, default=None,
+                   required: bool = False, **option):
+    """Keep the former spelling ``old`` of option ``new`` (whose value the command receives as
+    ``dest``) working: hidden from --help, it says on one warning line that it is deprecated;
+    giving both is an error. With the new option's own default left None, ``default`` is the
+    value when neither is given, and ``required`` asks for one of them."""
+    names = (old,) if isinstance(old, str) else tuple(old)
+    hidden_dest = f"former_{dest}"
+
+    def decorate(command):
+        @functools.wraps(command)
+        def wrapper(*args, **kwargs):
+            former, value = kwargs.pop(hidden_dest), kwargs.get(dest)
+            if former not in (None, False):  # given (a flag not given is False)
+                if value not in (None, False):
+                    raise click.UsageError(f"{names[-1]} is the former name of {new}; give "
+                                           f"{new} only")
+                warning_line(f"{names[-1]} is deprecated; use {new}")
+                value = former
+            if value is None and required:
+                raise click.UsageError(f"Missing option {new}")
+            kwargs[dest] = default if value is None else value
+            return command(*args, **kwargs)
+
+        return click.option(*names, hidden_dest, hidden=True, default=None, **option)(wrapper)
+
+    return decorate
 
 
 @contextmanager

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -14,11 +16,15 @@ from smokeclean.cli.common import (
     intensity_field_option,
     intensity_override,
     progress,
+    renamed_option,
     report_failures,
     result_text,
+    warning_line,
 )
+from smokeclean.errors import SmokecleanError
 
 ALL_METHODS = "paper,default,ror,sor,dror,dsor,lior,lidror"
+TABLE_FORMATS = ("md", "csv", "json")
 
 
 def resolve_methods(text: str, overrides: dict | None = None) -> list[tuple[str, object]]:
@@ -68,47 +74,112 @@ def write_or_echo(text: str, out: Path | None) -> None:
 @intensity_field_option
 @click.option("--near", "near_m", type=float, default=5.0, show_default=True,
               help="Near-field radius (m) for 'env kept within'.")
-@click.option("--format", "fmt", type=click.Choice(("md", "csv", "json")), default="md",
-              show_default=True)
-@click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the table here instead of stdout.")
+@click.option("--table-format", "fmt", type=click.Choice(TABLE_FORMATS),
+              help="The table's format. [default: md]")
+@renamed_option("--format", "--table-format", "fmt", default="md",
+                type=click.Choice(TABLE_FORMATS))
+@click.option("--table", "out", type=click.Path(dir_okay=False, path_type=Path),
+              metavar="FILE", help="Write the table to FILE instead of stdout.")
+@renamed_option(("-o", "--out"), "--table", "out",
+                type=click.Path(dir_okay=False, path_type=Path))
 @guarded
 def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, intensity_field,
                  near_m, fmt, out):
     """Score filter methods on labelled clouds: aerosol precision, recall and F1, environment
     and small objects kept, time per scan; per file and pooled (counts summed over files).
 
-    A folder means every .pcd/.ply/.bin in it. Positive = aerosol label; predicted positive =
-    removed. Environment = neither aerosol nor object label. A file that cannot be read is
-    reported and left out; the command then exits 1 after printing the table of the others.
+    \b
+    Each LABELLED is
+      a cloud file (PCD, PLY, KITTI .bin, LAS, LAZ);
+      a folder of them (every cloud file in it);
+      a session (a folder with scans/ or velodyne/, or a bag): every labelled scan, each
+        cleaned as `smokeclean batch` cleans it (velocity from the poses), and its map.pcd
+        when labelled (cleaned as `smokeclean map` does with the session's trajectory;
+        maps are pooled apart from scans);
+      a session `smokeclean batch` cleaned (OUTDIR/<session>): each scan's clean/ and smoke/
+        points against their labels, as the method '<preset> (batch)' (--methods does not
+        apply to it).
+
+    Positive = aerosol label; predicted positive = removed. Environment = neither aerosol nor
+    object label. Counts are named *_points, shares *_share (docs/reports.md). A file or scan
+    that cannot be read is reported and left out; the command then exits 1 after printing the
+    table of the others.
 
     \b
     Examples:
       smokeclean eval data/os1-64_tunnel_smoke.pcd
-      smokeclean eval data/session_vlp16_tunnel_smoke/scans --methods default,ror --format csv
-      smokeclean eval scans/ --methods default,tuned.yaml -o scores.json --format json
+      smokeclean eval data/session_vlp16_tunnel_smoke --methods default,ror --table-format csv
+      smokeclean eval cleaned/session_vlp16_tunnel_smoke          # a batch run's result
+      smokeclean eval scans/ --methods default,tuned.yaml --table scores.json --table-format json
     """
-    from smokeclean.analysis.evaluation import FORMATTERS, Evaluation, score_file
+    from smokeclean.analysis.evaluation import (
+        FORMATTERS,
+        Evaluation,
+        is_cleaned_session,
+        is_session,
+        score_cleaned_session,
+        score_file,
+        score_session,
+    )
     from smokeclean.sessions.discovery import expand_inputs
     from smokeclean.sessions.runner import run_each
 
     if not near_m > 0:
         raise click.BadParameter("must be > 0", param_hint="--near")
     resolved = resolve_methods(methods, intensity_override(intensity_field))
-    files = expand_inputs(inputs)
-    task = partial(score_file, methods=resolved, label_field=label_field,
-                   aerosol_labels=aerosol_labels, object_labels=object_labels, near_m=near_m)
-    outcomes, scores = [], []
-    for outcome in progress(run_each(files, task), unit=" files", total=len(files)):
-        outcomes.append(outcome)
-        if outcome.ok:
-            scores.extend(outcome.value)
+    options = {"label_field": label_field, "aerosol_labels": aerosol_labels,
+               "object_labels": object_labels, "near_m": near_m}
+    tasks = []
+    for path in inputs:
+        if path.is_dir() and is_cleaned_session(path):
+            tasks.append(_Input(path, partial(score_cleaned_session, **options)))
+        elif is_session(path):
+            tasks.append(_Input(path, partial(score_session, methods=resolved, **options)))
         else:
+            tasks += [_Input(file, partial(score_file, methods=resolved, **options))
+                      for file in expand_inputs([path])]
+    outcomes, scores, failed = [], [], 0
+    for outcome in progress(run_each(tasks, _run_task), unit=" inputs", total=len(tasks)):
+        outcomes.append(outcome)
+        if not outcome.ok:
             error_line(outcome.error)
+            continue
+        found, errors, notes = outcome.value
+        scores.extend(found)
+        for line in errors:
+            error_line(line)
+        for line in notes:
+            warning_line(line)
+        failed += len(errors)
     if scores:
-        evaluation = Evaluation.of([name for name, _ in resolved], scores, near_m)
+        raw = any(task.score.func is not score_cleaned_session for task in tasks)
+        evaluation = Evaluation.of([name for name, _ in resolved] if raw else [], scores,
+                                   near_m)
         write_or_echo(FORMATTERS[fmt](evaluation), out)
-    report_failures(outcomes, len(files), "files")
+    report_failures(outcomes, len(tasks))
+    if failed:
+        raise SmokecleanError(f"{failed} scans could not be read; see the lines above")
+
+
+@dataclass(frozen=True)
+class _Input:
+    """One input of eval and how it is scored (``score(path)``)."""
+
+    path: Path
+    score: Callable
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+
+def _run_task(task: _Input):
+    """(scores, errors, notes) of one input: a file's scores, or a session's."""
+    from smokeclean.analysis.evaluation import SessionScores
+
+    value = task.score(task.path)
+    if isinstance(value, SessionScores):
+        return value.scores, value.errors, value.notes
+    return value, [], []
 
 
 COMMANDS = [eval_command]

@@ -9,11 +9,11 @@ import click
 
 from smokeclean.cli.common import (
     config_options,
-    deprecated_alias,
     error_line,
     guarded,
     info_line,
     progress,
+    renamed_option,
     report_failures,
     resolve_config,
     scan_pool,
@@ -62,7 +62,6 @@ def print_outcome(outcome) -> None:
 @config_options
 @click.option("--input-format", "input_format", type=click.Choice(FORMAT_CHOICES),
               help="Read inputs as this format whatever their extension.")
-@click.option("--format", "old_input_format", type=click.Choice(FORMAT_CHOICES), hidden=True)
 @click.option("--output-format", "output_format", type=click.Choice(FORMAT_CHOICES),
               help="Write the cleaned, smoke and marked clouds in this format. [default: each "
                    "input's own]")
@@ -73,10 +72,11 @@ def print_outcome(outcome) -> None:
 @figures_option(default=True)
 @screenshots_option
 @whole_view_option
+@renamed_option("--format", "--input-format", "input_format", type=click.Choice(FORMAT_CHOICES))
 @guarded
 def filter_command(inputs, out_dir, jobs, preset, config_path, velocity_mps, intensity_field,
-                   sets, input_format, old_input_format, output_format, marked, figures,
-                   screenshots, whole_view):
+                   sets, input_format, output_format, marked, figures, screenshots,
+                   whole_view):
     """Clean LiDAR scans: remove smoke and dust, keep everything else.
 
     Each INPUT is a scan file (PCD, PLY, KITTI .bin, LAS or LAZ) or a folder of them (a session
@@ -102,8 +102,6 @@ def filter_command(inputs, out_dir, jobs, preset, config_path, velocity_mps, int
     from smokeclean.sessions.runner import run_each
     from smokeclean.sessions.scan_job import ScanJob, clean_scan_file
 
-    input_format = deprecated_alias("--format", "--input-format", old_input_format,
-                                    input_format)
     _, config = resolve_config(preset, config_path, velocity_mps, sets, intensity_field)
     files = scan_files(inputs, input_format)
     check_outputs(files, out_dir, ext_of=lambda path: output_format or guess_format(

@@ -12,6 +12,7 @@ from smokeclean.cli.common import (
     guarded,
     info_line,
     progress,
+    renamed_option,
     resolve_config,
     stage_lines,
     warning_line,
@@ -54,8 +55,9 @@ def _print_result(name: str, result, paths: dict) -> None:
 @click.option("--marked", is_flag=True,
               help="Also write <stem>.marked.<ext>: every point with a 'stage' field (LAS/LAZ: "
                    "removed points get Classification 7, low noise).")
-@click.option("--format", "fmt", type=click.Choice(MAP_FORMATS), default=None,
+@click.option("--output-format", "fmt", type=click.Choice(MAP_FORMATS), default=None,
               help="Output format [default: the map's own when it is one of these, else pcd].")
+@renamed_option("--format", "--output-format", "fmt", type=click.Choice(MAP_FORMATS))
 @click.option("--session", "session_dir", type=click.Path(path_type=Path),
               help="Build the map from a session cleaned by `smokeclean batch` "
                    "(OUTDIR/<session>) instead of cleaning MAP.")
@@ -85,7 +87,7 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
     Examples:
       smokeclean map dlo_map.pcd --trajectory kitti_traj.txt -o cleaned/
       smokeclean map GlobalMap.pcd --trajectory transformations.pcd -o cleaned/ --marked
-      smokeclean map survey.laz --trajectory poses_tum.txt -o cleaned/ --format laz --marked
+      smokeclean map survey.laz --trajectory poses_tum.txt -o cleaned/ --output-format laz --marked
       smokeclean map --session cleaned/run1 --voxel 0.1 -o maps/
       smokeclean map --session cleaned/run1 --voxel 0.1 --carve -o maps/
       smokeclean map --session cleaned/run1 --carve --set carve.min_free=3 -o maps/

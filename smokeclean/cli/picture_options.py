@@ -11,8 +11,9 @@
                    leaves it out; ``batch``: off)
 =================  =====================================================================
 
-Earlier names still work and are left out of ``--help``: ``--plot`` (``apf``) is
-``--figure``, ``--histograms`` (``batch``) is ``--figures``.
+Earlier names still work, with a line saying they are deprecated, and are left out of
+``--help`` (:func:`smokeclean.cli.common.renamed_option`): ``--plot`` (``apf``) is ``--figure``,
+``--histograms`` (``batch``) is ``--figures``.
 """
 
 from __future__ import annotations
@@ -21,25 +22,8 @@ from pathlib import Path
 
 import click
 
+from smokeclean.cli.common import renamed_option
 from smokeclean.errors import SmokecleanError
-
-
-class RenamedOption(click.Option):
-    """An option that still takes its earlier names (``old_names``) and shows only the
-    current ones in ``--help``."""
-
-    def __init__(self, *args, old_names: tuple[str, ...] = (), **kwargs):
-        super().__init__(*args, **kwargs)
-        self.old_names = tuple(old_names)
-
-    def get_help_record(self, ctx):
-        opts, secondary = self.opts, self.secondary_opts
-        self.opts = [o for o in opts if o not in self.old_names]
-        self.secondary_opts = [o for o in secondary if o not in self.old_names]
-        try:
-            return super().get_help_record(ctx)
-        finally:
-            self.opts, self.secondary_opts = opts, secondary
 
 
 def screenshots_option(command):
@@ -59,18 +43,23 @@ def whole_view_option(command):
 def figures_option(default: bool):
     """``--figures`` (``batch``, off unless given; earlier ``--histograms``) or
     ``--figures/--no-figures`` (``filter``, on)."""
-    names = ("--figures/--no-figures",) if default else ("--figures", "--histograms")
     help_text = ("Write <stem>.weibull.png per scan: the intensities the threshold saw, on a "
                  "log count axis, with I_th." + (" [default: on]" if default else ""))
-    return click.option(*names, "figures", cls=RenamedOption, old_names=("--histograms",),
-                        is_flag=True, default=default, help=help_text)
+    if default:
+        return click.option("--figures/--no-figures", "figures", default=True, help=help_text)
+
+    def decorate(command):
+        command = renamed_option("--histograms", "--figures", "figures", is_flag=True)(command)
+        return click.option("--figures", "figures", is_flag=True, help=help_text)(command)
+
+    return decorate
 
 
 def figure_option(command):
     """``--figure PNG`` (earlier ``--plot``)."""
-    return click.option("--figure", "--plot", "figure_path", cls=RenamedOption,
-                        old_names=("--plot",), metavar="PNG",
-                        type=click.Path(dir_okay=False, path_type=Path),
+    path = click.Path(dir_okay=False, path_type=Path)
+    command = renamed_option("--plot", "--figure", "figure_path", type=path)(command)
+    return click.option("--figure", "figure_path", metavar="PNG", type=path,
                         help="Write the chart to this PNG.")(command)
 
 

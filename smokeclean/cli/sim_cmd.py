@@ -7,7 +7,13 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded, info_line, result_text, warning_line
+from smokeclean.cli.common import (
+    guarded,
+    info_line,
+    renamed_option,
+    result_text,
+    warning_line,
+)
 
 SENSOR_NAMES = ("vlp16", "hdl32", "vlp32c", "os1-64", "os0-128")
 MAP_KINDS = ("pcl", "dlo", "dlio", "liosam", "fastlio", "first")
@@ -91,8 +97,10 @@ def sim() -> None:
 @sim.command("scan")
 @click.option("--sensor", type=click.Choice(SENSOR_NAMES), default="os1-64", show_default=True)
 @_common
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Output file (.pcd, .ply or .bin).")
+@click.option("-o", "--out", "output", type=click.Path(dir_okay=False, path_type=Path),
+              help="Output file (.pcd, .ply or .bin). [required]")
+@renamed_option("--output", "--out", "output", required=True,
+                type=click.Path(dir_okay=False, path_type=Path))
 @guarded
 def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
          output: Path) -> None:
@@ -118,8 +126,10 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
 
 @sim.command("session")
 @_drive(10)
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd.")
+@click.option("-o", "--out", "output", type=click.Path(file_okay=False, path_type=Path),
+              help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd. [required]")
+@renamed_option("--output", "--out", "output", required=True,
+                type=click.Path(file_okay=False, path_type=Path))
 @guarded
 def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
             frames: int, speed: float, rate: float, output: Path, overwrite: bool,
@@ -158,8 +168,10 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
                    "the surface leaf (liosam; edges half of it); fastlio takes none. "
                    "[default: pcl 0.1, dlo 0.25, dlio 0.25, liosam 0.4, first 0.1]")
 @_drive(40)
-@click.option("-o", "--output", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Folder for the map and the files its system writes beside it.")
+@click.option("-o", "--out", "output", type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the map and the files its system writes beside it. [required]")
+@renamed_option("--output", "--out", "output", required=True,
+                type=click.Path(file_okay=False, path_type=Path))
 @guarded
 def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aerosol: str,
                 seed: int, intensity_model: str | None, frames: int, speed: float, rate: float,
