@@ -186,6 +186,22 @@ def intensity_field_option(command):
                              f"{', '.join(INTENSITY_FIELDS)} the cloud has]")(command)
 
 
+def intensity_column(cloud, intensity_field: str | None, what: str):
+    """(name, values) of the field a run with ``--intensity-field`` (None: ``auto``) reads as
+    intensity in ``cloud`` (:func:`smokeclean.pipeline.intensity_field`); ``what`` names the
+    cloud in the error when it has none."""
+    from smokeclean.config import INTENSITY_FIELDS, resolve
+    from smokeclean.errors import MissingFieldError
+    from smokeclean.pipeline import intensity_field as chosen_field
+
+    _, config = resolve(None, None, intensity_override(intensity_field))
+    name = chosen_field(cloud, config)
+    if name is None:
+        raise MissingFieldError(" or ".join(INTENSITY_FIELDS), cloud.field_names,
+                                f"{what}: name its intensity field with --intensity-field NAME")
+    return name, cloud.column(name)
+
+
 def intensity_override(intensity_field: str | None) -> dict:
     """The override --intensity-field makes (none when it was not given)."""
     return {} if intensity_field is None else {"input.intensity_field": intensity_field}

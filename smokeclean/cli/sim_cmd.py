@@ -10,6 +10,8 @@ import click
 from smokeclean.cli.common import (
     guarded,
     info_line,
+    intensity_column,
+    intensity_field_option,
     renamed_option,
     result_text,
     warning_line,
@@ -226,11 +228,12 @@ def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aeroso
 @click.argument("clouds", nargs=-1, required=True,
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--pool", is_flag=True, help="One column for all inputs together.")
+@intensity_field_option
 @guarded
-def stats(clouds: tuple[Path, ...], pool: bool) -> None:
+def stats(clouds: tuple[Path, ...], pool: bool, intensity_field: str | None) -> None:
     """Print the intensity and range statistics of labelled clouds (real or simulated), the
     figures the simulator's intensity models are matched to (label 1 aerosol, else
-    environment).
+    environment); the intensity is the field cleaning reads (--intensity-field: another).
 
     \b
     Examples:
@@ -241,10 +244,13 @@ def stats(clouds: tuple[Path, ...], pool: bool) -> None:
     from smokeclean.sim.stats import cloud_stats, stats_table
 
     loaded = [load(path) for path in clouds]
+    fields = [intensity_column(cloud, intensity_field, str(path))[0]
+              for path, cloud in zip(clouds, loaded)]
     if pool:
-        rows = [(f"{len(loaded)} pooled", cloud_stats(loaded))]
+        rows = [(f"{len(loaded)} pooled", cloud_stats(loaded, fields))]
     else:
-        rows = [(path.stem, cloud_stats([cloud])) for path, cloud in zip(clouds, loaded)]
+        rows = [(path.stem, cloud_stats([cloud], [field]))
+                for path, cloud, field in zip(clouds, loaded, fields)]
     result_text(stats_table(rows))
 
 

@@ -8,7 +8,13 @@ from pathlib import Path
 
 import click
 
-from smokeclean.cli.common import guarded, info_line, warning_line
+from smokeclean.cli.common import (
+    guarded,
+    info_line,
+    intensity_column,
+    intensity_field_option,
+    warning_line,
+)
 from smokeclean.cli.picture_options import whole_view_option
 from smokeclean.errors import ConfigError, InputError
 
@@ -50,9 +56,11 @@ def _stage_names(names: str | None, stage) -> dict[int, str]:
     return named
 
 
-def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
+def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None,
+            intensity_field: str | None = None):
     """(positions, colours) layers, the legend, and what a zoom frames: per point, whether it
-    is smoke (a smoke cloud's, removed by a stage, or labelled aerosol)."""
+    is smoke (a smoke cloud's, removed by a stage, or labelled aerosol); ``--color intensity``
+    reads the field cleaning would (``intensity_field``: --intensity-field, None for auto)."""
     import numpy as np
 
     from smokeclean.render import colors as palette
@@ -74,9 +82,10 @@ def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
             colours, entries = palette.label_colors(label)
             smoke = np.asarray(label).reshape(-1) == 1
         elif mode == "intensity":
-            intensity = cloud.field("intensity", f"{path} cannot be coloured by intensity")
+            name, intensity = intensity_column(cloud, intensity_field,
+                                               f"{path} cannot be coloured by intensity")
             colours = palette.intensity_colors(intensity)
-            entries = [("environment (dark = strong return)", palette.ENVIRONMENT)]
+            entries = [(f"environment (dark = strong {name})", palette.ENVIRONMENT)]
             smoke = np.zeros(len(cloud), dtype=bool)
         else:
             colours = palette.uniform_colors(len(cloud), palette.ENVIRONMENT)
@@ -99,8 +108,10 @@ def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
 @click.option("--camera", default="bev", show_default=True, metavar="bev|sensor|orbit|FILE.json",
               help="Camera preset framed from the clouds, or a view file from --save-view.")
 @click.option("--color", "color", type=click.Choice(COLOR_MODES), default=None,
-              help="Colour by the 'stage' or 'label' field, or the environment by 'intensity'. "
-                   "[default: from a stage/label field if the cloud has one, else dark]")
+              help="Colour by the 'stage' or 'label' field, or the environment by 'intensity' "
+                   "(the field --intensity-field names, or that cleaning reads). [default: from "
+                   "a stage/label field if the cloud has one, else dark]")
+@intensity_field_option
 @click.option("--size", default="1280x720", show_default=True, metavar="WxH",
               help="Picture size in pixels.")
 @click.option("--smoke", "smoke", multiple=True, type=click.Path(path_type=Path), metavar="FILE",
@@ -114,8 +125,8 @@ def _layers(clouds, smoke_clouds, color: str | None, stage_names: str | None):
               help="Point size in pixels [default: 2, or 1 above 300k points].")
 @whole_view_option
 @guarded
-def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names, point_size,
-         whole_view):
+def view(clouds, screenshot, camera, color, intensity_field, size, smoke, save_view,
+         stage_names, point_size, whole_view):
     """Show clouds: environment dark, smoke red, as in the paper's figures.
 
     A cloud named *.smoke.* (or given with --smoke) is drawn red over the others. A single cloud
@@ -161,7 +172,8 @@ def view(clouds, screenshot, camera, color, size, smoke, save_view, stage_names,
         warning_line(f"{name} is empty (0 points); drawing the others")
     environment = [(p, c) for p, c in environment if len(c)]
     smoke_clouds = [(p, c) for p, c in smoke_clouds if len(c)]
-    layers, legend, focus = _layers(environment, smoke_clouds, color, stage_names)
+    layers, legend, focus = _layers(environment, smoke_clouds, color, stage_names,
+                                    intensity_field)
     positions = np.vstack([p for p, _ in layers])
     colours = np.vstack([c for _, c in layers])
     focus = None if whole_view or not focus.any() else focus

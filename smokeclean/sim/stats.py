@@ -66,13 +66,15 @@ def intensity_stats(positions: np.ndarray, intensity: np.ndarray,
         aerosol_within_11_m=_share(r_a <= 11.0), env_p50_by_range=by_range)
 
 
-def cloud_stats(clouds) -> IntensityStats:
-    """:func:`intensity_stats` of the clouds pooled (each needs ``intensity`` and ``label``)."""
+def cloud_stats(clouds, intensity_fields=None) -> IntensityStats:
+    """:func:`intensity_stats` of the clouds pooled (each needs its intensity field, named by
+    ``intensity_fields`` per cloud, ``intensity`` by default, and ``label``)."""
     clouds = list(clouds)
+    names = list(intensity_fields) if intensity_fields is not None else ["intensity"] * len(clouds)
     hint = "the statistics need labelled clouds"
     return intensity_stats(
         np.concatenate([c.positions for c in clouds]),
-        np.concatenate([c.field("intensity", hint).reshape(-1) for c in clouds]),
+        np.concatenate([c.field(name, hint).reshape(-1) for c, name in zip(clouds, names)]),
         np.concatenate([c.field("label", hint).reshape(len(c), -1)[:, 0] for c in clouds]))
 
 
