@@ -107,22 +107,6 @@ def score_file(path, methods: Sequence[tuple[str, object]], *, label_field: str 
     return score_cloud(str(path), cloud, methods, label_field=label_field, **options)
 
 
-def is_cleaned_session(path) -> bool:
-    """A session folder ``smokeclean batch`` wrote (``OUTDIR/<session>``: ``summary.json``
-    beside the ``clean/`` and ``smoke/`` trees)."""
-    path = Path(path)
-    return (path / "summary.json").is_file() and (path / "clean").is_dir() and \
-        (path / "smoke").is_dir()
-
-
-def is_session(path) -> bool:
-    """A session to read as one: a folder with ``scans/`` or ``velodyne/``, or a bag."""
-    from smokeclean.sessions.bag import is_bag
-
-    path = Path(path)
-    return is_bag(path) or (path / "scans").is_dir() or (path / "velodyne").is_dir()
-
-
 @dataclass
 class SessionScores:
     """What scoring one session gave: the scores (a row per scan and method, and the map's),
@@ -133,21 +117,17 @@ class SessionScores:
     notes: list[str]
 
 
-def score_session(path, methods: Sequence[tuple[str, object]], *, label_field: str = "label",
-                  **options) -> SessionScores:
-    """Every method on every labelled scan of the session at ``path``, each scan with the
-    config ``smokeclean batch`` gives it (velocity from the poses, r_min chosen once per second),
-    and on the session's ``map.pcd`` when it is labelled (cleaned as ``smokeclean map`` does,
-    with the session's trajectory). Unlabelled scans are left out with a note."""
-    from smokeclean.errors import SmokecleanError
-    from smokeclean.sessions.batch import choose_r_min, plan_session
-    from smokeclean.sessions.discovery import discover_session
+def score_session(session, scan_configs: dict[str, dict], *, label_field: str = "label",
+                  map_cloud=None, map_methods: Sequence[tuple[str, object]] = (),
+                  map_run: Callable | None = None, **options) -> SessionScores:
+    """Every method on every labelled scan of ``session`` (a
+    :class:`~smokeclean.sessions.source.ScanSource`), each scan with its own config
+    (``scan_configs``: method -> scan name -> Config, as ``smokeclean batch`` plans them), and
+    ``map_methods`` on ``map_cloud`` when it is labelled, cleaned by ``map_run(cloud, config)``
+    (kind ``map``).
+    Unlabelled scans are left out with a note; none labelled is an InputError."""
+    from smokeclean.errors import InputError, SmokecleanError
 
-    session = discover_session(path)
-    every = list(range(len(session.scans)))
-    configs = {name: {plan.ref.name: plan.config for plan in choose_r_min(
-        session, plan_session(session, config, config.range.velocity_mps), every)}
-        for name, config in methods}
     scores, errors, unlabelled = [], [], 0
     for ref, cloud, _ in session.read(session.scans):
         if isinstance(cloud, SmokecleanError):
@@ -156,70 +136,48 @@ def score_session(path, methods: Sequence[tuple[str, object]], *, label_field: s
         if not cloud.has(label_field):
             unlabelled += 1
             continue
-        for name, _ in methods:
-            scores += score_cloud(f"{session.name}/{ref.name}", cloud,
-                                  [(name, configs[name][ref.name])], label_field=label_field,
-                                  **options)
+        for name, configs in scan_configs.items():
+            scores += score_cloud(f"{session.name}/{ref.name}", cloud, [(name, configs[ref.name])],
+                                  label_field=label_field, **options)
     notes = [f"{session.name}: {unlabelled} of {len(session.scans)} scans carry no "
              f"'{label_field}' field; left out"] if unlabelled else []
     if unlabelled == len(session.scans) and not errors:
-        raise SmokecleanError(f"{path}: no scan carries a '{label_field}' field; pass "
-                              "--label-field NAME")
-    scores += _map_scores(session, methods, label_field=label_field, **options)
+        raise InputError(f"{session.root}: no scan carries a '{label_field}' field; pass "
+                         "--label-field NAME")
+    if map_cloud is not None and len(map_cloud) and map_cloud.has(label_field):
+        for score in score_cloud(f"{session.name}/map.pcd", map_cloud, map_methods,
+                                 label_field=label_field, run=map_run, **options):
+            score.kind = "map"
+            scores.append(score)
     return SessionScores(scores, errors, notes)
 
 
-def _map_scores(session, methods, *, label_field: str, **options) -> list[Score]:
-    """The methods on the session's ``map.pcd``, when it carries labels (kind ``map``)."""
-    from functools import partial
-
-    from smokeclean.io import load
-    from smokeclean.maps.clean import clean_map
-
-    path = session.root / "map.pcd"
-    if not path.is_file():
-        return []
-    cloud = load(path)
-    if not cloud.has(label_field) or not len(cloud):
-        return []
-    positions = session.trajectory.positions_m if session.trajectory is not None else None
-    scores = score_cloud(f"{session.name}/map.pcd", cloud, methods, label_field=label_field,
-                         run=partial(clean_map, trajectory_positions_m=positions), **options)
-    for score in scores:
-        score.kind = "map"
-    return scores
-
-
-def score_cleaned_session(path, *, label_field: str = "label", aerosol_labels=(1,),
+def score_cleaned_session(name: str, method: str, kept_session, removed_session,
+                          reports_dir: Path, *, label_field: str = "label", aerosol_labels=(1,),
                           object_labels=(2,), near_m: float = NEAR_M) -> SessionScores:
-    """The scores of a session ``smokeclean batch`` cleaned: each scan's kept points (its
-    ``clean/`` tree) and removed points (``smoke/``) against their labels, under the method
-    ``<preset> (batch)``, with each scan's run time from its report."""
+    """The scores of a session ``smokeclean batch`` cleaned: each scan's kept points (in
+    ``kept_session``, its ``clean/`` tree) and removed points (``removed_session``, ``smoke/``)
+    against their labels, under ``method``, with each scan's run time from its report in
+    ``reports_dir``. A scan missing from ``smoke/`` (it failed in the run) is left out with a
+    note."""
     from smokeclean.cloud import Cloud
     from smokeclean.errors import InputError, SmokecleanError
-    from smokeclean.sessions.discovery import discover_session
 
-    path = Path(path)
-    summary = json.loads((path / "summary.json").read_text())
-    trees = summary.get("trees", {"clean": "clean", "smoke": "smoke"})
-    kept_session = discover_session(path / trees["clean"])
-    removed_session = discover_session(path / trees["smoke"])
-    method = f"{summary.get('preset', 'unknown')} (batch)"
     removed_by_name = {ref.name: ref for ref in removed_session.scans}
     scores, errors, left_out = [], [], []
     for ref, kept, _ in kept_session.read(kept_session.scans):
         if ref.name not in removed_by_name:
-            left_out.append(ref.name)  # failed in the run: passed through, not cleaned
+            left_out.append(ref.name)
             continue
         try:
-            removed = removed_session.read_one(removed_by_name[ref.name])
             if isinstance(kept, SmokecleanError):
                 raise kept
+            removed = removed_session.read_one(removed_by_name[ref.name])
             for part in (kept, removed):
                 part.column(label_field, "pass --label-field with the name of the ground-truth "
                                          "field")
             if kept.field_names != removed.field_names:
-                raise InputError(f"{path}: scan {ref.name} has other fields in clean/ than in "
+                raise InputError(f"{name}: scan {ref.name} has other fields in clean/ than in "
                                  "smoke/")
         except SmokecleanError as error:
             errors.append(str(error))
@@ -230,14 +188,14 @@ def score_cleaned_session(path, *, label_field: str = "label", aerosol_labels=(1
         counts = count(both.column(label_field), mask, both.positions,
                        aerosol_labels=aerosol_labels, object_labels=object_labels,
                        near_m=near_m)
-        scores.append(Score(method, f"{summary.get('session', path.name)}/{ref.name}", counts,
-                            _report_milliseconds(path / "reports" / f"{ref.name}.report.json")))
-    notes = [f"{path}: {len(left_out)} scans failed in the batch run and were not cleaned "
+        scores.append(Score(method, f"{name}/{ref.name}", counts,
+                            _report_milliseconds(reports_dir / f"{ref.name}.report.json")))
+    notes = [f"{name}: {len(left_out)} scans failed in the batch run and were not cleaned "
              f"(first {left_out[0]}); left out"] if left_out else []
     return SessionScores(scores, errors, notes)
 
 
-def _report_milliseconds(report_path) -> list[float]:
+def _report_milliseconds(report_path: Path) -> list[float]:
     try:
         return [float(json.loads(report_path.read_text())["totals"]["milliseconds"])]
     except (OSError, ValueError, KeyError, TypeError):

@@ -112,15 +112,8 @@ def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, in
       smokeclean eval cleaned/session_vlp16_tunnel_smoke          # a batch run's result
       smokeclean eval scans/ --methods default,tuned.yaml --table scores.json --table-format json
     """
-    from smokeclean.analysis.evaluation import (
-        FORMATTERS,
-        Evaluation,
-        is_cleaned_session,
-        is_session,
-        score_cleaned_session,
-        score_file,
-        score_session,
-    )
+    from smokeclean.analysis.evaluation import FORMATTERS, Evaluation, score_file
+    from smokeclean.sessions.bag import is_bag
     from smokeclean.sessions.discovery import expand_inputs
     from smokeclean.sessions.runner import run_each
 
@@ -131,10 +124,11 @@ def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, in
                "object_labels": object_labels, "near_m": near_m}
     tasks = []
     for path in inputs:
-        if path.is_dir() and is_cleaned_session(path):
-            tasks.append(_Input(path, partial(score_cleaned_session, **options)))
-        elif is_session(path):
-            tasks.append(_Input(path, partial(score_session, methods=resolved, **options)))
+        if (path / "summary.json").is_file() and (path / "clean").is_dir() and \
+                (path / "smoke").is_dir():
+            tasks.append(_Input(path, partial(_score_cleaned_session, **options)))
+        elif is_bag(path) or (path / "scans").is_dir() or (path / "velodyne").is_dir():
+            tasks.append(_Input(path, partial(_score_session, methods=resolved, **options)))
         else:
             tasks += [_Input(file, partial(score_file, methods=resolved, **options))
                       for file in expand_inputs([path])]
@@ -152,13 +146,52 @@ def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, in
             warning_line(line)
         failed += len(errors)
     if scores:
-        raw = any(task.score.func is not score_cleaned_session for task in tasks)
+        raw = any(task.score.func is not _score_cleaned_session for task in tasks)
         evaluation = Evaluation.of([name for name, _ in resolved] if raw else [], scores,
                                    near_m)
         write_or_echo(FORMATTERS[fmt](evaluation), out)
     report_failures(outcomes, len(tasks))
     if failed:
         raise SmokecleanError(f"{failed} scans could not be read; see the lines above")
+
+
+def _score_session(path: Path, methods, **options):
+    """A session's scores: each scan cleaned with the config ``smokeclean batch`` gives it
+    (velocity from the poses, r_min chosen once per second), its labelled ``map.pcd`` as
+    ``smokeclean map`` cleans it with the session's trajectory."""
+    from smokeclean.analysis.evaluation import score_session
+    from smokeclean.io import load
+    from smokeclean.maps.clean import clean_map
+    from smokeclean.sessions.batch import choose_r_min, plan_session
+    from smokeclean.sessions.discovery import discover_session
+
+    session = discover_session(path)
+    every = list(range(len(session.scans)))
+    scan_configs = {name: {plan.ref.name: plan.config for plan in choose_r_min(
+        session, plan_session(session, config, config.range.velocity_mps), every)}
+        for name, config in methods}
+    map_path = session.root / "map.pcd"
+    positions = session.trajectory.positions_m if session.trajectory is not None else None
+    return score_session(session, scan_configs,
+                         map_cloud=load(map_path) if map_path.is_file() else None,
+                         map_methods=methods, map_run=partial(clean_map, trajectory_positions_m=positions),
+                         **options)
+
+
+def _score_cleaned_session(path: Path, **options):
+    """The scores of OUTDIR/<session> that ``smokeclean batch`` wrote, from its trees."""
+    import json
+
+    from smokeclean.analysis.evaluation import score_cleaned_session
+    from smokeclean.sessions.discovery import discover_session
+
+    summary = json.loads((path / "summary.json").read_text())
+    trees = summary.get("trees", {"clean": "clean", "smoke": "smoke"})
+    return score_cleaned_session(summary.get("session", path.name),
+                                 f"{summary.get('preset', 'unknown')} (batch)",
+                                 discover_session(path / trees["clean"]),
+                                 discover_session(path / trees["smoke"]), path / "reports",
+                                 **options)
 
 
 @dataclass(frozen=True)
