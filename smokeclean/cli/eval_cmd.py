@@ -174,8 +174,8 @@ def _score_session(path: Path, methods, **options):
     positions = session.trajectory.positions_m if session.trajectory is not None else None
     return score_session(session, scan_configs,
                          map_cloud=load(map_path) if map_path.is_file() else None,
-                         map_methods=methods, map_run=partial(clean_map, trajectory_positions_m=positions),
-                         **options)
+                         map_methods=methods,
+                         map_run=partial(clean_map, trajectory_positions_m=positions), **options)
 
 
 def _score_cleaned_session(path: Path, **options):
