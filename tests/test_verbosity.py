@@ -4,30 +4,16 @@ from __future__ import annotations
 
 import json
 
-import click
 import pytest
-from click.testing import CliRunner
 
 import smokeclean
-from smokeclean.cli import cli
 
 from conftest import box_tunnel_scan
+from test_flags import COMMANDS, invoke
 
 
-def invoke(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-
-
-def _commands(group, prefix=()):
-    for name, command in group.commands.items():
-        if isinstance(command, click.Group):
-            yield from _commands(command, (*prefix, name))
-        else:
-            yield (*prefix, name), command
-
-
-@pytest.mark.parametrize("path,command", list(_commands(cli)), ids=lambda v: " ".join(v)
-                         if isinstance(v, tuple) else "")
+@pytest.mark.parametrize("path,command", list(COMMANDS.items()),
+                         ids=lambda v: " ".join(v) if isinstance(v, tuple) else "")
 def test_every_command_takes_quiet_and_verbose(path, command):
     names = {opt for param in command.params for opt in param.opts}
     assert {"-q", "--quiet", "-v", "--verbose"} <= names
