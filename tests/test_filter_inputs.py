@@ -178,3 +178,35 @@ def test_batch_marked_writes_each_scans_marked_cloud_in_its_format(tmp_path):
         assert removed.sum() == len(smoke) > 0
         assert (np.asarray(marked.classification)[removed] == 7).all()
         assert (np.asarray(marked.classification)[~removed] == 2).all()
+
+
+@pytest.mark.parametrize("args", [["eval"], ["apf"], ["map", "-o", "OUT"], ["sim", "stats"],
+                                  ["view", "--screenshot", "OUT.png"]])
+def test_no_command_names_a_python_argument_for_an_unknown_extension(tmp_path, args):
+    path = tmp_path / "scan.xyz"
+    smokeclean.save(box_tunnel_scan(beams=8, columns=64), tmp_path / "scan.pcd")
+    (tmp_path / "scan.pcd").rename(path)
+    args = [str(tmp_path / "out") + a[3:] if a.startswith("OUT") else a for a in args]
+    result = invoke(*args, path)
+    assert result.exit_code == 1, result.output
+    assert "unknown extension '.xyz'" in result.stderr and "format=" not in result.stderr
+    assert "Traceback" not in result.output
+
+
+def test_jobs_run_the_scans_on_the_worker_pool(tmp_path, monkeypatch):
+    import smokeclean.workers
+
+    session = _session(tmp_path, scans=2)
+    started = []
+    real = smokeclean.workers.worker_pool
+
+    def recording(jobs, *args, **kwargs):
+        started.append(jobs)
+        return real(jobs, *args, **kwargs)
+
+    monkeypatch.setattr(smokeclean.workers, "worker_pool", recording)
+    assert invoke("filter", session, "-o", tmp_path / "a", "--no-figures").exit_code == 0
+    assert started == []  # -j 1: in this process
+    assert invoke("filter", session, "-o", tmp_path / "b", "-j", "4",
+                  "--no-figures").exit_code == 0
+    assert started == [2]  # no more workers than scans

@@ -63,7 +63,8 @@ def guess_format(path: str | os.PathLike, format: str | None = None) -> str:
     if suffix not in EXTENSIONS:
         known = ", ".join(sorted(EXTENSIONS))
         raise UnsupportedFormatError(f"{path}: unknown extension {suffix or '(none)'!r}; "
-                                     f"known extensions are {known} (or pass format=)")
+                                     f"known extensions are {known}; rename the file with the "
+                                     "one of its format")
     return EXTENSIONS[suffix]
 
 
