@@ -97,18 +97,20 @@ def test_leaving_the_pool_by_an_error_stops_a_worker_mid_task():
     assert wait_until(lambda: not any(alive(w) for w in workers), 10)
 
 
-def test_kill_9_of_batch_leaves_no_worker_running_or_writing(tmp_path):
+@pytest.mark.parametrize("command,written_reports", [("batch", "run1/reports/*.report.json"),
+                                                     ("filter", "*.report.json")])
+def test_kill_9_leaves_no_worker_running_or_writing(tmp_path, command, written_reports):
     scans = tmp_path / "run1" / "scans"
     scans.mkdir(parents=True)
     count = 60
     for i in range(count):
         smokeclean.save(box_tunnel_scan(seed=i, beams=32, columns=1024), scans / f"{i:06d}.pcd")
     out = tmp_path / "out"
-    process = subprocess.Popen([sys.executable, "-m", "smokeclean", "batch", str(scans.parent),
+    process = subprocess.Popen([sys.executable, "-m", "smokeclean", command, str(scans.parent),
                                 "-o", str(out), "-j", "2"], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
     try:
-        reports = lambda: list(out.glob("run1/reports/*.report.json"))  # noqa: E731
+        reports = lambda: list(out.glob(written_reports))  # noqa: E731
         assert wait_until(lambda: len(reports()) >= 2, 120)
         workers = children(process.pid)
         assert process.poll() is None and len(reports()) < count  # killed mid-run
