@@ -71,15 +71,17 @@ def test_output_format_chooses_another(tmp_path):
                      smokeclean.load(tmp_path / "out/000000.smoke.ply"))
 
 
-def test_a_las_scan_keeps_its_header_and_marks_removed_points_class_7(tmp_path):
+@pytest.mark.parametrize("ext", ["las", "laz"])
+def test_a_las_scan_keeps_its_header_and_marks_removed_points_class_7(tmp_path, ext):
     import laspy
 
-    scan = _las_scan(tmp_path / "scan.las")
+    scan = _las_scan(tmp_path / f"scan.{ext}")
     result = invoke("filter", scan, "-o", tmp_path / "out", "--marked")
     assert result.exit_code == 0, result.output
     out = tmp_path / "out"
     original = laspy.read(str(scan))
-    clean, smoke = laspy.read(str(out / "scan.clean.las")), laspy.read(str(out / "scan.smoke.las"))
+    clean, smoke = (laspy.read(str(out / f"scan.{kind}.{ext}")) for kind in ("clean", "smoke"))
+    assert clean.header.are_points_compressed == (ext == "laz")
     assert len(clean.points) + len(smoke.points) == len(original.points) and len(smoke.points)
     for part in (clean, smoke):
         assert part.header.point_format.id == 1
@@ -87,9 +89,9 @@ def test_a_las_scan_keeps_its_header_and_marks_removed_points_class_7(tmp_path):
         np.testing.assert_array_equal(part.header.scales, original.header.scales)
         assert any(v.user_id == "smokeclean-test" and v.record_data == b"\x05\x06"
                    for v in part.header.vlrs)
-    assert_partition(smokeclean.load(scan), smokeclean.load(out / "scan.clean.las"),
-                     smokeclean.load(out / "scan.smoke.las"))
-    marked = laspy.read(str(out / "scan.marked.las"))
+    assert_partition(smokeclean.load(scan), smokeclean.load(out / f"scan.clean.{ext}"),
+                     smokeclean.load(out / f"scan.smoke.{ext}"))
+    marked = laspy.read(str(out / f"scan.marked.{ext}"))
     removed = np.asarray(marked["stage"]) != 0
     assert removed.sum() == len(smoke.points)
     assert (np.asarray(marked.classification)[removed] == 7).all()
