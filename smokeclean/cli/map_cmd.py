@@ -113,7 +113,8 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
         raise SmokecleanError("--voxel applies to --session maps only")
     ext = fmt or (map_path.suffix.lower().lstrip(".") if map_path.suffix.lower().lstrip(".")
                   in MAP_FORMATS else "pcd")
-    check_outputs([map_path], out_dir, [trajectory_path] if trajectory_path else [])
+    check_outputs([map_path], out_dir, [trajectory_path] if trajectory_path else [],
+                  ext_of=lambda path: ext)
     check_folder_writable(out_dir)
     trajectory = read_trajectory(trajectory_path) if trajectory_path is not None else None
     cloud = load(map_path)
