@@ -237,7 +237,7 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
         bag.add("/chatter", stamp + 2, bag.string(f"scan {i}"))
     src = bag.write(tmp_path / "in")
     out = tmp_path / "out"
-    result = invoke(src, "-o", out, "-j", "1")
+    result = invoke(src, "-o", out, "-j", "1", "--marked")
     assert result.exit_code == 0, result.output
     session_out = out / "session"
     rows = json.loads((session_out / "summary.json").read_text())["scans"]
@@ -253,6 +253,8 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
                 original.log_time_ns, original.header_stamp_ns, original.frame_id)
         assert len(kept.cloud) + len(removed.cloud) == len(original.cloud) == row["points"]
         assert len(removed.cloud) == row["removed_points"]
+        marked = smokeclean.load(session_out / "reports" / f"{row['scan']}.marked.pcd")
+        assert int((marked.column("stage") != 0).sum()) == len(removed.cloud)
         for name, values in original.cloud.fields.items():
             merged = np.concatenate([kept.cloud.fields[name], removed.cloud.fields[name]])
             np.testing.assert_array_equal(np.sort(merged), np.sort(values))
@@ -265,13 +267,13 @@ def test_a_bag_round_trips_through_batch(tmp_path, fmt):
     np.testing.assert_allclose(poses.positions_m[:, 0], 2.0 * np.arange(SCANS) / RATE_HZ,
                                atol=1e-6)
     mtimes = {p: p.stat().st_mtime_ns for p in session_out.rglob("*")}
-    again = invoke(src, "-o", out, "-j", "1")
+    again = invoke(src, "-o", out, "-j", "1", "--marked")
     assert again.exit_code == 0 and f"up to date {SCANS}" in again.output
     assert {p: p.stat().st_mtime_ns for p in session_out.rglob("*")} == mtimes
     copy = tmp_path / "copy" / src.name  # the same bag, copied: its messages hold the same
     copy.parent.mkdir()
     _copy_tree(src, copy) if src.is_dir() else shutil.copyfile(src, copy)
-    copied = invoke(copy, "-o", out, "-j", "1")
+    copied = invoke(copy, "-o", out, "-j", "1", "--marked")
     assert copied.exit_code == 0 and f"cleaned 0, up to date {SCANS}" in copied.output
 
 
