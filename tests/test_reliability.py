@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -81,18 +82,23 @@ def test_stale_temporaries_of_dead_processes_go_and_live_ones_stay(tmp_path):
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_stops_filter_with_its_code_and_no_temporary_file(inputs, tmp_path, signum,
                                                                    code):
-    process = subprocess.Popen([*SMOKECLEAN, "filter", *map(str, inputs * 8), "-o",
-                                str(tmp_path)],
+    copies = []  # 48 scans (a file given twice is cleaned once)
+    for k, path in enumerate(inputs * 8):
+        copies.append(tmp_path / "in" / f"{k:02d}{path.name}")
+        copies[-1].parent.mkdir(exist_ok=True)
+        shutil.copyfile(path, copies[-1])
+    out = tmp_path / "out"
+    process = subprocess.Popen([*SMOKECLEAN, "filter", *map(str, copies), "-o", str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while not list(tmp_path.glob("*.report.json")) and time.time() < deadline:
+    while not list(out.glob("*.report.json")) and time.time() < deadline:
         time.sleep(0.05)
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == code, stderr
     errors = [line for line in stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and "no partial output" in errors[0] and "Traceback" not in stderr
-    assert not _temporaries(tmp_path)
+    assert not _temporaries(out)
     for report in tmp_path.glob("*.report.json"):
         assert complete_report(report) is not None
 
