@@ -268,22 +268,12 @@ def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarr
     """(removed mask over the ``n_points``, kept seeds): the seeds in k-nn graph components of
     at least ``min_component`` seeds, and the candidates listed by at least join_share x k_nn of
     the kept seeds (``neighbours`` -1: no neighbour)."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
-
     removed = np.zeros(n_points, dtype=bool)
     if len(rows) == 0:
         return removed, 0
     keep = np.ones(len(rows), dtype=bool)
     if min_component > 1:
-        node = np.full(n_points + 1, -1, dtype=np.int64)  # the last slot: "no neighbour"
-        node[rows] = np.arange(len(rows))
-        target = node[np.where(neighbours < 0, n_points, neighbours)]
-        linked = target >= 0  # row by row: the seed graph's CSR arrays as they stand
-        indptr = np.r_[0, np.cumsum(linked.sum(axis=1))]
-        graph = csr_matrix((np.ones(int(indptr[-1])), target[linked], indptr),
-                           shape=(len(rows), len(rows)))
-        _, label = connected_components(graph, directed=True, connection="weak")
+        label = seed_components(rows, neighbours, n_points)
         keep = np.bincount(label)[label] >= min_component
     kept = rows[keep]
     listed = neighbours[keep].ravel()
@@ -291,3 +281,22 @@ def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarr
     removed[kept] = True
     removed[candidates[indegree[candidates] >= join_share * k_nn]] = True
     return removed, int(keep.sum())
+
+
+def seed_components(rows: np.ndarray, neighbours: np.ndarray, n_points: int) -> np.ndarray:
+    """The component (0 .. C-1) of each seed in the seeds' k-nn graph (``rows`` the seeds,
+    indices below ``n_points``; ``neighbours`` their lists, -1: none; an edge where a seed lists
+    a seed), weakly connected."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(rows) == 0:
+        return np.zeros(0, dtype=np.int32)
+    node = np.full(n_points + 1, -1, dtype=np.int64)  # the last slot: "no neighbour" (-1)
+    node[rows] = np.arange(len(rows))
+    target = node[neighbours]
+    linked = target >= 0  # row by row: the seed graph's CSR arrays as they stand
+    indptr = np.r_[0, np.cumsum(linked.sum(axis=1))]
+    graph = csr_matrix((np.ones(int(indptr[-1]), dtype=bool), target[linked], indptr),
+                       shape=(len(rows), len(rows)))
+    return connected_components(graph, directed=True, connection="weak")[1]

@@ -127,7 +127,7 @@ class ApplyTask:
 class TileOutcome:
     """What an apply pass found on one tile: its core's codes; per stage its core counts and
     why it tested nothing (``skipped``, None when it ran); the notes; for a closing group stage
-    its seeds (map indices)."""
+    its seeds, summarised (:class:`~smokeclean.stages.base.GroupTest` ``summarise``)."""
 
     core_codes: np.ndarray
     counts: list[dict]
@@ -159,7 +159,6 @@ def gather_tile(run: MapRun, task: FitTask) -> dict[str, object]:
 def apply_tile(run: MapRun, task: ApplyTask) -> TileOutcome:
     """An apply pass on one tile: the segment's stages on the points still kept (see
     :class:`TileOutcome`)."""
-    from smokeclean.filters.aerosol import Seeds
     from smokeclean.pipeline import prepare, run_prepared
 
     tile = task.tile
@@ -182,9 +181,7 @@ def apply_tile(run: MapRun, task: ApplyTask) -> TileOutcome:
         found = group.groups.seeds(prepared.scan, index, queries,
                                    getattr(run.config, group.name))
         if found is not None:
-            to_map = tile.points[index]
-            seeds = Seeds(to_map[found.candidates], to_map[found.rows],
-                          np.where(found.neighbours >= 0, to_map[found.neighbours], -1))
+            seeds = group.groups.summarise(found, tile.points[index], index >= n_core)
         skipped = (None if found is not None else group.groups.untested) if len(queries) \
             else f"no points left in the {prepared.band(group)} band"
         counts.append({"name": group.name, "code": group.code, "points_in": len(queries),
@@ -454,14 +451,9 @@ def _resolve_groups(stage, seeds: list, codes: np.ndarray, config: Config,
                     per_stage: dict) -> None:
     """The group stage's map-wide decision over the seeds of every tile, written into
     ``codes``."""
-    from smokeclean.filters.aerosol import Seeds
-
     started = time.perf_counter()
     if seeds:
-        merged = Seeds(np.concatenate([s.candidates for s in seeds]),
-                       np.concatenate([s.rows for s in seeds]),
-                       np.vstack([s.neighbours for s in seeds]))
-        removed = stage.groups.resolve(merged, len(codes), getattr(config, stage.name))
+        removed = stage.groups.resolve(seeds, len(codes), getattr(config, stage.name))
         codes[removed & (codes == KEPT)] = stage.code
     entry = per_stage[stage.name]
     entry["removed"] = int((codes == stage.code).sum())

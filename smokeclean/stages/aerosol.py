@@ -41,6 +41,7 @@ from smokeclean.filters.intensity_gate import (
 )
 from smokeclean.filters.neighbors import kdtree
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
+from smokeclean.filters.seed_groups import TileGroups, resolve_groups, tile_groups
 from smokeclean.filters.weibull import WeibullFit
 from smokeclean.options import Section, band_option, option, search_bound_option
 from smokeclean.stages.base import GroupTest, ScanView, Stage, StageFit, StageOutput
@@ -460,10 +461,14 @@ def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
     return seeds_of(scan, index, cfg, queries)[0]
 
 
+def _resolve_map(tiles: list[TileGroups], n_points: int, cfg: AerosolConfig) -> np.ndarray:
+    return resolve_groups(tiles, n_points, min_component=cfg.min_component,
+                          join_share=cfg.join_share, k_nn=cfg.k_nn)[0]
+
+
 STAGE = Stage(12, "The aerosol stage (default)", AerosolConfig, apply,
               needs=frozenset({"intensity", "origin"}),
               fit=StageFit(_gather, _combine, _seen, quiet_warning),
               reach=lambda cfg, reach: _bound(cfg),
-              groups=GroupTest(_tile_seeds, lambda seeds, n, cfg: _resolve(seeds, n, cfg)[0],
-                               UNTESTED),
+              groups=GroupTest(_tile_seeds, tile_groups, _resolve_map, UNTESTED),
               imports=("scipy.spatial", "scipy.sparse.csgraph"), without_origin=without_origin)

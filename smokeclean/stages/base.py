@@ -117,10 +117,13 @@ class GroupTest:
     gets what one run over the whole map would: ``seeds(scan, index, queries, settings)`` on each
     tile returns a :class:`~smokeclean.filters.aerosol.Seeds` (indices into ``index``) for the
     candidates among ``queries`` (the core), or None when it tests nothing (``untested`` says
-    why); ``resolve(seeds, n_points, settings)`` takes the seeds of every tile (indices into the
-    map) and returns the removed mask."""
+    why); ``summarise(seeds, to_map, outside)``, in the tile's process, turns them into what the
+    map-wide part needs (map indices: ``to_map`` per point of ``index``, ``outside`` True where
+    a point is not in the tile's core); ``resolve(summaries, n_points, settings)`` takes the
+    summaries of every tile and returns the removed mask."""
 
     seeds: Callable
+    summarise: Callable
     resolve: Callable
     untested: str = "tested no point"
 
