@@ -67,15 +67,16 @@ def local_thickness(points: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
     return local_extent(points, neighbours)[1]
 
 
-def volume_ratio(points: np.ndarray, neighbours: np.ndarray, inner_k: int | None = None
-                 ) -> np.ndarray:
+def volume_ratio(points: np.ndarray, neighbours: np.ndarray, inner_k: int | None = None,
+                 extent: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """sqrt(lambda_3 / lambda_1) of each row's neighbour points (:func:`local_extent`; nearest
     first): about 0 on a surface, up to 1 in a volume of scattered returns, whatever the point
     spacing (a 5 cm voxel map's surface and its aerosol look alike in metres, not in this
     ratio). With ``inner_k``, the smaller of the ratios of the first ``inner_k`` neighbours and
     of all of them: a small object (a box, a person) is volumetric at the scale of its whole
-    extent but a surface at the scale of its nearest points; aerosol is a volume at both."""
-    largest, smallest = local_extent(points, neighbours)
+    extent but a surface at the scale of its nearest points; aerosol is a volume at both.
+    ``extent``: :func:`local_extent` of ``neighbours`` when already computed."""
+    largest, smallest = extent if extent is not None else local_extent(points, neighbours)
     ratio = smallest / np.maximum(largest, 1e-12)
     if inner_k is None or inner_k >= neighbours.shape[1]:
         return ratio
@@ -202,10 +203,12 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     thick = np.ones(len(tested), dtype=bool)
     rows = np.flatnonzero(is_dense & context)
     floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m
-    thick[rows] = local_thickness(points, neighbours[rows]) > np.maximum(
-        thickness * spacing[tested[rows]], noise_multiple * floor)
+    around = neighbours[rows]
+    extent = local_extent(points, around)
+    thick[rows] = extent[1] > np.maximum(thickness * spacing[tested[rows]], noise_multiple * floor)
     if min_volume_ratio:
-        thick[rows] |= volume_ratio(points, neighbours[rows], k_context) > min_volume_ratio
+        thick[rows] |= volume_ratio(points, around, k_context, extent) > min_volume_ratio
+    del around, extent
     if front_ratio:
         flat = rows[~thick[rows]]
         thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio,

@@ -21,6 +21,7 @@ from smokeclean.filters.aerosol import (
     aerosol_seeds,
     direction_tree,
     floor_by_range,
+    local_extent,
     nearest_others,
     resolve_seeds,
     seen_through,
@@ -360,17 +361,18 @@ def _gather(scan: ScanView, index: np.ndarray, sample: np.ndarray, cfg: AerosolC
     tree = kdtree(points)
     ratios = np.zeros(0) if cfg.beam_spacing_rad else azimuth_ratios(
         points, scan.ranges_xy_m[index], sample, tree=tree, max_distance_m=bound_m)
-    nearest, shape = np.full(len(sample), np.inf), np.zeros(len(sample))
-    if len(sample) and len(points) > 1:
+    nearest, shape, floors = np.full(len(sample), np.inf), np.zeros(len(sample)), np.zeros(0)
+    near = ranges[sample] <= cfg.dense_range_m
+    picks = sample[near]
+    if len(sample):
+        # one k_nn query and one eigen-decomposition per sampled point serve all three: the
+        # nearest distance, the volume ratio and (within the volume test's range) the floor
         dist, nbr = nearest_others(tree, points, sample, cfg.k_nn, bound_m)
         nearest = dist[:, 0]
+        extent = local_extent(points, nbr)
         if cfg.map_gate == "geometry" or cfg.map_volume_ratio:
-            shape = volume_ratio(points, nbr, cfg.k_context)
-    near = sample[ranges[sample] <= cfg.dense_range_m]
-    mask = np.zeros(len(index), dtype=bool)
-    mask[near] = True
-    picks, floors = surface_floor_m(points, mask, cfg.k_nn, sample=len(near),
-                                    max_distance_m=bound_m, tree=tree, min_bright=0)
+            shape = volume_ratio(points, nbr, cfg.k_context, extent)
+        floors = extent[1][near]
     return (values[sample], ranges[sample], ratios, nearest, floors, values[picks],
             ranges[picks], shape)
 
