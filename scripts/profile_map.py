@@ -6,8 +6,9 @@ dust, copies side by side) of ``--points`` points, then:
 
 * runs the steps of ``smokeclean map`` in this process with one job (read, trajectory check,
   nearest-pose origins, tiling, fit pass, apply pass, map-wide components, outputs, the
-  figure among them) and prints per phase the wall and CPU seconds and the peak of the memory
-  numpy and Python allocated in it (``tracemalloc``, above what was held when it began);
+  figure among them), twice: once timed (wall and CPU seconds per phase), once traced (the
+  peak of the memory numpy and Python allocated in each phase, ``tracemalloc``, above what was
+  held when it began; tracing slows Python-heavy phases such as the figure, hence two runs);
 * times the whole command (``-j 1`` and ``-j 2``) with GNU time: seconds and peak resident MB
   (the largest of the processes).
 
@@ -28,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from bench_map import _smokeclean_map, big_map, timed  # noqa: E402
 
-ROWS: list[list[str]] = []
+ROWS: dict[str, list[str]] = {}  # phase: [wall s, CPU s, peak allocated MB]
+_CALLS: dict[str, int] = {}  # calls of each phase in this run
 _OPEN: list[list[int]] = []  # the phases running (nested): the highest allocation seen in each
 
 
@@ -38,13 +40,21 @@ def _phase(name: str, function):
 
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
+        _CALLS[name] = _CALLS.get(name, 0) + 1
+        row = ROWS.setdefault(name if _CALLS[name] == 1 else f"{name} ({_CALLS[name]})",
+                              ["", "", ""])
+        if not tracemalloc.is_tracing():
+            wall, cpu = time.perf_counter(), time.process_time()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                row[:2] = f"{time.perf_counter() - wall:.2f}", f"{time.process_time() - cpu:.2f}"
         held, peak = tracemalloc.get_traced_memory()
         for outer in _OPEN:
             outer[0] = max(outer[0], peak)
         tracemalloc.reset_peak()
         mine = [held]
         _OPEN.append(mine)
-        wall, cpu = time.perf_counter(), time.process_time()
         try:
             return function(*args, **kwargs)
         finally:
@@ -52,20 +62,14 @@ def _phase(name: str, function):
             top = max(mine[0], tracemalloc.get_traced_memory()[1])
             for outer in _OPEN:
                 outer[0] = max(outer[0], top)
-            ROWS.append([name, f"{time.perf_counter() - wall:.2f}",
-                         f"{time.process_time() - cpu:.2f}", f"{(top - held) / 2**20:.0f}"])
+            row[2] = f"{(top - held) / 2**20:.0f}"
     return wrapper
 
 
 def in_process(path: Path, trajectory_path: Path, out: Path) -> None:
-    """The steps of ``smokeclean map`` with one job, each phase timed (see the docstring)."""
+    """The steps of ``smokeclean map`` with one job, timed, then traced (see the docstring)."""
     import smokeclean.maps.clean as clean
     import smokeclean.outputs.weibull_figure as figure
-    from smokeclean.config import preset_config
-    from smokeclean.io import load
-    from smokeclean.maps.origins import check_trajectory_covers
-    from smokeclean.outputs.files import write_map_outputs
-    from smokeclean.trajectories import read_trajectory
 
     for name, attribute in (("origins: nearest pose of every point", "nearest_origins"),
                             ("tiles: cells and halos", "make_tiles"),
@@ -74,7 +78,21 @@ def in_process(path: Path, trajectory_path: Path, out: Path) -> None:
                             ("map-wide components and join", "_resolve_groups")):
         setattr(clean, attribute, _phase(name, getattr(clean, attribute)))
     figure.write_map_figure = _phase("figure (in outputs)", figure.write_map_figure)
+    _run(path, trajectory_path, out)
     tracemalloc.start()
+    _run(path, trajectory_path, out)
+    tracemalloc.stop()
+
+
+def _run(path: Path, trajectory_path: Path, out: Path) -> None:
+    import smokeclean.maps.clean as clean
+    from smokeclean.config import preset_config
+    from smokeclean.io import load
+    from smokeclean.maps.origins import check_trajectory_covers
+    from smokeclean.outputs.files import write_map_outputs
+    from smokeclean.trajectories import read_trajectory
+
+    _CALLS.clear()
     cloud = _phase("read the map", load)(path)
     trajectory = read_trajectory(trajectory_path)
     sample = cloud.take(slice(None, None, max(1, len(cloud) // 100_000)))
@@ -83,8 +101,8 @@ def in_process(path: Path, trajectory_path: Path, out: Path) -> None:
     result = _phase("clean_map (all of it)", clean.clean_map)(
         cloud, preset_config("default"), trajectory.positions_m, jobs=1)
     _phase("outputs: clouds, report, figure", write_map_outputs)(result, path, out)
-    tracemalloc.stop()
-    print(f"removed {int(result.smoke_mask.sum())} of {len(cloud)} points\n")
+    if tracemalloc.is_tracing():
+        print(f"removed {int(result.smoke_mask.sum())} of {len(cloud)} points\n")
 
 
 def main(argv=None) -> int:
@@ -102,7 +120,8 @@ def main(argv=None) -> int:
         print(f"{args.points / 1e6:g} M points, {size_mb:.0f} MB binary PCD\n")
         in_process(path, trajectory, folder / "out")
         print(markdown_table(["phase (one job, in process)", "wall s", "CPU s",
-                              "peak allocated MB"], ROWS, [False, True, True, True]))
+                              "peak allocated MB"], [[name, *row] for name, row in ROWS.items()],
+                             [False, True, True, True]))
         rows = []
         for jobs in (1, 2):
             seconds, peak_mb = timed(_smokeclean_map(path, folder / f"out-{jobs}", trajectory,
