@@ -2,15 +2,21 @@
 """Session cleaning on simulated labelled sessions: single-scan (every preset, what `batch` does
 today) against temporal evidence (:mod:`smokeclean.temporal`), pooled per session.
 
-THE SPLIT (fixed before any tuning; whole factors held out). TUNING uses only the VLP-16 and
-HDL-32 sensors, the tunnel and yard scenes, and smoke, dust and snow. Every HELD_OUT session has
-at least one factor never seen there: the OS1-64 or VLP-32C sensor (OS1-64 with the ouster
-photon-signal model), the junction or road scene, or haze. The first three held-out sessions are
-the kind the temporal work was asked for: a VLP-16 junction with smoke + haze + dust, the same
-with three people walking through the aerosol, an OS1-64 tunnel with the drone's dust (20 scans).
-Walkers and vehicles move through both splits; dark objects (tyres, a mat, a hose of
-reflectivity 0.03-0.035) lie near the start of several sessions of each. Every sensor reports
-with its own intensity model; the robot drives at 1.2 m/s, 10 scans per second.
+THE SPLIT (whole factors held out, each set fixed before the tuning it guards). TUNING uses
+only the VLP-16 and HDL-32 sensors, the tunnel and yard scenes, and smoke, dust and snow. SEEN
+were the first held-out set: every session in it has at least one factor never seen in TUNING
+(the OS1-64 or VLP-32C sensor, OS1-64 with the ouster photon-signal model, the junction or road
+scene, or haze); its results were read while the temporal module was written, so it is tuning
+data now, and is reported only for reference. HELD_OUT is the fresh set, declared before any of
+the session-level work was tuned: new seeds (300 and up), and combinations of sensor, scene,
+aerosol and movers found in neither TUNING nor SEEN, among them a sensor no session had
+(OS0-128), an OS1-64 with calibrated counts (the velodyne model) instead of its photon signal,
+a 20 Hz session and a robot at 2.5 m/s. The first two are the kinds the session work was asked
+for: a VLP-16 junction with people walking through smoke and dust past dark rubber, and an
+OS1-64 tunnel with the drone's dust and smoke (20 scans). Walkers and vehicles move through
+every split; dark objects (tyres, a mat, a hose of reflectivity 0.03-0.035) lie near the start
+of several sessions of each. Every sensor reports with its own intensity model unless the
+variant names one; the robot drives at 1.2 m/s, 10 scans per second, unless it says otherwise.
 
 Single-scan: ``pipeline.run`` on every scan with its velocity from the poses (central
 differences, smoothed over a second) and, for presets with an adaptive r_min, r_min chosen once
@@ -25,7 +31,7 @@ included). ms/scan: the median per scan of the method's own work (for temporal: 
 module only, preparing the scan for the window and judging it, without the single-scan stage).
 ``--cost`` times both interleaved, each scan cleaned by ``default`` as the window reads it.
 
-    python scripts/bench_sessions.py --cache /tmp/bs                  # both splits, every preset
+    python scripts/bench_sessions.py --cache /tmp/bs                  # every split, every preset
     python scripts/bench_sessions.py --cache /tmp/bs --split tuning --methods default,temporal
     python scripts/bench_sessions.py --cache /tmp/bs --split tuning --set views=4 --methods temporal
     python scripts/bench_sessions.py --cache /tmp/bs --cost --split held-out   # cost per scan
@@ -55,18 +61,29 @@ class Variant(NamedTuple):
     dark_objects: bool
     frames: int
     seed: int
+    rate_hz: float = RATE_HZ
+    speed_mps: float = SPEED_MPS
+    intensity_model: str | None = None  # None: the sensor's own
+
+    def _extras(self, sep: str) -> str:
+        """What differs from the usual drive: the intensity model, rate and speed."""
+        parts = [] if self.intensity_model is None else [self.intensity_model]
+        parts += [f"{self.rate_hz:g}Hz"] if self.rate_hz != RATE_HZ else []
+        parts += [f"{self.speed_mps:g}mps"] if self.speed_mps != SPEED_MPS else []
+        return "".join(sep + part for part in parts)
 
     @property
     def name(self) -> str:
         movers = (f" +{self.walkers}w" if self.walkers else "") + \
             (f" +{self.vehicles}v" if self.vehicles else "")
         return (f"{self.sensor} {self.scene} {self.aerosol}{movers}"
-                f"{' +dark' if self.dark_objects else ''} ({self.frames})")
+                f"{' +dark' if self.dark_objects else ''}{self._extras(' ')} ({self.frames})")
 
     @property
     def folder(self) -> str:
         return (f"{self.sensor}_{self.scene}_{self.aerosol}_w{self.walkers}v{self.vehicles}"
-                f"{'d' if self.dark_objects else ''}_f{self.frames}_s{self.seed}")
+                f"{'d' if self.dark_objects else ''}_f{self.frames}_s{self.seed}"
+                f"{self._extras('_')}")
 
 
 TUNING = (
@@ -79,7 +96,7 @@ TUNING = (
     Variant("hdl32", "yard", "smoke+dust", 0, 0, True, 30, 106),
     Variant("hdl32", "yard", "dust+snow", 3, 0, False, 30, 107),
 )
-HELD_OUT = (
+SEEN = (
     Variant("vlp16", "junction", "smoke+haze+dust", 0, 0, False, 30, 200),
     Variant("vlp16", "junction", "smoke+haze+dust", 3, 0, False, 30, 201),
     Variant("os1-64", "tunnel", "dust", 0, 0, False, 20, 202),
@@ -91,6 +108,24 @@ HELD_OUT = (
     Variant("vlp16", "road", "dust+snow", 3, 0, False, 30, 208),
     Variant("vlp32c", "junction", "smoke+haze", 3, 0, True, 30, 209),
 )
+HELD_OUT = (
+    Variant("vlp16", "junction", "smoke+dust", 3, 0, True, 30, 300),
+    Variant("os1-64", "tunnel", "smoke+dust", 0, 0, True, 20, 301),
+    Variant("hdl32", "junction", "haze+dust", 3, 0, False, 30, 302),
+    Variant("vlp32c", "yard", "smoke+snow", 3, 1, False, 30, 303),
+    Variant("os0-128", "junction", "dust", 3, 0, False, 15, 304),
+    Variant("vlp16", "tunnel", "haze", 3, 1, False, 30, 305, rate_hz=20.0),
+    Variant("os1-64", "road", "smoke+snow", 3, 1, False, 30, 306, intensity_model="velodyne"),
+    Variant("hdl32", "tunnel", "smoke+haze", 0, 0, True, 30, 307),
+    Variant("vlp32c", "road", "dust", 2, 2, False, 30, 308, speed_mps=2.5),
+    Variant("vlp16", "yard", "smoke+haze", 3, 1, True, 30, 309),
+)
+
+
+SPLITS = {"held-out": HELD_OUT, "seen": SEEN, "tuning": TUNING}
+LABELS = {"held-out": "HELD-OUT (results)",
+          "seen": "SEEN (the first held-out set, read while tuning; for reference, not a result)",
+          "tuning": "TUNING (what the options were chosen on; for reference, not a result)"}
 
 
 class SimSession(NamedTuple):
@@ -111,9 +146,11 @@ def load_session(variant: Variant, cache: Path | None) -> SimSession:
         scans = [load(folder / "scans" / f"{i:06d}.pcd") for i in range(len(trajectory))]
         return SimSession(scans, trajectory.poses, trajectory.times_s)
     session = simulate_session(variant.sensor, variant.scene, variant.aerosol,
-                               frames=variant.frames, speed_mps=SPEED_MPS, rate_hz=RATE_HZ,
-                               seed=variant.seed, walkers=variant.walkers,
-                               vehicles=variant.vehicles, dark_objects=variant.dark_objects)
+                               frames=variant.frames, speed_mps=variant.speed_mps,
+                               rate_hz=variant.rate_hz, seed=variant.seed,
+                               walkers=variant.walkers, vehicles=variant.vehicles,
+                               dark_objects=variant.dark_objects,
+                               intensity_model=variant.intensity_model)
     if folder is not None:
         write_session(session, folder, overwrite=True)
     return SimSession(session.scans, session.poses, session.times)
@@ -299,7 +336,8 @@ def cost_table(rows: list[list[str]]) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--split", choices=("tuning", "held-out", "both"), default="both")
+    parser.add_argument("--split", choices=tuple(SPLITS) + ("all",), default="all",
+                        help="which sessions: held-out (the results), seen, tuning or all")
     parser.add_argument("--cache", type=Path, help="folder caching the simulated sessions")
     parser.add_argument("--methods", default=",".join(PRESETS + ("temporal",)),
                         help="comma-separated presets and/or temporal")
@@ -320,8 +358,7 @@ def main(argv=None) -> int:
         args.cache.mkdir(parents=True, exist_ok=True)
     print("command: python scripts/bench_sessions.py " + " ".join(
         sys.argv[1:] if argv is None else argv) + "\n")
-    splits = [(name, items) for name, items in (("held-out", HELD_OUT), ("tuning", TUNING))
-              if args.split in (name, "both")]
+    splits = [(name, items) for name, items in SPLITS.items() if args.split in (name, "all")]
     started = time.perf_counter()
     if args.cost:
         rows = [cost_row(v, args.cache, options) for _, items in splits for v in items
@@ -341,8 +378,7 @@ def main(argv=None) -> int:
                                   (before[1] if before else []) + ms)
             print(f"  {variant.name}: done ({time.perf_counter() - started:.0f} s)",
                   file=sys.stderr)
-        label = "HELD-OUT (results)" if split == "held-out" else \
-            "TUNING (what the options were chosen on; for reference, not a result)"
+        label = LABELS[split]
         print(f"## {label}\n")
         print(markdown(rows) + "\n")
         print("Pooled over the split:\n")
