@@ -7,7 +7,10 @@ with ``--aerosol`` (realistic intensities), repeated under new names, with TUM p
 and 1.2 m/s.
 Then, each timed as a subprocess:
 
-* ``smokeclean batch`` (default preset, ``-j`` all cores): scans per second;
+* ``smokeclean batch --no-temporal`` (default preset, each scan alone, ``-j`` all cores);
+* ``smokeclean batch`` (default preset with temporal evidence, as it runs on a session with
+  poses): scans per second (the session repeats a few scans under new names along a straight
+  drive, so the temporal decision sees an odd world; what is timed is its cost);
 * the same command again: the rerun of a finished session, as a fraction of the first run;
 * ``smokeclean batch --dask local``: scans per second on a local Dask cluster;
 * the peer: one Python process that reads each scan with Open3D, runs
@@ -77,6 +80,14 @@ def timed(command: list[str]) -> float:
     return seconds
 
 
+def peak_rss_mb() -> float:
+    """The largest resident set of any one process this script has waited for so far (the
+    batch processes and, through them, their workers), in MB."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sensors", default="vlp16,os1-64")
@@ -99,10 +110,16 @@ def main(argv=None) -> int:
             session = build_session(Path(tmp) / sensor / "session", sensor, args.scans,
                                     args.distinct, args.aerosol)
             out = Path(tmp) / sensor / "out"
+            alone = timed([*smokeclean, "batch", str(session), "-o", str(out) + "-alone",
+                           "--no-temporal"])
+            rows.append([sensor, "smokeclean batch --no-temporal (each scan alone, all cores)",
+                         f"{args.scans / alone:.1f}", f"{alone:.1f}", ""])
             first = timed([*smokeclean, "batch", str(session), "-o", str(out)])
             rerun = timed([*smokeclean, "batch", str(session), "-o", str(out)])
-            rows.append([sensor, "smokeclean batch (default, all cores)",
-                         f"{args.scans / first:.1f}", f"{first:.1f}", ""])
+            rows.append([sensor, "smokeclean batch (default, temporal evidence, all cores)",
+                         f"{args.scans / first:.1f}", f"{first:.1f}",
+                         f"{first / alone:.2f} x the time of --no-temporal; peak RSS of one "
+                         f"process so far {peak_rss_mb():.0f} MB"])
             rows.append([sensor, "smokeclean batch, rerun of the finished session",
                          "", f"{rerun:.2f}", f"{100 * rerun / first:.1f} % of the first run"])
             if not args.no_dask:

@@ -20,9 +20,11 @@ variant names one; the robot drives at 1.2 m/s, 10 scans per second, unless it s
 
 Single-scan: ``pipeline.run`` on every scan with its velocity from the poses (central
 differences, smoothed over a second) and, for presets with an adaptive r_min, r_min chosen once
-per second of sensor time from the first scan of the second, as `batch` does. Temporal:
-``default`` on every scan, then :func:`smokeclean.temporal.clean_session` over a sliding
-window of the session's scans with their poses and times.
+per second of sensor time from the first scan of the second, each scan deciding alone (as
+`batch --no-temporal --set session.decide_once=false`). ``default-once``: the same with one
+decision per session (:mod:`smokeclean.sessions.session_fit`, as `batch --no-temporal`).
+Temporal: ``default-once`` on every scan, then :func:`smokeclean.temporal.clean_session` over
+a sliding window of the session's scans with their poses and times (as `batch` runs it).
 
 Metrics, pooled over the scans of a session (counts summed): P, R, F1 of aerosol (label 1);
 environment (label 0) kept within 5 m of the sensor; static objects kept (label 2, not a mover);
@@ -35,6 +37,8 @@ module only, preparing the scan for the window and judging it, without the singl
     python scripts/bench_sessions.py --cache /tmp/bs --split tuning --methods default,temporal
     python scripts/bench_sessions.py --cache /tmp/bs --split tuning --set views=4 --methods temporal
     python scripts/bench_sessions.py --cache /tmp/bs --cost --split held-out   # cost per scan
+    python scripts/bench_sessions.py --cache /tmp/bs --split tuning --methods default,default-once \
+        --session-fixed range_compensation,threshold,sparse_threshold   # the gate fixed too
 """
 
 from __future__ import annotations
@@ -191,9 +195,20 @@ def score_scan(scan, removed: np.ndarray) -> SessionCounts:
                          share(source == SOURCE_WALKER), share(source == SOURCE_MOVING_VEHICLE))
 
 
-def single_scan(session: SimSession, preset: str) -> tuple[list[np.ndarray], list[float], list]:
+def session_decided(session: SimSession, base):
+    """``base`` with what `batch` fixes once per session (:mod:`smokeclean.sessions.session_fit`,
+    fitted over the scans it samples)."""
+    from smokeclean.sessions.session_fit import fit_clouds, fixed_config, sample_indices
+
+    picks = sample_indices(len(session.scans), base.session.sample_scans)
+    return fixed_config(base, fit_clouds([session.scans[i] for i in picks], base))
+
+
+def single_scan(session: SimSession, preset: str, once: bool = False
+                ) -> tuple[list[np.ndarray], list[float], list]:
     """(removed mask per scan, ms per scan, results): ``preset`` on every scan with its velocity
-    and the once-a-second r_min, as `batch` runs it."""
+    and the once-a-second r_min, as `batch` runs it (``once``: with one decision per session;
+    else each scan decides alone, as `batch --set session.decide_once=false`)."""
     import dataclasses
 
     from smokeclean.config import preset_config
@@ -201,6 +216,8 @@ def single_scan(session: SimSession, preset: str) -> tuple[list[np.ndarray], lis
     from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
     base = preset_config(preset)
+    if once:
+        base = session_decided(session, base)
     velocities = scan_velocities_mps(session.times, session.poses[:, :3, 3], session.times)
     adaptive = base.range.split and base.range.min_range_m is None
     firsts = once_per_second(session.times) if adaptive else [None] * len(session.scans)
@@ -279,20 +296,21 @@ def run_variant(variant: Variant, cache: Path | None, methods: list[str],
     """{method: (pooled counts, ms per scan)} of one session."""
     session = load_session(variant, cache)
     out = {}
-    default_results = None
+    once_results = None
     for method in methods:
         if method == "temporal":
             continue
-        removed, ms, results = single_scan(session, method)
-        if method == "default":
-            default_results = results
+        removed, ms, results = single_scan(session, method.removesuffix("-once"),
+                                           once=method.endswith("-once"))
+        if method == "default-once":
+            once_results = results
         out[method] = (pooled_counts(session, removed), ms)
     if "temporal" in methods:
         from smokeclean.temporal import clean_session
 
-        if default_results is None:
-            _, _, default_results = single_scan(session, "default")
-        temporal = list(clean_session(zip(session.scans, default_results), session.poses,
+        if once_results is None:
+            _, _, once_results = single_scan(session, "default", once=True)
+        temporal = list(clean_session(zip(session.scans, once_results), session.poses,
                                       session.times, **options))
         out["temporal"] = (pooled_counts(session, [r.smoke_mask for r in temporal]),
                            [r.milliseconds for r in temporal])
@@ -339,8 +357,12 @@ def main(argv=None) -> int:
     parser.add_argument("--split", choices=tuple(SPLITS) + ("all",), default="all",
                         help="which sessions: held-out (the results), seen, tuning or all")
     parser.add_argument("--cache", type=Path, help="folder caching the simulated sessions")
-    parser.add_argument("--methods", default=",".join(PRESETS + ("temporal",)),
-                        help="comma-separated presets and/or temporal")
+    parser.add_argument("--methods", default=",".join(PRESETS + ("default-once", "temporal")),
+                        help="comma-separated presets (PRESET-once: with one decision per "
+                        "session), and/or temporal")
+    parser.add_argument("--session-fixed", metavar="OPTION,...",
+                        help="the aerosol options one decision per session fixes [default: "
+                        "smokeclean.sessions.session_fit.FIXED]")
     parser.add_argument("--only", default="", help="run only the sessions whose folder name "
                         "contains this text")
     parser.add_argument("--set", action="append", default=[], metavar="OPTION=VALUE",
@@ -354,6 +376,10 @@ def main(argv=None) -> int:
     preload()
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     options = parse_options(args.set)
+    if args.session_fixed:
+        from smokeclean.sessions import session_fit
+
+        session_fit.FIXED = {"aerosol": tuple(args.session_fixed.split(","))}
     if args.cache:
         args.cache.mkdir(parents=True, exist_ok=True)
     print("command: python scripts/bench_sessions.py " + " ".join(

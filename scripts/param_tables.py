@@ -14,7 +14,9 @@ from smokeclean.stages import BY_NAME
 # Titles of the sections that are not stages.
 TITLES = {"input": "What is read from the cloud",
           "range": "Stage 1, range split (paper Sec. III-A)",
-          "carve": "Free-space carving of session maps (`map --session ... --carve`)"}
+          "carve": "Free-space carving of session maps (`map --session ... --carve`)",
+          "temporal": "Temporal evidence in `batch` (docs/temporal.md), stage codes 14 and 15",
+          "session": "One decision per session in `batch` (docs/sessions.md)"}
 
 
 def _value(value) -> str:

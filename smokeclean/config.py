@@ -1,10 +1,12 @@
 """Configuration: one section per stage, presets, YAML, and resolving what a run uses.
 
 The sections come from the stage registry (:data:`smokeclean.stages.REGISTRY`) plus ``input``
-(what is read from the cloud), ``range`` for the split and ``carve`` for free-space carving of
-session maps; each option is declared once, in its stage's (or carving's) module, with
-:func:`~smokeclean.options.option`. Presets are named sets of overrides of the same machinery
-(``PRESETS``); a YAML file holds the same nested mapping ``smokeclean config`` prints.
+(what is read from the cloud), ``range`` for the split, ``carve`` for free-space carving of
+session maps, ``temporal`` for the scans of a session judging each other and ``session`` for
+what a session decides once (both ``batch``); each option is declared once, in its stage's
+(or carving's) module, with :func:`~smokeclean.options.option`. Presets are named sets of
+overrides of the same machinery (``PRESETS``); a YAML file holds the same nested mapping
+``smokeclean config`` prints.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from smokeclean.errors import ConfigError
 from smokeclean.options import Section, option
 from smokeclean.stages import REGISTRY, RangeConfig
 from smokeclean.stages.carve import CarveConfig
+from smokeclean.stages.session import SessionConfig
+from smokeclean.stages.temporal import TemporalConfig
 
 # ``input.intensity_field: auto`` reads the first of these fields a cloud has. ``reflectivity``
 # comes first: an Ouster cloud has both, ``intensity`` being the photon signal (it falls with
@@ -44,7 +48,8 @@ class InputConfig(Section):
 
 SECTIONS: dict[str, type] = {"input": InputConfig, "range": RangeConfig,
                              **{stage.name: stage.settings for stage in REGISTRY},
-                             "carve": CarveConfig}
+                             "carve": CarveConfig, "temporal": TemporalConfig,
+                             "session": SessionConfig}
 
 
 def _enabled_stages(self) -> list[str]:

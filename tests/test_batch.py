@@ -141,14 +141,25 @@ def test_batch_writes_the_session_and_a_rerun_changes_nothing(tmp_path):
 def test_changing_an_option_or_an_input_redoes_what_it_affects(tmp_path):
     folder = _session(tmp_path / "run1", None)
     out = tmp_path / "out"
-    assert invoke(folder, "-o", out, "-j", "1").exit_code == 0
-    changed = invoke(folder, "-o", out, "-j", "1", "--set", "intensity.quantile=0.98")
+    sample = ("--set", "session.sample_scans=2")  # the session's decision from scans 0 and 5
+    assert invoke(folder, "-o", out, "-j", "1", *sample).exit_code == 0
+    changed = invoke(folder, "-o", out, "-j", "1", *sample, "--set", "intensity.quantile=0.98")
     assert f"cleaned {SCANS}, up to date 0" in changed.output
     smokeclean.save(box_tunnel_scan(seed=99, beams=16, columns=512),
                     folder / "scans" / "000002.pcd")
-    one = invoke(folder, "-o", out, "-j", "1", "--set", "intensity.quantile=0.98")
+    one = invoke(folder, "-o", out, "-j", "1", *sample, "--set", "intensity.quantile=0.98")
     assert f"cleaned 1, up to date {SCANS - 1}" in one.output
-    forced = invoke(folder, "-o", out, "-j", "1", "--set", "intensity.quantile=0.98", "--force")
+    ledger = out / "run1" / "reports" / "session.json"
+    fitted = json.loads(ledger.read_text())
+    smokeclean.save(box_tunnel_scan(seed=98, beams=16, columns=512),
+                    folder / "scans" / "000005.pcd")  # a scan the decision sampled: refitted,
+    same = invoke(folder, "-o", out, "-j", "1", *sample, "--set", "intensity.quantile=0.98")
+    assert f"cleaned 1, up to date {SCANS - 1}" in same.output  # to the same scale
+    refitted = json.loads(ledger.read_text())
+    assert refitted["made_from"] != fitted["made_from"] and \
+        refitted["fitted"] == fitted["fitted"] == {"aerosol": {"range_compensation": "off"}}
+    forced = invoke(folder, "-o", out, "-j", "1", *sample, "--set", "intensity.quantile=0.98",
+                    "--force")
     assert f"cleaned {SCANS}, up to date 0" in forced.output
 
 
@@ -377,10 +388,11 @@ def test_a_copied_output_folder_is_up_to_date_by_content(tmp_path, monkeypatch):
 def test_a_copied_session_is_up_to_date_and_a_changed_scan_is_redone(tmp_path):
     folder = _session(tmp_path / "a" / "run1")
     out = tmp_path / "out"
-    assert invoke(folder, "-o", out, "-j", "1", "--preset", "paper").exit_code == 0
+    alone = ("--no-temporal",)  # each scan alone: only its r_min window ties scans together
+    assert invoke(folder, "-o", out, "-j", "1", "--preset", "paper", *alone).exit_code == 0
     copy = tmp_path / "b" / "run1"
     _copy_tree(folder, copy)
-    again = invoke(copy, "-o", out, "-j", "1", "--preset", "paper")
+    again = invoke(copy, "-o", out, "-j", "1", "--preset", "paper", *alone)
     assert f"cleaned 0, up to date {SCANS}" in again.output
     # other bytes of the same size, a new time: found by content; scan 4 opens the second
     # one-second window, so both scans of that window are redone
@@ -388,12 +400,12 @@ def test_a_copied_session_is_up_to_date_and_a_changed_scan_is_redone(tmp_path):
     data = bytearray(scan.read_bytes())
     data[-4:] = bytes(4)
     scan.write_bytes(bytes(data))
-    changed = invoke(copy, "-o", out, "-j", "1", "--preset", "paper")
+    changed = invoke(copy, "-o", out, "-j", "1", "--preset", "paper", *alone)
     assert f"cleaned 2, up to date {SCANS - 2}" in changed.output
     data = bytearray((copy / "scans" / "000001.pcd").read_bytes())
     data[-4:] = bytes(4)
     (copy / "scans" / "000001.pcd").write_bytes(bytes(data))
-    inside = invoke(copy, "-o", out, "-j", "1", "--preset", "paper")
+    inside = invoke(copy, "-o", out, "-j", "1", "--preset", "paper", *alone)
     assert f"cleaned 1, up to date {SCANS - 1}" in inside.output
 
 

@@ -227,7 +227,8 @@ def test_batch_samples_each_scan_on_the_scale_its_threshold_used(tmp_path):
         smokeclean.save(cloud, scans / f"{i:06d}.pcd")
     out = tmp_path / "out"
     result = CliRunner().invoke(cli, ["batch", str(tmp_path / "mixed"), "-o", str(out), "-j",
-                                      "1", "--rate", "10"], catch_exceptions=False)
+                                      "1", "--rate", "10", "--set", "session.decide_once=false"],
+                                catch_exceptions=False)  # each scan on the scale it chose
     assert result.exit_code == 0, result.output
     reports = [json.loads((out / "mixed" / "reports" / f"{i:06d}.report.json").read_text())
                for i in range(4)]

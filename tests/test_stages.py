@@ -55,7 +55,8 @@ def test_stage_codes_are_stable_and_unique():
 
 
 def test_every_stage_is_a_config_section_with_enabled_and_band():
-    assert list(SECTIONS) == ["input", "range", *(s.name for s in REGISTRY), "carve"]
+    assert list(SECTIONS) == ["input", "range", *(s.name for s in REGISTRY), "carve", "temporal",
+                              "session"]
     config = Config()
     for stage in REGISTRY:
         section = getattr(config, stage.name)

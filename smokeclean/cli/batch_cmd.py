@@ -89,6 +89,9 @@ def _executor(jobs: int, dask: str | None):
 @click.option("--drop-failed", is_flag=True,
               help="Leave a scan that failed out of clean/ [default: passed through "
                    "unchanged].")
+@click.option("--no-temporal", is_flag=True,
+              help="Clean each scan alone, as filter does [default: with poses, the scans "
+                   "around each scan judge it too (temporal.enabled)].")
 @click.option("--dask", metavar="ADDRESS|local",
               help="Run the scans on a Dask cluster (scheduler address, or 'local').")
 @click.option("--marked", is_flag=True,
@@ -100,14 +103,18 @@ def _executor(jobs: int, dask: str | None):
 @whole_view_option
 @guarded
 def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, intensity_field,
-                  sets, topic, poses_path, rate_hz, force, drop_failed, dask, marked, figures,
-                  screenshots, whole_view):
+                  sets, topic, poses_path, rate_hz, force, drop_failed, no_temporal, dask,
+                  marked, figures, screenshots, whole_view):
     """Clean whole mapping sessions: folders of scans (with poses.txt / times.txt), the KITTI
     odometry layout, or ROS bags (.bag, ROS2 folder, .mcap, the split files of one ROS1
     recording).
 
     Each scan's velocity comes from the session's poses (or --velocity) and sets its r_max
     (RSS distance, paper Eq. 2); an adaptive r_min is re-chosen once per second of sensor time.
+    With poses and times, the scans around each scan judge it (temporal evidence: points other
+    views see through are aerosol, code 14 temporal; moving people and vehicles are kept, or
+    removed as code 15 moving with --set temporal.moving=remove); --no-temporal cleans each
+    scan alone.
     Writes OUTDIR/<session>/clean/ and smoke/: the kept and the removed points in the session's
     own layout and formats (scans/000000.pcd with poses.txt and times.txt, velodyne/*.bin, the
     bag), each a session of its own; beside them reports/ (a report per scan, with --figures
@@ -132,6 +139,8 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
     from smokeclean.sessions.batch import clean_session
     from smokeclean.sessions.discovery import discover_session, session_groups
 
+    if no_temporal:
+        sets = (*sets, "temporal.enabled=false")
     _, config = resolve_config(preset, config_path, None, sets, intensity_field)
     if screenshots:
         require_rendering("--screenshots")
@@ -186,6 +195,10 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
             info_line(f"{session.name}: {len(session.scans)} scans, cleaned {len(run.done)}, "
                       f"up to date {len(run.up_to_date)}, failed {len(run.failed)}{passed} -> "
                       f"{run.out.root}")
+            if run.decision is not None:
+                info_line(f"{session.name}: {_decision_line(run.decision)}")
+            if config.temporal.enabled:
+                info_line(f"{session.name}: {_temporal_line(run)}")
     _fail_with_counts(len(failed), len(groups), failed_scans)
 
 
@@ -201,6 +214,33 @@ def _stage_lines(run) -> None:
                       f"{report['totals']['removed']}")
             stage_lines(report["stages"], report.get("I_th"), report.get("intensity_branch"),
                         indent="    ")
+
+
+def _decision_line(decision: dict) -> str:
+    """What the session fixed once for all its scans."""
+    sampled = len(decision["sampled_scans"])
+    fixed = decision["fixed"].get("aerosol")
+    if not fixed:
+        return f"one decision per session: nothing fitted from {sampled} sampled scans " \
+            "(no intensity, or no aerosol stage); each scan decides alone"
+    gate = f", I_th {fixed['threshold']:.4g}" if "threshold" in fixed else \
+        " (each scan fits its own gate on it)"
+    return (f"one decision per session from {sampled} scans: intensity scale "
+            f"{decision['scale']}{gate}")
+
+
+def _temporal_line(run) -> str:
+    """What temporal evidence changed over the session's scans, or why it did not run."""
+    if not run.temporal:
+        return "temporal evidence off: the session has no pose and time for every scan " \
+            "(each scan cleaned alone)"
+    counts = [report["temporal"] for report in run.reports.values() if "temporal" in report]
+    kept, removed, moving = (sum(c[f"{name}_points"] for c in counts)
+                             for name in ("kept", "removed", "moving"))
+    return (f"temporal evidence over {len(counts)} scans: kept {kept} points their own "
+            f"cleaning removed, removed {removed} it kept (code 14 temporal), {moving} points "
+            "of moving bodies" + (" removed (code 15 moving)" if run.plans and
+                                  run.plans[0].config.temporal.moving == "remove" else " kept"))
 
 
 def _each(warnings: dict[str, list[str]]) -> list[tuple[str, str]]:

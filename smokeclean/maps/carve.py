@@ -51,12 +51,11 @@ from smokeclean.stages.carve import (
     DILATION_VOXELS,
     END_MARGIN_M,
     MAX_RANGE_M,
-    MIN_FREE,
-    MIN_RATIO,
     PASS_RADIUS_M,
     SURFACE_MARGIN_M,
     VOXEL_M,
     CarveConfig,
+    transient_mask,
 )
 
 # A neighbourhood is flat when its smallest covariance eigenvalue is at most this times the
@@ -347,17 +346,6 @@ def free_space_counts(map_xyz: np.ndarray, scans: Iterable[tuple[np.ndarray, np.
     free[finite] = counter.free
     hits[finite] = counter.hits[counter.voxels.of_point]
     return free, hits
-
-
-def transient_mask(free: np.ndarray, hits: np.ndarray, *, min_free: int = MIN_FREE,
-                   min_ratio: float = MIN_RATIO) -> np.ndarray:
-    """True where a point is transient: ``free >= min_free`` and
-    ``free >= min_ratio * (free + hits)``. A point never passed through is kept."""
-    CarveConfig(min_free=min_free, min_ratio=min_ratio)
-    free, hits = np.asarray(free), np.asarray(hits)
-    if free.shape != hits.shape:
-        raise InputError(f"free counts have shape {free.shape}, hits {hits.shape}")
-    return (free >= min_free) & (free >= min_ratio * (free + hits))
 
 
 def world_scans(scans: Sequence[Cloud], poses: np.ndarray

@@ -27,7 +27,8 @@ REMOVED_COLUMNS = {f"removed_{name}_points": name for code, name in sorted(STAGE
 COLUMNS = ["scan", "index", "time_s", "status", "points", "removed_points", "removed_share",
            "velocity_mps",
            "velocity_from", "r_min_m", "r_max_m", "intensity_field", "I_th", "intensity_branch",
-           "milliseconds", *REMOVED_COLUMNS, "warnings"]
+           "milliseconds", *REMOVED_COLUMNS, "temporal_views", "temporal_kept_points",
+           "temporal_removed_points", "temporal_moving_points", "warnings"]
 
 
 def summary_row(name: str, index: int, time_s: float | None, report: dict | None,
@@ -51,6 +52,12 @@ def summary_row(name: str, index: int, time_s: float | None, report: dict | None
                warnings="; ".join(report.get("warnings", [])))
     for column, stage in REMOVED_COLUMNS.items():
         row[column] = removed_by.get(stage, 0)
+    temporal = report.get("temporal")
+    if temporal is not None:  # what the scans around it changed (kept, removed, moving)
+        row.update(temporal_views=temporal["views"],
+                   temporal_kept_points=temporal["kept_points"],
+                   temporal_removed_points=temporal["removed_points"],
+                   temporal_moving_points=temporal["moving_points"])
     return row
 
 
@@ -73,6 +80,11 @@ def summary_texts(header: dict, rows: list[dict]) -> tuple[str, str]:
     totals = {"scans": len(rows), "ok": len(ok), "failed": len(rows) - len(ok),
               "points": sum(r["points"] for r in ok),
               "removed_points": sum(r["removed_points"] for r in ok)}
+    judged = [r for r in ok if r["temporal_views"] is not None]
+    if judged:
+        totals["temporal"] = {"scans": len(judged), **{
+            f"{name}_points": sum(r[f"temporal_{name}_points"] for r in judged)
+            for name in ("kept", "removed", "moving")}}
     data = json_safe({"schema": schema_tag(BATCH_SUMMARY), "smokeclean_version": __version__,
                       **header, "totals": totals, "scans": rows})
     buffer = io.StringIO()

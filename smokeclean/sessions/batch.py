@@ -27,6 +27,7 @@ from smokeclean.config import Config
 from smokeclean.errors import SmokecleanError
 from smokeclean.outputs.files import Pictures
 from smokeclean.sessions.runner import Outcome
+from smokeclean.sessions.scan_output import write_scan
 from smokeclean.sessions.source import TREES, ScanRef, ScanSource, SessionOutput
 from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
@@ -77,6 +78,8 @@ class SessionRun:
     warnings: dict[str, list[str]] = field(default_factory=dict)  # scan -> its report's
     reports: dict[str, dict] = field(default_factory=dict)  # scan -> its report, when it has one
     drop_failed: bool = False  # leave failed scans out of clean/
+    temporal: bool = False  # the scans were judged by the scans around them
+    decision: dict | None = None  # what was fixed once for the session (session_fit)
     error: str | None = None  # why the session's summary or trees could not be written
 
 
@@ -101,12 +104,16 @@ def made_from(session: ScanSource, ref: ScanRef, options: dict, window_first: Sc
 def plan_session(session: ScanSource, config: Config, velocity_mps: float,
                  pictures: Pictures = NO_FIGURE) -> list[ScanPlan]:
     """Per scan: velocity from the trajectory (or ``velocity_mps``), the scan that chooses its
-    r_min (once per second of sensor time, when r_min is adaptive) and its made-from record.
+    r_min (once per second of sensor time, when r_min is adaptive) and its made-from record
+    (with temporal evidence, its window: :mod:`smokeclean.sessions.temporal_pass`).
 
     ``config`` here has no velocity or r_min of the scan yet; r_min is filled in by
     :func:`choose_r_min` for the scans that will run."""
+    from smokeclean.sessions.temporal_pass import plan_windows
+
     refs = session.scans
     times = session.scan_times()
+    windows = plan_windows(session, config)
     if session.trajectory is not None and times is not None:
         velocities = scan_velocities_mps(session.trajectory.times_s,
                                          session.trajectory.positions_m, times)
@@ -126,6 +133,9 @@ def plan_session(session: ScanSource, config: Config, velocity_mps: float,
         plans.append(ScanPlan(ref, velocity, source, None if first is None else int(first),
                               scan_config,
                               made_from(session, ref, options, window_first, pictures)))
+    if windows is not None:  # what the scans that judge each scan are made from
+        for plan in plans:
+            plan.made_from["temporal"] = windows.record(plans, plan.ref.index)
     return plans
 
 
@@ -165,9 +175,6 @@ def tasks_for(session: ScanSource, plans: list[ScanPlan], wanted: list[int],
 
 def run_task(task: ScanTask) -> list[Outcome]:
     """Clean and write every scan of the task; one outcome per scan (a bad scan fails alone)."""
-    from smokeclean.outputs.files import write_set
-    from smokeclean.outputs.report import scan_report
-    from smokeclean.outputs.session_summary import intensity_sample
     from smokeclean.pipeline import run
 
     outcomes = []
@@ -177,48 +184,14 @@ def run_task(task: ScanTask) -> list[Outcome]:
         if isinstance(cloud, SmokecleanError):
             outcomes.append(Outcome(ref.name, error=str(cloud)))
             continue
-        made_from = {**plan.made_from, "input": {**plan.made_from["input"], "sha256": sha256}}
         try:
             result = run(cloud, plan.config, empty_ok=True)
-            parts = task.source.scan_parts(ref, result, task.out)
-            parts.update(_pictures(ref, result, task.out, task.pictures))
-            report = scan_report(result, ref.path or f"{task.source.root} scan {ref.index}",
-                                 made_from, {"velocity_from": plan.velocity_from,
-                                             "intensity_sample": intensity_sample(result)})
-            write_set({"report": task.out.report(ref),
-                       **{kind: path for kind, (path, _) in parts.items()}}, {}, report,
-                      files={kind: write for kind, (_, write) in parts.items()})
+            write_scan(task.source, ref, plan, result, sha256, task.out, task.pictures)
         except SmokecleanError as error:
             outcomes.append(Outcome(ref.name, error=str(error)))
             continue
         outcomes.append(Outcome(ref.name, ref.name))
     return outcomes
-
-
-def _pictures(ref: ScanRef, result, out: SessionOutput, pictures: Pictures) -> dict:
-    """The pictures (and the marked cloud, in the scan's format) asked for in the scan's set,
-    beside its report: kind -> (path, writer)."""
-    drawn = {}
-    if pictures.marked:
-        from smokeclean.io import EXTENSIONS
-        from smokeclean.outputs.files import marked_writer
-
-        ext, write = marked_writer(result, EXTENSIONS.get(
-            ref.path.suffix.lower() if ref.path else "", "pcd"))
-        drawn["marked"] = (out.reports / f"{ref.name}.marked.{ext}", write)
-    if pictures.figure:
-        from smokeclean.outputs.weibull_figure import write_weibull_figure
-
-        drawn["weibull"] = (out.figure(ref), lambda path: write_weibull_figure(
-            result, path, title=ref.name))
-    if pictures.screenshot:
-        from smokeclean.render import render_comparison
-        from smokeclean.stages import STAGE_NAMES
-
-        drawn["screenshot"] = (out.screenshot(ref), lambda path: render_comparison(
-            result.cloud.positions, result.stage, STAGE_NAMES, path,
-            zoom=not pictures.whole_view))
-    return drawn
 
 
 def _folders(tree: Path) -> list[Path]:
@@ -247,35 +220,54 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
     from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.sessions.resume import finished_reports
     from smokeclean.sessions.runner import run_each
+    from smokeclean.sessions.session_fit import session_decision
+    from smokeclean.sessions.temporal_pass import (
+        plan_windows,
+        run_temporal_task,
+        temporal_tasks,
+    )
 
     out = SessionOutput(out_root / session.name)
     for folder in (out.root, out.reports, *(folder for kind in TREES
                                            for folder in _folders(out.tree(kind)))):
         remove_stale_temporaries(folder)
+    given = config
+    config, decision = session_decision(session, config, out.reports / "session.json",
+                                        config_digest(config))
     plans = plan_session(session, config, velocity_mps, pictures)
-    run = SessionRun(session, out, plans, drop_failed=drop_failed)
+    run = SessionRun(session, out, plans, drop_failed=drop_failed, decision=decision)
     finished = {} if force else finished_reports(
         plans, lambda plan: out.report(plan.ref),
         lambda stale: session.sha256s([plan.ref for plan in stale]))
     wanted = [i for i, p in enumerate(plans) if p.ref.name not in finished]
     run.up_to_date = list(finished)
     advance(len(run.up_to_date))
-    plans = choose_r_min(session, plans, wanted)
+    windows = plan_windows(session, config)
+    if windows is not None and wanted:
+        halo = sorted({int(j) for i in wanted for j in windows.windows[i]} - set(wanted))
+        plans = choose_r_min(session, plans, sorted({*wanted, *halo}))
+        tasks = temporal_tasks(session, plans, wanted, windows, out, pictures)
+        work = run_temporal_task
+    else:
+        plans = choose_r_min(session, plans, wanted)
+        tasks, work = tasks_for(session, plans, wanted, out, pictures), run_task
+    run.temporal = windows is not None
     if wanted and executor is not None:
         _preload()
-    for outcome in run_each(tasks_for(session, plans, wanted, out, pictures), run_task,
-                            executor=executor):
+    for outcome in run_each(tasks, work, executor=executor):
         task = outcome.item
-        scans = outcome.value if outcome.ok else [Outcome(p.ref.name, error=outcome.error)
-                                                  for p in task.plans]
+        names = [plan.ref.name for plan in task.plans] if windows is None else \
+            [session.scans[i].name for i in task.run]
+        scans = outcome.value if outcome.ok else [Outcome(name, error=outcome.error)
+                                                  for name in names]
         for scan in scans:
             if scan.ok:
                 run.done.append(scan.item)
             else:
                 run.failed[scan.item] = scan.error
-        advance(len(task.plans))
+        advance(len(names))
     try:
-        _write_summary(run, config, finished)
+        _write_summary(run, given, finished)
         _write_cleaned(run)
     except SmokecleanError as error:
         run.error = str(error)
@@ -319,7 +311,8 @@ def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -
     header = {"session": session.name, **session.describe(), "trees": trees,
               "preset": config.base, "config_sha256": config_digest(config),
               "notes": list(session.notes),
-              "failed_scans": "dropped" if run.drop_failed else "passed through"}
+              "failed_scans": "dropped" if run.drop_failed else "passed through",
+              "temporal_evidence": run.temporal, "session_decision": run.decision}
     json_text, csv_text = summary_texts(header, rows)
     changed = write_if_changed(out.root / "summary.json", json_text)
     changed |= write_if_changed(out.root / "summary.csv", csv_text)

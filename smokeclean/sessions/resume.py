@@ -11,7 +11,10 @@ is up to date when
 * its outputs are complete (every file its report lists, by content);
 * version, config and histogram choice are those of this run;
 * its input holds what it held (same size; same time, or else the same SHA-256);
-* the window's first scan is up to date too and is the one its r_min came from.
+* the window's first scan is up to date too and is the one its r_min came from;
+* with temporal evidence, its window (the scans that judged it, their configs, poses and
+  times) is the one planned, and each of those scans' inputs holds what the worker read of it
+  (same size; same time, or else the same SHA-256), so their own verdicts are unchanged.
 
 A set found up to date whose files' times moved (a copy of the output folder, another run
 rewriting the same bytes) gets its report rewritten with the times as they are now, so the next
@@ -56,17 +59,25 @@ def finished_reports(plans: list, reports: Callable[[object], Path],
             moved = any((path.parent / record["file"]).stat().st_mtime_ns != record["mtime_ns"]
                         for record in report["outputs"].values())  # the content was checked
             candidates[plan.ref.name] = (plan, report, moved)
-    check = [plan for plan, report, _ in candidates.values()
+    by_name = {plan.ref.name: plan for plan in plans}
+    check = {plan.ref.name: plan for plan, report, _ in candidates.values()
              if report["made_from"]["input"].get("mtime_ns") != plan.made_from["input"]
-             .get("mtime_ns")]
-    hashes = sha256s(check) if check else {}
+             .get("mtime_ns")}
+    for _, report, _ in candidates.values():  # the scans that judged it, as they were read
+        for read in report["made_from"].get("window_inputs", []):
+            plan = by_name.get(read["scan"])
+            if plan is not None and read["input"].get("mtime_ns") != \
+                    plan.made_from["input"].get("mtime_ns"):
+                check[plan.ref.name] = plan
+    hashes = sha256s(list(check.values())) if check else {}
     inputs: dict[str, str] = {}
     for name, (plan, report, _) in candidates.items():
         inputs[name] = _input_state(report["made_from"]["input"], plan.made_from["input"],
                                     hashes.get(name))
     finished = {}
     for name, (plan, report, moved) in candidates.items():
-        if inputs[name] == CHANGED or not _window_holds(plan, report, plans, candidates, inputs):
+        if inputs[name] == CHANGED or not _window_holds(plan, report, plans, candidates, inputs) \
+                or not _views_hold(report, by_name, hashes):
             continue
         if moved or inputs[name] == MOVED or \
                 report["made_from"].get("r_min_chosen_by") != plan.made_from.get("r_min_chosen_by"):
@@ -102,6 +113,19 @@ def _window_holds(plan, report: dict, plans: list, candidates: dict, inputs: dic
     return _without_hash(chosen_by) == _without_hash(reference)
 
 
+def _views_hold(report: dict, by_name: dict, hashes: dict) -> bool:
+    """Whether every scan that judged this one (``window_inputs``: its name, and its input as
+    the worker read it) holds what was read: same name and size, and the same time or else
+    the same SHA-256. (Their configs and poses are in the planned ``temporal`` record.)"""
+    for read in report["made_from"].get("window_inputs", []):
+        plan = by_name.get(read["scan"])
+        if plan is None or _what(read["input"]) != _what(plan.made_from["input"]) or \
+                _input_state(read["input"], plan.made_from["input"],
+                             hashes.get(read["scan"])) == CHANGED:
+            return False
+    return True
+
+
 def _without_hash(identity: dict) -> dict:
     return {k: v for k, v in identity.items() if k != "sha256"}
 
@@ -113,6 +137,8 @@ def _refreshed(path: Path, report: dict, plan) -> dict:
 
     sha256 = report["made_from"]["input"].get("sha256")
     made_from = {**plan.made_from, "input": {**plan.made_from["input"], "sha256": sha256}}
+    if "window_inputs" in report["made_from"]:
+        made_from["window_inputs"] = report["made_from"]["window_inputs"]
     outputs = {kind: file_record(path.parent / record["file"], record["file"])
                for kind, record in report["outputs"].items()}
     report = {**report, "made_from": made_from, "outputs": outputs}

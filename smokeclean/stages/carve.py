@@ -6,6 +6,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from smokeclean.errors import InputError
 from smokeclean.options import Section, option
 
 VOXEL_M = 0.2
@@ -43,3 +46,14 @@ class CarveConfig(Section):
                            "point ...", unit="scans", lo=1)
     min_ratio: float = option(MIN_RATIO, "... and they are at least this share of the scans that "
                               "passed through or hit it", lo=0, hi=1)
+
+
+def transient_mask(free: np.ndarray, hits: np.ndarray, *, min_free: int = MIN_FREE,
+                   min_ratio: float = MIN_RATIO) -> np.ndarray:
+    """True where a point is transient: ``free >= min_free`` and
+    ``free >= min_ratio * (free + hits)``. A point never passed through is kept."""
+    CarveConfig(min_free=min_free, min_ratio=min_ratio)
+    free, hits = np.asarray(free), np.asarray(hits)
+    if free.shape != hits.shape:
+        raise InputError(f"free counts have shape {free.shape}, hits {hits.shape}")
+    return (free >= min_free) & (free >= min_ratio * (free + hits))

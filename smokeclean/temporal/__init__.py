@@ -13,7 +13,7 @@ sliding window. Pure numpy and scipy: no files, no printing.
 >>> results = clean_session(zip(scans, own_results), poses, times)      # doctest: +SKIP
 """
 
-from smokeclean.temporal.config import TemporalConfig
+from smokeclean.stages.temporal import TemporalConfig
 from smokeclean.temporal.evidence import Evidence, scan_evidence
 from smokeclean.temporal.session import TemporalResult, clean_session, judge, prepare
 from smokeclean.temporal.views import RangeImage, look, range_image

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from smokeclean.stages import BEYOND_R_MAX, KEPT, MOVING, TEMPORAL
-from smokeclean.temporal.config import TemporalConfig
+from smokeclean.stages.temporal import TemporalConfig
 from smokeclean.temporal.evidence import Evidence
 
 

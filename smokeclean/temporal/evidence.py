@@ -8,7 +8,7 @@ of every scan and a far one by a few, but one scan is one observation.
 
 * ``transient``: seen through by at least ``min_through`` views and by at least
   ``through_ratio`` of the views that saw through or supported it (carving's rule,
-  :func:`smokeclean.maps.carve.transient_mask`);
+  :func:`smokeclean.stages.carve.transient_mask`);
 * ``persistent``: supported within a tight margin (a few times the range noise) by most views
   that saw its place unhidden, seen through by none, and supported by returns that their own
   scans kept: a solid surface that stays where it is, however dark (a tyre, a hose, a mat in
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smokeclean.maps.carve import transient_mask
+from smokeclean.stages.carve import transient_mask
 from smokeclean.temporal.views import (
     OCCLUDED,
     REMOVED,
@@ -60,7 +60,7 @@ class Evidence:
 
     def transient(self, min_through: int, through_ratio: float) -> np.ndarray:
         """Seen through by at least ``min_through`` views and ``through_ratio`` of those that
-        saw through or supported it (:func:`smokeclean.maps.carve.transient_mask`)."""
+        saw through or supported it (:func:`smokeclean.stages.carve.transient_mask`)."""
         return transient_mask(self.through, self.supported, min_free=min_through,
                               min_ratio=through_ratio)
 

@@ -23,8 +23,8 @@ from smokeclean.filters.intensity_gate import (
     reference_intensity,
 )
 from smokeclean.stages import KEPT, MOVING, TEMPORAL, Partition
+from smokeclean.stages.temporal import TemporalConfig
 from smokeclean.temporal.bodies import View, moving_bodies
-from smokeclean.temporal.config import TemporalConfig
 from smokeclean.temporal.decide import decide
 from smokeclean.temporal.evidence import Evidence, scan_evidence
 from smokeclean.temporal.views import range_image, transform

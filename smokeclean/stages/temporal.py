@@ -1,4 +1,7 @@
-"""The options of temporal evidence, declared once (defaults, units, ranges, one-line docs)."""
+"""The options of temporal evidence (:mod:`smokeclean.temporal`), stage codes
+:data:`~smokeclean.stages.TEMPORAL` and :data:`~smokeclean.stages.MOVING`: not a stage of one
+cloud but the scans of a session judging each other in ``batch``, with its own config section
+``temporal`` (defaults, units, ranges, one-line docs declared once)."""
 
 from __future__ import annotations
 
@@ -10,6 +13,8 @@ from smokeclean.options import Section, option
 @dataclass(frozen=True)
 class TemporalConfig(Section):
     SECTION = "temporal"
+    enabled: bool = option(True, "batch: judge every scan of a session with poses by the scans "
+                           "around it (off: each scan alone, as filter does)")
     window_s: float = option(1.5, "the window reaches this far before and after a scan",
                              unit="s", lo=0, lo_open=True)
     views: int = option(3, "at most this many scans of the window on each side judge a scan, "

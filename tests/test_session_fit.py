@@ -1,0 +1,71 @@
+"""One decision per session: the intensity scale fitted once over sampled scans (the aerosol
+stage's StageFit), fixed for every scan of a `batch` session."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from test_batch import invoke
+
+import smokeclean
+from smokeclean.config import preset_config
+from smokeclean.pipeline import run
+from smokeclean.sessions.session_fit import fit_clouds, fixed_config, sample_indices
+
+from conftest import box_tunnel_scan
+
+
+def _photon(seed: int):
+    """The tunnel scan with a photon signal: intensity ~ reflectivity / r^2."""
+    cloud = box_tunnel_scan(seed=seed, beams=16, columns=512)
+    ranges = np.linalg.norm(cloud.positions, axis=1)
+    cloud.fields["intensity"] = (cloud.fields["intensity"] * 400 / np.maximum(ranges, 1) ** 2
+                                 ).astype(np.float32)
+    return cloud
+
+
+def _compensated(result) -> bool:
+    return result.report("aerosol").details.range_compensated
+
+
+def test_samples_spread_over_the_session():
+    assert sample_indices(100, 4) == [0, 33, 66, 99]
+    assert sample_indices(3, 16) == [0, 1, 2]
+    assert sample_indices(0, 16) == []
+
+
+def test_one_scale_for_a_session_whose_scans_would_each_guess_their_own():
+    config = preset_config("default")
+    photon, flat = _photon(0), box_tunnel_scan(seed=1, beams=16, columns=512)
+    assert _compensated(run(photon, config)) and not _compensated(run(flat, config))
+    fitted = fit_clouds([_photon(2), _photon(3), flat], config)
+    assert fitted == {"aerosol": {"range_compensation": "on"}}
+    fixed = fixed_config(config, fitted)
+    assert _compensated(run(flat, fixed)) and _compensated(run(photon, fixed))
+    assert fit_clouds([], config) == {}
+    assert fit_clouds([flat], preset_config("paper")) == {}  # no aerosol stage: nothing fixed
+
+
+def test_batch_puts_every_scan_of_a_session_on_one_scale(tmp_path):
+    scans = tmp_path / "mixed" / "scans"
+    scans.mkdir(parents=True)
+    for i in range(5):
+        cloud = box_tunnel_scan(seed=i, beams=16, columns=512) if i == 2 else _photon(i)
+        smokeclean.save(cloud, scans / f"{i:06d}.pcd")
+    out = tmp_path / "out"
+    result = invoke(scans.parent, "-o", out, "-j", "1")
+    assert result.exit_code == 0, result.output
+    assert "one decision per session from 5 scans: intensity scale I r^2" in result.output
+    summary = json.loads((out / "mixed" / "summary.json").read_text())
+    assert summary["session_decision"]["scale"] == "I r^2"
+    assert summary["session_decision"]["fixed"] == {"aerosol": {"range_compensation": "on"}}
+    samples = [json.loads(p.read_text())["intensity_sample"]["range_compensated"]
+               for p in sorted((out / "mixed" / "reports").glob("*.report.json"))]
+    assert samples == [True] * 5
+    alone = invoke(scans.parent, "-o", tmp_path / "alone", "-j", "1", "--set",
+                   "session.decide_once=false")
+    assert alone.exit_code == 0 and "one decision" not in alone.output
+    samples = [json.loads(p.read_text())["intensity_sample"]["range_compensated"]
+               for p in sorted((tmp_path / "alone" / "mixed" / "reports").glob("*.report.json"))]
+    assert samples == [True, True, False, True, True]
