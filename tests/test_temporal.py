@@ -218,6 +218,21 @@ def test_a_box_moving_as_one_body_is_a_moving_object_kept_or_removed_on_request(
     assert dark.sum() > 10 and removing.body[dark].mean() > 0.95
 
 
+def test_a_bright_thing_not_found_moving_keeps_its_dark_parts():
+    """A car too fast to match: in scan 2 only, bright with a dark bottom (a tyre), kept by
+    scan 2's own cleaning. Not found moving, but a bright group: its dark part keeps its own
+    verdict instead of going as aerosol; the same dark part alone (no bright group) goes."""
+    car = [box_at(-0.4, bottom_m=0.3), Box((5.0, -0.4, 0.0), (5.6, 0.4, 0.3), DARK)]
+    scans = [cast(x, car if k == 2 else []) for k, x in enumerate(XS)]
+    result = judged(scans, XS, TIMES, 2)
+    tyre = in_box(scans[2], XS[2], car[1]) & (scans[2].column("intensity") == DARK)
+    assert tyre.sum() > 10 and not result.body.any()
+    assert np.all(result.stage == KEPT)
+    alone = [cast(x, car[1:] if k == 2 else []) for k, x in enumerate(XS)]
+    lone = judged(alone, XS, TIMES, 2)
+    assert np.all(lone.stage[in_box(alone[2], XS[2], car[1])] == TEMPORAL)
+
+
 def test_a_dark_blob_moving_like_aerosol_is_not_a_body():
     """The same motion but dark: aerosol, not a body: removed."""
     ys = [-2.0 + 2.0 * t for t in TIMES]

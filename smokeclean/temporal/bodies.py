@@ -24,6 +24,10 @@ Every point of a body, dark or bright (a car's glass and tyres), belongs to it, 
 growable points (dark or removed by the scan's own cleaning, and not persistent) up to two
 beams beyond it at nearly the same range: the parts of a walker that the smoke around it
 darkened so much that no view saw through them.
+
+A bright group that is not found moving (a walker far away, a car too fast to match within
+0.8 s) is solid all the same: its points keep their own verdict (:mod:`.decide`), so the dark
+parts of a mover its own cleaning kept are not taken for aerosol.
 """
 
 from __future__ import annotations
@@ -46,6 +50,8 @@ MOTION_WINDOW_S = 0.8
 LINK_RATIO = 0.03
 # A body's group holds at least this share of bright points (aerosol groups a few per cent).
 BRIGHT_SHARE = 0.25
+# A group not found moving is solid when at least this share of its points are bright.
+SOLID_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -90,13 +96,15 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
                   dark: np.ndarray, growable: np.ndarray, own: RangeImage, time_s: float,
                   views: list[View], *, link_m: float, min_points: int, max_speed_mps: float,
                   support_m: float, through_m: float, match_m: float,
-                  match_share: float) -> np.ndarray:
-    """(N,) bool: the points of the scan's moving bodies (see the module docstring).
+                  match_share: float) -> tuple[np.ndarray, np.ndarray]:
+    """(moving, solid), (N,) bool each: the points of the scan's moving bodies (see the module
+    docstring), and those of the bright groups that were not found moving (too far, too fast
+    or too briefly seen to be matched; solid all the same: aerosol groups are dark).
     ``ranges_m``: the points' ranges; ``candidates``, ``dark``, ``growable``: (N,) bool;
     ``own``: the scan's range image; ``views``: the window's scans."""
     body = np.zeros(len(world), dtype=bool)
     if (candidates & ~dark).sum() < min_points or not views:
-        return body
+        return body, body.copy()
     group = image_groups(own, candidates, ranges_m, link_m=link_m, link_ratio=LINK_RATIO)
     inside = group >= 0
     size = np.bincount(group[inside])
@@ -117,11 +125,14 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
         return moved[k]
 
     moving = np.zeros(len(size), dtype=bool)
-    for g in np.flatnonzero((bright_count >= min_points) & (bright_count >= BRIGHT_SHARE * size)):
+    bright = (bright_count >= min_points) & (bright_count >= BRIGHT_SHARE * size)
+    for g in np.flatnonzero(bright):
         shown = world[(group == g) & ~dark]
         moving[g] = any(_moved(shown, *moved_of(k), view.time_s - time_s,
                                max_speed_mps=max_speed_mps, match_m=match_m,
                                match_share=match_share) for k, view in enumerate(by_gap))
     body[inside] = moving[group[inside]]
+    solid = np.zeros(len(world), dtype=bool)
+    solid[inside] = (bright & ~moving & (bright_count >= SOLID_SHARE * size))[group[inside]]
     return image_grow(own, body, growable & ~body, ranges_m, link_m=link_m,
-                      link_ratio=LINK_RATIO, steps=GROW_STEPS)
+                      link_ratio=LINK_RATIO, steps=GROW_STEPS), solid

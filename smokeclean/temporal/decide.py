@@ -5,7 +5,9 @@ With ``removed`` the scan's own verdict (any stage code but kept and beyond r_ma
 1. a point of a moving body (:mod:`smokeclean.temporal.bodies`) is kept, or removed under
    MOVING (15) when ``moving`` is ``remove``;
 2. a persistent point (supported tightly by most views, seen through by none) is kept: a dark
-   tyre in the smoke is a surface every pose sees again;
+   tyre in the smoke is a surface every pose sees again; a point of a bright group that was
+   not found moving (:mod:`.bodies`: a mover too far or too fast to match) keeps its own
+   verdict (neither rule 3 nor 4 applies to it);
 3. a transient dark point (seen through by ``min_through`` views and by ``through_ratio`` of
    those that saw through or supported it, I <= ``dark_ratio`` x the surfaces' intensity) is
    removed: aerosol that drifted away, dust thrown up anew, snow that fell through;
@@ -29,9 +31,9 @@ from smokeclean.temporal.evidence import Evidence
 
 
 def decide(stage: np.ndarray, evidence: Evidence, dark: np.ndarray, body: np.ndarray,
-           cfg: TemporalConfig) -> np.ndarray:
+           cfg: TemporalConfig, solid: np.ndarray | None = None) -> np.ndarray:
     """(N,) uint8 stage codes after the rules of the module docstring; ``stage`` holds the
-    scan's own codes, ``dark`` and ``body`` (N,) bool."""
+    scan's own codes, ``dark``, ``body`` and ``solid`` (N,) bool."""
     stage = np.asarray(stage, dtype=np.uint8)
     judged = stage != BEYOND_R_MAX
     removed = judged & (stage != KEPT)
@@ -45,6 +47,8 @@ def decide(stage: np.ndarray, evidence: Evidence, dark: np.ndarray, body: np.nda
     transient = evidence.transient(cfg.min_through, cfg.through_ratio) & dark
     persistent = evidence.persistent(cfg.persist_views, cfg.persist_share, cfg.persist_kept)
     verdict = np.where(persistent, False, verdict | transient)
+    if solid is not None:  # a bright group not found moving keeps its own verdict
+        verdict = np.where(solid & ~persistent, removed, verdict)
     out = np.where(verdict, np.where(removed, stage, TEMPORAL), KEPT).astype(np.uint8)
     out[body] = MOVING if cfg.moving == "remove" else KEPT
     out[~judged] = stage[~judged]

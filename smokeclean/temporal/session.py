@@ -121,13 +121,13 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
     static = evidence.persistent(cfg.persist_views, cfg.persist_share, cfg.persist_kept)
     candidates = (evidence.through >= 1) & ~static
     doubtful = ~static & ((scan.stage != KEPT) | dark)  # what a body may take in beyond it
-    body = moving_bodies(world, scan.ranges_m, candidates, dark, doubtful, scan.view.image,
-                         scan.view.time_s, [v.view for v in views.values()],
-                         link_m=cfg.body_link_m, min_points=cfg.body_points,
-                         max_speed_mps=cfg.max_speed_mps, support_m=cfg.support_m,
-                         through_m=cfg.through_m, match_m=cfg.match_m,
-                         match_share=cfg.match_share)
-    stage = decide(scan.stage, evidence, dark, body, cfg)
+    body, solid = moving_bodies(world, scan.ranges_m, candidates, dark, doubtful,
+                                scan.view.image, scan.view.time_s,
+                                [v.view for v in views.values()], link_m=cfg.body_link_m,
+                                min_points=cfg.body_points, max_speed_mps=cfg.max_speed_mps,
+                                support_m=cfg.support_m, through_m=cfg.through_m,
+                                match_m=cfg.match_m, match_share=cfg.match_share)
+    stage = decide(scan.stage, evidence, dark, body, cfg, solid)
     return TemporalResult(scan.cloud, stage, scan.stage, evidence, body, tuple(views),
                           scan.milliseconds + (time.perf_counter() - started) * 1000)
 
