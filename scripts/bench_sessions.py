@@ -122,8 +122,11 @@ HELD_OUT = (
     Variant("os1-64", "road", "smoke+snow", 3, 1, False, 30, 306, intensity_model="velodyne"),
     Variant("hdl32", "tunnel", "smoke+haze", 0, 0, True, 30, 307),
     Variant("vlp32c", "road", "dust", 2, 2, False, 30, 308, speed_mps=2.5),
-    Variant("vlp16", "yard", "smoke+haze", 3, 1, True, 30, 309),
+    Variant("vlp16", "yard", "smoke+dust", 3, 1, True, 30, 309),
 )
+# The tenth held-out session was declared as smoke+haze in the yard, which the simulator refuses
+# (haze is a mine drift's: tunnel and junction only); it became smoke+dust before any figure of
+# it (or of the set) was read.
 
 
 SPLITS = {"held-out": HELD_OUT, "seen": SEEN, "tuning": TUNING}
