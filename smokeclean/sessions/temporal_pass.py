@@ -100,11 +100,14 @@ class TemporalTask:
 def temporal_tasks(session: ScanSource, plans: list, wanted: list[int], windows: Windows,
                    out: SessionOutput, pictures: Pictures,
                    run_scans: int | None = None) -> list[TemporalTask]:
-    """Runs of at most ``run_scans`` (default :data:`RUN_SCANS`) consecutive wanted scans,
-    each with its halo."""
+    """Runs of consecutive wanted scans, each with its halo: as few runs of at most
+    ``run_scans`` (default :data:`RUN_SCANS`) as will do, of equal lengths (200 scans: two of
+    100, not 128 and 72, so two workers finish together)."""
     reader = session.for_workers()
     tasks = []
-    for run in session.chunks(wanted, run_scans or RUN_SCANS):
+    most = run_scans or RUN_SCANS
+    size = -(-len(wanted) // max(1, -(-len(wanted) // most)))
+    for run in session.chunks(wanted, size):
         read = sorted({*run, *(int(j) for i in run for j in windows.windows[i])})
         tasks.append(TemporalTask(
             reader, tuple(plans[j] for j in read), tuple(run),
