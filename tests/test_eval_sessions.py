@@ -56,7 +56,10 @@ def test_a_session_is_every_labelled_scan_and_its_map(tmp_path):
 def test_eval_of_a_session_equals_eval_of_its_batch_run(tmp_path):
     session = _session(tmp_path)
     raw, _ = _table(session, "--methods", "default")
-    assert invoke("batch", session, "-o", tmp_path / "out", "-j", "1").exit_code == 0
+    # eval plans a session's scans as batch does, each scan alone: batch without the scans
+    # judging each other and without the session's one decision
+    assert invoke("batch", session, "-o", tmp_path / "out", "-j", "1", "--no-temporal",
+                  "--set", "session.decide_once=false").exit_code == 0
     cleaned, _ = _table(tmp_path / "out" / "sess")
     assert cleaned["methods"] == ["default (batch)"]
     counts = ("points", "aerosol_points", "tp_points", "fp_points", "fn_points",
