@@ -357,3 +357,28 @@ def test_sim_map_bad_options_are_one_line(tmp_path, args, fragment):
     result = invoke("sim", "map", *args, "-o", tmp_path / "x")
     assert result.exit_code == 2 and fragment in result.output
     assert "Traceback" not in result.output and not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("with_trajectory", [True, False])
+def test_eval_of_a_map_scores_what_smokeclean_map_removes(maps, tmp_path, with_trajectory):
+    slam_map, folder = maps["pcl"]
+    path = folder / slam_map.map_file
+    extra = ("--trajectory", folder / slam_map.trajectory_file) if with_trajectory else ()
+    _clean_with_cli(path, tmp_path / "out", *extra)
+    smoke = smokeclean.load(tmp_path / "out" / f"{path.stem}.smoke.pcd")
+    result = invoke("eval", path, "--map", *extra, "--methods", "default", "--table-format",
+                    "json", "--table", tmp_path / "scores.json")
+    assert result.exit_code == 0, result.output
+    scores = json.loads((tmp_path / "scores.json").read_text())
+    (row,) = [r for r in scores["per_file"] if r["method"] == "default"]
+    labels = smoke.column("label")
+    assert row["tp_points"] == int((labels == 1).sum()) > 0
+    assert row["fp_points"] == int((labels != 1).sum())
+    assert [r["file"] for r in scores["pooled"]] == ["pooled maps"]
+
+
+def test_eval_takes_a_trajectory_for_maps_only(maps):
+    slam_map, folder = maps["pcl"]
+    result = CliRunner().invoke(cli, ["eval", str(folder / slam_map.map_file), "--trajectory",
+                                      str(folder / slam_map.trajectory_file)])
+    assert result.exit_code == 2 and "add --map" in result.output

@@ -68,11 +68,12 @@ class Evaluation:
 def score_cloud(file_name: str, cloud, methods: Sequence[tuple[str, object]], *,
                 label_field: str = "label", aerosol_labels: Sequence[int] = (1,),
                 object_labels: Sequence[int] = (2,), near_m: float = NEAR_M,
-                run: Callable | None = None) -> list[Score]:
+                run: Callable | None = None, kind: str = "scan") -> list[Score]:
     """Every method's Score on one cloud. ``methods`` are (name, Config) pairs (resolve presets
     first, so the timing excludes config resolution); ``run(cloud, config) -> Result`` defaults
-    to :func:`smokeclean.pipeline.run`. Each run is timed with ``time.perf_counter``; I/O and
-    the one-off imports of the filters' dependencies are not part of it."""
+    to :func:`smokeclean.pipeline.run`; ``kind`` is ``scan`` or ``map`` (pooled apart). Each
+    run is timed with ``time.perf_counter``; I/O and the one-off imports of the filters'
+    dependencies are not part of it."""
     from smokeclean.pipeline import preload
 
     if run is None:
@@ -81,7 +82,7 @@ def score_cloud(file_name: str, cloud, methods: Sequence[tuple[str, object]], *,
     labels = cloud.column(label_field, "pass --label-field with the name of the ground-truth "
                           "field")
     if len(cloud) == 0:  # an empty cloud counts nothing and removes nothing
-        return [Score(name, file_name, Counts(), []) for name, _ in methods]
+        return [Score(name, file_name, Counts(), [], kind) for name, _ in methods]
     positions = cloud.positions
     scores = []
     for name, config in methods:
@@ -90,13 +91,12 @@ def score_cloud(file_name: str, cloud, methods: Sequence[tuple[str, object]], *,
         ms = (time.perf_counter() - started) * 1e3
         counts = count(labels, result.smoke_mask, positions, aerosol_labels=aerosol_labels,
                        object_labels=object_labels, near_m=near_m)
-        scores.append(Score(name, file_name, counts, [ms]))
+        scores.append(Score(name, file_name, counts, [ms], kind))
     return scores
 
 
-def score_file(path, methods: Sequence[tuple[str, object]], *, label_field: str = "label",
-               **options) -> list[Score]:
-    """:func:`score_cloud` on the labelled cloud file ``path`` (a task for the runner)."""
+def load_labelled(path, label_field: str = "label"):
+    """The cloud file ``path``, refused when it has no ``label_field``."""
     from smokeclean.errors import MissingFieldError
     from smokeclean.io import load
 
@@ -104,7 +104,14 @@ def score_file(path, methods: Sequence[tuple[str, object]], *, label_field: str 
     if not cloud.has(label_field):
         raise MissingFieldError(label_field, cloud.field_names,
                                 f"{path} carries no ground truth; pass --label-field NAME")
-    return score_cloud(str(path), cloud, methods, label_field=label_field, **options)
+    return cloud
+
+
+def score_file(path, methods: Sequence[tuple[str, object]], *, label_field: str = "label",
+               **options) -> list[Score]:
+    """:func:`score_cloud` on the labelled cloud file ``path`` (a task for the runner)."""
+    return score_cloud(str(path), load_labelled(path, label_field), methods,
+                       label_field=label_field, **options)
 
 
 @dataclass
@@ -145,10 +152,8 @@ def score_session(session, scan_configs: dict[str, dict], *, label_field: str = 
         raise InputError(f"{session.root}: no scan carries a '{label_field}' field; pass "
                          "--label-field NAME")
     if map_cloud is not None and len(map_cloud) and map_cloud.has(label_field):
-        for score in score_cloud(f"{session.name}/map.pcd", map_cloud, map_methods,
-                                 label_field=label_field, run=map_run, **options):
-            score.kind = "map"
-            scores.append(score)
+        scores += score_cloud(f"{session.name}/map.pcd", map_cloud, map_methods,
+                              label_field=label_field, run=map_run, kind="map", **options)
     return SessionScores(scores, errors, notes)
 
 

@@ -82,9 +82,15 @@ def write_or_echo(text: str, out: Path | None) -> None:
               metavar="FILE", help="Write the table to FILE instead of stdout.")
 @renamed_option(("-o", "--out"), "--table", "out",
                 type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--map", "as_map", is_flag=True,
+              help="Score each cloud file as a map (world frame), cleaned as `smokeclean map` "
+                   "cleans it; maps are pooled apart from scans.")
+@click.option("--trajectory", "trajectory_path", type=click.Path(path_type=Path),
+              metavar="FILE", help="With --map: the maps' sensor trajectory (every format "
+                                   "`smokeclean map --trajectory` reads). [default: none]")
 @guarded
 def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, intensity_field,
-                 near_m, fmt, out):
+                 near_m, fmt, out, as_map, trajectory_path):
     """Score filter methods on labelled clouds: aerosol precision, recall and F1, environment
     and small objects kept, time per scan; per file and pooled (counts summed over files).
 
@@ -111,6 +117,7 @@ def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, in
       smokeclean eval data/session_vlp16_tunnel_smoke --methods default,ror --table-format csv
       smokeclean eval cleaned/session_vlp16_tunnel_smoke          # a batch run's result
       smokeclean eval scans/ --methods default,tuned.yaml --table scores.json --table-format json
+      smokeclean eval dlo/dlo_map.pcd --map --trajectory dlo/kitti_traj.txt --methods default,dror
     """
     from smokeclean.analysis.evaluation import FORMATTERS, Evaluation, score_file
     from smokeclean.sessions.bag import is_bag
@@ -119,6 +126,8 @@ def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, in
 
     if not near_m > 0:
         raise click.BadParameter("must be > 0", param_hint="--near")
+    if trajectory_path is not None and not as_map:
+        raise click.BadParameter("applies to maps: add --map", param_hint="--trajectory")
     resolved = resolve_methods(methods, intensity_override(intensity_field))
     options = {"label_field": label_field, "aerosol_labels": aerosol_labels,
                "object_labels": object_labels, "near_m": near_m}
@@ -129,6 +138,10 @@ def eval_command(inputs, label_field, aerosol_labels, object_labels, methods, in
             tasks.append(_Input(path, partial(_score_cleaned_session, **options)))
         elif is_bag(path) or (path / "scans").is_dir() or (path / "velodyne").is_dir():
             tasks.append(_Input(path, partial(_score_session, methods=resolved, **options)))
+        elif as_map:
+            tasks += [_Input(file, partial(_score_map, methods=resolved,
+                                           trajectory_path=trajectory_path, **options))
+                      for file in expand_inputs([path])]
         else:
             tasks += [_Input(file, partial(score_file, methods=resolved, **options))
                       for file in expand_inputs([path])]
@@ -176,6 +189,25 @@ def _score_session(path: Path, methods, **options):
                          map_cloud=load(map_path) if map_path.is_file() else None,
                          map_methods=methods,
                          map_run=partial(clean_map, trajectory_positions_m=positions), **options)
+
+
+def _score_map(path: Path, methods, trajectory_path: Path | None, label_field: str,
+               **options):
+    """A labelled map's scores, each method run as ``smokeclean map`` runs it (with the
+    trajectory, when given, after the same check that it is in the map's frame)."""
+    from smokeclean.analysis.evaluation import load_labelled, score_cloud
+    from smokeclean.maps.clean import clean_map
+    from smokeclean.maps.origins import check_trajectory_covers
+    from smokeclean.trajectories import read_trajectory
+
+    cloud = load_labelled(path, label_field)
+    positions = None
+    if trajectory_path is not None:
+        positions = read_trajectory(trajectory_path).positions_m
+        sample = cloud.take(slice(None, None, max(1, len(cloud) // 100_000)))
+        check_trajectory_covers(sample.positions, positions, str(trajectory_path))
+    return score_cloud(str(path), cloud, methods, label_field=label_field, kind="map",
+                       run=partial(clean_map, trajectory_positions_m=positions), **options)
 
 
 def _score_cleaned_session(path: Path, **options):
