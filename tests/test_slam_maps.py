@@ -382,3 +382,11 @@ def test_eval_takes_a_trajectory_for_maps_only(maps):
     result = CliRunner().invoke(cli, ["eval", str(folder / slam_map.map_file), "--trajectory",
                                       str(folder / slam_map.trajectory_file)])
     assert result.exit_code == 2 and "add --map" in result.output
+
+
+def test_map_without_a_trajectory_says_on_the_terminal_that_it_ran_origin_free(maps, tmp_path):
+    slam_map, folder = maps["dlo"]
+    result = invoke("map", folder / slam_map.map_file, "-o", tmp_path, "-j", "1")
+    assert result.exit_code == 0, result.output
+    assert any("no trajectory: ran origin-free" in line and slam_map.map_file in line
+               for line in result.output.splitlines())

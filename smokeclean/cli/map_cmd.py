@@ -30,6 +30,8 @@ def _print_result(name: str, result, paths: dict) -> None:
     info_line(f"{name}: {len(result.cloud)} points, removed {removed} ({share:.2f} %: "
               f"{by_stage}) in {result.tiles} tiles, {result.milliseconds / 1000:.1f} s -> "
               f"{paths['clean']}")
+    for note in result.notes:
+        info_line(f"{name}: {note}")
     stage_lines(result.stages)
     for stage, fitted in result.fitted.items():
         detail_line(f"  {stage} fitted once on the map: "
