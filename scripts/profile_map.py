@@ -95,9 +95,8 @@ def _run(path: Path, trajectory_path: Path, out: Path) -> None:
     _CALLS.clear()
     cloud = _phase("read the map", load)(path)
     trajectory = read_trajectory(trajectory_path)
-    sample = cloud.take(slice(None, None, max(1, len(cloud) // 100_000)))
     _phase("trajectory check (100k sample)", check_trajectory_covers)(
-        sample.positions, trajectory.positions_m, str(trajectory_path))
+        cloud, trajectory.positions_m, str(trajectory_path))
     result = _phase("clean_map (all of it)", clean.clean_map)(
         cloud, preset_config("default"), trajectory.positions_m, jobs=1)
     _phase("outputs: clouds, report, figure", write_map_outputs)(result, path, out)

@@ -204,8 +204,7 @@ def _score_map(path: Path, methods, trajectory_path: Path | None, label_field: s
     positions = None
     if trajectory_path is not None:
         positions = read_trajectory(trajectory_path).positions_m
-        sample = cloud.take(slice(None, None, max(1, len(cloud) // 100_000)))
-        check_trajectory_covers(sample.positions, positions, str(trajectory_path))
+        check_trajectory_covers(cloud, positions, str(trajectory_path))
     return score_cloud(str(path), cloud, methods, label_field=label_field, kind="map",
                        run=partial(clean_map, trajectory_positions_m=positions), **options)
 

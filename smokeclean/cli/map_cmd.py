@@ -126,8 +126,7 @@ def map_command(map_path, out_dir, trajectory_path, tile_size_m, jobs, preset, c
     trajectory_info = None
     if trajectory is not None:
         positions = trajectory.positions_m
-        sample = cloud.take(slice(None, None, max(1, len(cloud) // 100_000)))
-        check_trajectory_covers(sample.positions, positions, str(trajectory_path))
+        check_trajectory_covers(cloud, positions, str(trajectory_path))
         trajectory_info = {"path": str(trajectory_path), "poses": len(trajectory)}
     remove_stale_temporaries(out_dir)
     with progress(range(1), unit=" tiles", total=None) as bar:

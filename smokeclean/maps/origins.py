@@ -43,11 +43,11 @@ def _chunk(positions, start: int, stop: int) -> np.ndarray:
     return np.column_stack([positions.fields[a][start:stop] for a in "xyz"]).astype(np.float64)
 
 
-def check_trajectory_covers(sample_positions: np.ndarray, trajectory_positions_m: np.ndarray,
-                            source: str) -> None:
-    """Refuse a trajectory that is not in the map's frame: most points farther than
-    MAX_MEDIAN_GAP_M from every pose."""
-    _, gaps = nearest_origins(sample_positions, trajectory_positions_m)
+def check_trajectory_covers(cloud, trajectory_positions_m: np.ndarray, source: str) -> None:
+    """Refuse a trajectory that is not in the map's frame: most of ``cloud``'s points (an even
+    sample of about 100,000) farther than MAX_MEDIAN_GAP_M from every pose."""
+    sample = cloud.take(slice(None, None, max(1, len(cloud) // 100_000)))
+    _, gaps = nearest_origins(sample.positions, trajectory_positions_m)
     gaps = gaps[np.isfinite(gaps)]
     if not len(gaps):
         return
