@@ -390,3 +390,20 @@ def test_map_without_a_trajectory_says_on_the_terminal_that_it_ran_origin_free(m
     assert result.exit_code == 0, result.output
     assert any("no trajectory: ran origin-free" in line and slam_map.map_file in line
                for line in result.output.splitlines())
+
+
+@pytest.mark.parametrize("command", ["map", "eval"])
+def test_a_trajectory_from_another_frame_is_one_line_and_no_output(maps, tmp_path, command):
+    slam_map, folder = maps["pcl"]
+    poses = (folder / slam_map.trajectory_file).read_text().splitlines()
+    shifted = tmp_path / "far.txt"  # TUM: time x y z qx qy qz qw, moved 5 km along x
+    shifted.write_text("".join(
+        " ".join([f[0], str(float(f[1]) + 5000.0), *f[2:]]) + "\n"
+        for f in (line.split() for line in poses if line and not line.startswith("#"))))
+    args = ["-o", tmp_path / "out"] if command == "map" else ["--map"]
+    result = CliRunner().invoke(cli, [str(a) for a in [command, folder / slam_map.map_file,
+                                                       "--trajectory", shifted, *args]])
+    assert result.exit_code == 1
+    assert "in the map's frame?" in result.output and "far.txt" in result.output
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
