@@ -79,6 +79,17 @@ def _drive(frames_default: int):
     return decorate
 
 
+def _out(help_text: str, kind: str):
+    """``-o/--out`` (required): a ``file`` or ``folder``; ``--output`` kept as a renamed alias."""
+    path = click.Path(path_type=Path, **({"dir_okay": False} if kind == "file" else
+                                         {"file_okay": False}))
+
+    def decorate(command):
+        command = renamed_option("--output", "--out", "output", required=True, type=path)(command)
+        return click.option("-o", "--out", "output", type=path, help=help_text)(command)
+    return decorate
+
+
 def _share(clouds) -> float:
     import numpy as np
 
@@ -99,10 +110,7 @@ def sim() -> None:
 @sim.command("scan")
 @click.option("--sensor", type=click.Choice(SENSOR_NAMES), default="os1-64", show_default=True)
 @_common
-@click.option("-o", "--out", "output", type=click.Path(dir_okay=False, path_type=Path),
-              help="Output file (.pcd, .ply or .bin). [required]")
-@renamed_option("--output", "--out", "output", required=True,
-                type=click.Path(dir_okay=False, path_type=Path))
+@_out("Output file (.pcd, .ply or .bin). [required]", "file")
 @guarded
 def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
          output: Path) -> None:
@@ -128,10 +136,7 @@ def scan(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str 
 
 @sim.command("session")
 @_drive(10)
-@click.option("-o", "--out", "output", type=click.Path(file_okay=False, path_type=Path),
-              help="Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd. [required]")
-@renamed_option("--output", "--out", "output", required=True,
-                type=click.Path(file_okay=False, path_type=Path))
+@_out("Session folder: scans/000000.pcd ..., poses.txt (TUM), map.pcd. [required]", "folder")
 @guarded
 def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: str | None,
             frames: int, speed: float, rate: float, output: Path, overwrite: bool,
@@ -170,10 +175,7 @@ def session(sensor: str, scene: str, aerosol: str, seed: int, intensity_model: s
                    "the surface leaf (liosam; edges half of it); fastlio takes none. "
                    "[default: pcl 0.1, dlo 0.25, dlio 0.25, liosam 0.4, first 0.1]")
 @_drive(40)
-@click.option("-o", "--out", "output", type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for the map and the files its system writes beside it. [required]")
-@renamed_option("--output", "--out", "output", required=True,
-                type=click.Path(file_okay=False, path_type=Path))
+@_out("Folder for the map and the files its system writes beside it. [required]", "folder")
 @guarded
 def map_command(kind: str, leaf_m: float | None, sensor: str, scene: str, aerosol: str,
                 seed: int, intensity_model: str | None, frames: int, speed: float, rate: float,
