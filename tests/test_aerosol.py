@@ -16,6 +16,7 @@ from smokeclean.filters.aerosol import (
     direction_tree,
     floor_by_range,
     in_front,
+    local_extent,
     local_thickness,
     resolve_seeds,
     seen_through,
@@ -730,6 +731,9 @@ def test_local_thickness_is_the_smallest_eigenvalue_of_each_neighbourhoods_covar
     covariance = np.einsum("mki,mkj->mij", centred, centred) / 12
     expected = np.sqrt(np.linalg.eigvalsh(covariance)[:, 0])
     np.testing.assert_allclose(local_thickness(points, neighbours), expected, rtol=1e-6)
+    largest, smallest = local_extent(points, neighbours)
+    np.testing.assert_allclose(largest, np.sqrt(np.linalg.eigvalsh(covariance)[:, 2]), rtol=1e-6)
+    np.testing.assert_array_equal(smallest, local_thickness(points, neighbours))
 
 
 def test_a_square_grid_patch_has_no_thickness_in_any_orientation():

@@ -283,6 +283,32 @@ def test_neighbor_distances_leave_out_the_point_and_what_is_beyond_the_radius():
     assert np.isinf(neighbor_distances(tree, points[:1], k=6)[0, 3:]).all()
 
 
+def test_a_tree_built_in_the_background_answers_as_the_tree_and_raises_where_it_is_used():
+    from smokeclean.filters.neighbors import (
+        TreeInBackground,
+        kdtree,
+        kdtree_soon,
+        set_query_threads,
+    )
+
+    points = np.random.default_rng(3).uniform(-5, 5, (2000, 3))
+    later = TreeInBackground(points)
+    expected = kdtree(points).query(points[:50], k=9)
+    got = later.query(points[:50], k=9)
+    assert all(np.array_equal(a, b) for a, b in zip(got, expected))
+    assert later.n == 2000 and np.array_equal(later.data, points)
+    broken = TreeInBackground(np.zeros((3, 3, 3)))  # not (N, 3): cKDTree refuses it
+    with pytest.raises(ValueError):
+        broken.query(points[:1], k=1)
+    try:
+        set_query_threads(1)  # a worker process: built at once, no thread
+        assert not isinstance(kdtree_soon(points), TreeInBackground)
+        set_query_threads(2)
+        assert isinstance(kdtree_soon(points), TreeInBackground)
+    finally:
+        set_query_threads(None)
+
+
 
 def _ring(radius_m: float, step_deg: float) -> np.ndarray:
     angles = np.deg2rad(np.arange(0, 360, step_deg))

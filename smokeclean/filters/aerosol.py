@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smokeclean.filters.neighbors import kdtree, query_workers
+from smokeclean.filters.neighbors import kdtree, kdtree_soon, query_workers
 
 
 @dataclass(frozen=True)
@@ -91,10 +91,18 @@ def local_extent(points: np.ndarray, neighbours: np.ndarray) -> tuple[np.ndarray
     Closed form for symmetric 3 x 3 matrices A: with q = tr(A) / 3, p = sqrt(tr((A - qI)^2) / 6),
     B = (A - qI) / p and phi = arccos(det(B) / 2) / 3, lambda_1 = q + 2 p cos(phi) and
     lambda_3 = q + 2 p cos(phi + 2 pi / 3).
+
+    Each coordinate is gathered into its own contiguous (M, k) array (half the time of
+    gathering (M, k, 3) rows); the centroid is summed neighbour by neighbour, in the order of a
+    mean over the middle axis of (M, k, 3), so the result is the same to the last bit.
     """
-    q = points[neighbours]
-    q -= q.mean(axis=1, keepdims=True)
-    x, y, z = q[..., 0], q[..., 1], q[..., 2]
+    planes = np.ascontiguousarray(points.T)
+    x, y, z = planes[0][neighbours], planes[1][neighbours], planes[2][neighbours]
+    for coordinate in (x, y, z):
+        total = coordinate[:, 0].copy()
+        for column in range(1, coordinate.shape[1]):
+            total += coordinate[:, column]
+        coordinate -= (total / coordinate.shape[1])[:, None]
     a, d, f = (x * x).mean(1), (y * y).mean(1), (z * z).mean(1)
     b, c, e = (x * y).mean(1), (x * z).mean(1), (y * z).mean(1)
     mean = (a + d + f) / 3
@@ -219,12 +227,11 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                  int((seed & is_dense).sum()), int((seed & is_sparse).sum()), is_sparse[seed])
 
 
-def direction_tree(points: np.ndarray, ranges_m: np.ndarray):
+def direction_tree(points: np.ndarray, ranges_m: np.ndarray, *, soon: bool = False):
     """A k-d tree of the points' directions (unit vectors p / r from the sensor origin): the
-    range image of an unorganised scan."""
-    from scipy.spatial import cKDTree
-
-    return cKDTree(points / np.maximum(ranges_m, 1e-12)[:, None], balanced_tree=False)
+    range image of an unorganised scan; with ``soon``, built in the background
+    (:func:`kdtree_soon`)."""
+    return (kdtree_soon if soon else kdtree)(points / np.maximum(ranges_m, 1e-12)[:, None])
 
 
 def _around(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, k: int,

@@ -10,6 +10,7 @@ do, and the 2D ROR needs them: a vertical pole projects onto one spot of the XY 
 from __future__ import annotations
 
 import os
+import threading
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -43,6 +44,36 @@ def kdtree(points: np.ndarray) -> cKDTree:
     from scipy.spatial import cKDTree
 
     return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
+class TreeInBackground:
+    """:func:`kdtree` of ``points`` built in a thread (scipy releases the GIL while it builds)
+    while the caller goes on; its attributes (``query``, ``data``, ``n``) wait for the tree."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        self._tree: cKDTree | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._build, args=(points,), daemon=True)
+        self._thread.start()
+
+    def _build(self, points: np.ndarray) -> None:
+        try:
+            self._tree = kdtree(points)
+        except BaseException as error:  # raised again where the tree is used
+            self._error = error
+
+    def __getattr__(self, name: str):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return getattr(self._tree, name)
+
+
+def kdtree_soon(points: np.ndarray) -> cKDTree | TreeInBackground:
+    """:func:`kdtree` of ``points``, built in the background (:class:`TreeInBackground`) when
+    the queries may use more than one thread (:func:`query_workers` != 1), else at once (a
+    worker process, one thread per query)."""
+    return kdtree(points) if query_workers() == 1 else TreeInBackground(points)
 
 
 def neighbor_distances(tree: cKDTree, queries: np.ndarray, k: int,

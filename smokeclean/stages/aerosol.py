@@ -40,7 +40,7 @@ from smokeclean.filters.intensity_gate import (
     range_compensated,
     reference_intensity,
 )
-from smokeclean.filters.neighbors import kdtree
+from smokeclean.filters.neighbors import kdtree, kdtree_soon
 from smokeclean.filters.radius import azimuth_ratios, azimuth_resolution_rad
 from smokeclean.filters.seed_groups import TileGroups, resolve_groups, tile_groups
 from smokeclean.filters.weibull import WeibullFit
@@ -246,6 +246,8 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
     ``front_ratio``; maps have none."""
     ranges = scan.ranges_m[index]
     values = scan.intensity[index]
+    points = scan.positions[index]
+    tree = kdtree_soon(points)  # built while the gate is fitted
     compensated = _compensates(values, ranges, cfg)
     if compensated:
         values = range_compensated(values, ranges)
@@ -257,8 +259,6 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
         return None, AerosolDetails(gate.branch, gate_seen=seen)
     if geometry:
         threshold = sparse_threshold = np.inf
-    points = scan.positions[index]
-    tree = kdtree(points)
     alpha = cfg.beam_spacing_rad or azimuth_resolution_rad(points, scan.ranges_xy_m[index],
                                                            sample=500, tree=tree)
     floor = cfg.surface_floor_m
@@ -322,8 +322,8 @@ def _floor_summary(floor: float | np.ndarray, candidates: np.ndarray) -> float:
 
 def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> StageOutput:
     points, ranges = scan.positions[index], scan.ranges_m[index]
-    directions = direction_tree(points, ranges) if cfg.front_ratio or cfg.through_front \
-        else None
+    directions = direction_tree(points, ranges, soon=True) \
+        if cfg.front_ratio or cfg.through_front else None  # built while the seeds are found
     seeds, details = seeds_of(scan, index, cfg, directions=directions)
     if seeds is None:
         return StageOutput.keep_all(len(index), UNTESTED, details)
