@@ -40,6 +40,7 @@ resolves them once over the whole map.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -205,13 +206,12 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                       np.ones(len(band_sparse), dtype=bool)]
     is_dense = ~is_sparse  # near, dark and not sparse: the volume test
     gate = np.where(is_sparse, sparse_threshold, threshold)
-    brightest = values[nbr[:, :k_context]].max(axis=1)
+    brightest = row_max(values[nbr[:, :k_context]])
     context = (brightest <= np.maximum(context_ratio * gate, context_min)) | geometry_only
-    neighbours = np.where(context[:, None], nbr, tested[:, None])
     thick = np.ones(len(tested), dtype=bool)
     rows = np.flatnonzero(is_dense & context)
     floor = floor_m[tested[rows]] if np.ndim(floor_m) else floor_m
-    around = neighbours[rows]
+    around = nbr[rows]
     extent = local_extent(points, around)
     thick[rows] = extent[1] > np.maximum(thickness * spacing[tested[rows]], noise_multiple * floor)
     if min_volume_ratio:
@@ -222,9 +222,20 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
         thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio,
                                tree=directions)
     seed = context & thick
-    own = neighbours == tested[:, None]
-    return Seeds(wide, tested[seed], np.where(own, -1, neighbours)[seed],
+    listed = nbr[seed]
+    return Seeds(wide, tested[seed], np.where(listed == tested[seed][:, None], -1, listed),
                  int((seed & is_dense).sum()), int((seed & is_sparse).sum()), is_sparse[seed])
+
+
+def row_max(values: np.ndarray) -> np.ndarray:
+    """The largest value of each row of an (M, k) array, one column at a time (k passes over M
+    values are faster than M reductions of k; the same values)."""
+    return functools.reduce(np.maximum, values.T)
+
+
+def row_min(values: np.ndarray) -> np.ndarray:
+    """The smallest value of each row of an (M, k) array (:func:`row_max`)."""
+    return functools.reduce(np.minimum, values.T)
 
 
 def direction_tree(points: np.ndarray, ranges_m: np.ndarray, *, soon: bool = False):
@@ -250,7 +261,7 @@ def in_front(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *, k
     :func:`direction_tree` of ``points``."""
     if len(queries) == 0 or len(points) <= k:
         return np.zeros(len(queries), dtype=bool)
-    return ranges_m[queries] < ratio * _around(points, ranges_m, queries, k, tree).max(axis=1)
+    return ranges_m[queries] < ratio * row_max(_around(points, ranges_m, queries, k, tree))
 
 
 def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *,
@@ -269,7 +280,7 @@ def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, 
         return np.zeros(len(queries), dtype=bool)
     r_around = _around(points, ranges_m, queries, k, tree)
     r = ranges_m[queries]
-    return (r >= back_ratio * r_around.max(axis=1)) & (r_around.min(axis=1) < front_ratio * r)
+    return (r >= back_ratio * row_max(r_around)) & (row_min(r_around) < front_ratio * r)
 
 
 def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarray,
