@@ -13,17 +13,23 @@ Then, each timed as a subprocess:
   drive, so the temporal decision sees an odd world; what is timed is its cost);
 * the same command again: the rerun of a finished session, as a fraction of the first run;
 * ``smokeclean batch --dask local``: scans per second on a local Dask cluster;
+* each of ``--jobs`` (e.g. ``1,2``) in turn for the first three;
 * the peer: one Python process that reads each scan with Open3D, runs
   ``remove_radius_outlier(6, 0.15)`` and writes the kept and removed points as PCD.
 
     python scripts/bench_batch.py                       # vlp16 and os1-64, 300 scans each
     python scripts/bench_batch.py --sensors vlp16 --scans 600
     python scripts/bench_batch.py --sensors vlp16 --scans 1000 --no-dask --no-peer
+    python scripts/bench_batch.py --scans 200 --jobs 1,2 --no-peer
+
+Wall seconds and scans per second, and the CPU time of the command and its workers per scan
+(steadier than wall time on a shared machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -71,13 +77,17 @@ def build_session(folder: Path, sensor: str, scans: int, distinct: int,
     return folder
 
 
-def timed(command: list[str]) -> float:
+def timed(command: list[str]) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of the process and its workers) of one subprocess."""
+    before = os.times()
     started = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
     seconds = time.perf_counter() - started
+    after = os.times()
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(command)} failed:\n{done.stderr[-2000:]}")
-    return seconds
+    return seconds, (after.children_user - before.children_user + after.children_system
+                     - before.children_system)
 
 
 def peak_rss_mb() -> float:
@@ -96,6 +106,9 @@ def main(argv=None) -> int:
     parser.add_argument("--aerosol", default="smoke+dust",
                         help="the sessions' aerosol (smoke+dust: the drone's dust around the "
                              "sensor, the heaviest case)")
+    parser.add_argument("--jobs", default="",
+                        help="comma-separated -j values to time (default: the command's own, "
+                             "every core)")
     parser.add_argument("--no-dask", action="store_true")
     parser.add_argument("--no-peer", action="store_true",
                         help="leave out the peer (the slowest run by far)")
@@ -104,40 +117,45 @@ def main(argv=None) -> int:
     from smokeclean.tables import markdown_table
 
     smokeclean = [sys.executable, "-m", "smokeclean"]
+    jobs = [j.strip() for j in args.jobs.split(",") if j.strip()] or [None]
     rows = []
+
+    def row(sensor: str, run: str, wall_cpu: tuple[float, float], note: str = "",
+            rate: bool = True) -> None:
+        wall, cpu = wall_cpu
+        rows.append([sensor, run, f"{args.scans / wall:.1f}" if rate else "", f"{wall:.2f}",
+                     f"{1e3 * cpu / args.scans:.0f}", note])
+
     with tempfile.TemporaryDirectory() as tmp:
         for sensor in args.sensors.split(","):
             session = build_session(Path(tmp) / sensor / "session", sensor, args.scans,
                                     args.distinct, args.aerosol)
-            out = Path(tmp) / sensor / "out"
-            alone = timed([*smokeclean, "batch", str(session), "-o", str(out) + "-alone",
-                           "--no-temporal"])
-            rows.append([sensor, "smokeclean batch --no-temporal (each scan alone, all cores)",
-                         f"{args.scans / alone:.1f}", f"{alone:.1f}", ""])
-            first = timed([*smokeclean, "batch", str(session), "-o", str(out)])
-            rerun = timed([*smokeclean, "batch", str(session), "-o", str(out)])
-            rows.append([sensor, "smokeclean batch (default, temporal evidence, all cores)",
-                         f"{args.scans / first:.1f}", f"{first:.1f}",
-                         f"{first / alone:.2f} x the time of --no-temporal; peak RSS of one "
-                         f"process so far {peak_rss_mb():.0f} MB"])
-            rows.append([sensor, "smokeclean batch, rerun of the finished session",
-                         "", f"{rerun:.2f}", f"{100 * rerun / first:.1f} % of the first run"])
+            for j in jobs:
+                flag, name = (["-j", j], f"-j {j}") if j else ([], "all cores")
+                out = Path(tmp) / sensor / f"out-j{j}"
+                alone = timed([*smokeclean, "batch", str(session), "-o", str(out) + "-alone",
+                               "--no-temporal", *flag])
+                row(sensor, f"smokeclean batch --no-temporal (each scan alone, {name})", alone)
+                first = timed([*smokeclean, "batch", str(session), "-o", str(out), *flag])
+                rerun = timed([*smokeclean, "batch", str(session), "-o", str(out), *flag])
+                row(sensor, f"smokeclean batch (default, temporal evidence, {name})", first,
+                    f"{first[0] / alone[0]:.2f} x the time of --no-temporal; peak RSS of one "
+                    f"process so far {peak_rss_mb():.0f} MB")
+                row(sensor, "smokeclean batch, rerun of the finished session", rerun,
+                    f"{100 * rerun[0] / first[0]:.1f} % of the first run", rate=False)
             if not args.no_dask:
-                dask = timed([*smokeclean, "batch", str(session), "-o", str(out) + "-dask",
-                              "--dask", "local"])
-                rows.append([sensor, "smokeclean batch --dask local", f"{args.scans / dask:.1f}",
-                             f"{dask:.1f}", ""])
+                dask = timed([*smokeclean, "batch", str(session), "-o",
+                              str(Path(tmp) / sensor / "out-dask"), "--dask", "local"])
+                row(sensor, "smokeclean batch --dask local", dask)
             if args.no_peer:
                 continue
             peer = timed([sys.executable, "-c", PEER, str(session / "scans"),
                           str(Path(tmp) / sensor / "peer")])
-            rows.append([sensor, "peer: Open3D read + ROR(6, 0.15) + write, one process",
-                         f"{args.scans / peer:.1f}", f"{peer:.1f}",
-                         f"smokeclean {peer / first:.2f}x faster"])
+            row(sensor, "peer: Open3D read + ROR(6, 0.15) + write, one process", peer)
     print(f"Batch throughput, {args.scans}-scan sessions (tunnel, {args.aerosol}), whole process "
           "(start, read, clean, write)\n")
-    print(markdown_table(["sensor", "run", "scans/s", "seconds", "note"], rows,
-                         [False, False, True, True, False]))
+    print(markdown_table(["sensor", "run", "scans/s", "wall s", "CPU ms/scan", "note"], rows,
+                         [False, False, True, True, True, False]))
     return 0
 
 
