@@ -9,9 +9,11 @@ and the first real snow and dust frames of ``../shared/data`` when present.
 
     python scripts/profile_scan.py                      # every kind, 7 repeats
     python scripts/profile_scan.py --kinds vlp16,real-snow --repeats 15
+    python scripts/profile_scan.py --instructions   # instructions per run (callgrind)
 
-CPU time is steadier than wall time on a shared machine; ``valgrind --tool=callgrind`` counts
-instructions, steadier still (docs/profile.md).
+CPU time is steadier than wall time on a shared machine; ``--instructions`` counts the
+instructions of one run per kind under ``valgrind --tool=callgrind``, the same whatever else
+the machine runs (about a minute per kind; docs/profile.md).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ STEPS = [
     ("smokeclean.filters.radius", "azimuth_ratios", "alpha: 1-nn of 500 sampled points"),
     ("smokeclean.filters.aerosol", "nearest_others",
      "k-nn queries of the candidates (and samples)"),
-    ("smokeclean.filters.aerosol", "local_thickness", "thickness: smallest eigenvalues"),
+    ("smokeclean.filters.aerosol", "local_extent", "thickness: eigenvalues of the neighbourhoods"),
     ("smokeclean.filters.aerosol", "_around", "direction queries (in front, seen through)"),
     ("smokeclean.filters.aerosol", "resolve_seeds", "components and join"),
 ]
@@ -103,6 +105,56 @@ def scans(kinds: list[str], real: Path):
                 print(f"{kind}: skipped, {real / kind} holds no frames", file=sys.stderr)
 
 
+def instrumented_run(kind: str, real: Path, preset: str) -> None:
+    """Under callgrind (started with instrumentation off): one warm-up run, then one run with
+    the instrumentation switched on (``callgrind_control -i``), so the count leaves out the
+    start, the imports and the reading."""
+    import subprocess
+
+    from smokeclean.config import resolve
+    from smokeclean.pipeline import preload, run
+
+    _, config = resolve(preset)
+    preload()
+    [(_, cloud)] = list(scans([kind], real))
+    run(cloud, config)
+    subprocess.run(["callgrind_control", "-i", "on", str(os.getpid())], capture_output=True)
+    time.sleep(0.5)  # callgrind reads the command between basic blocks
+    run(cloud, config)
+    subprocess.run(["callgrind_control", "-i", "off", str(os.getpid())], capture_output=True)
+
+
+def _millions(annotated: str, pattern: str) -> float:
+    """The instructions [millions] of the ``callgrind_annotate`` lines matching ``pattern``."""
+    import re
+
+    return sum(int(m.group(1).replace(",", "")) for m in re.finditer(
+        r"^\s*([\d,]+) \([^)]*\)\s+\S*" + pattern, annotated, re.M)) / 1e6
+
+
+def instructions(kinds: list[str], real: Path, preset: str) -> list[list[str]]:
+    """Rows (kind, M instructions per run, of which in k-d tree queries and builds) of one run
+    per kind under ``valgrind --tool=callgrind``."""
+    import subprocess
+    import tempfile
+
+    rows = []
+    for kind in kinds:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "callgrind.out"
+            subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no",
+                            f"--callgrind-out-file={out}", sys.executable, __file__,
+                            "--instrumented-run", kind, "--real", str(real), "--preset",
+                            preset], check=True, capture_output=True)
+            text = subprocess.run(["callgrind_annotate", str(out)], check=True,
+                                  capture_output=True, text=True).stdout
+
+        totals = [_millions(text, pattern) for pattern in
+                  ("PROGRAM TOTALS", r".*query_single_point", r".*build\(ckdtree")]
+        rows.append([kind, *(f"{t:.0f}" for t in totals)])
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kinds", default="vlp16,os1-64,os0-128,real-snow,real-dust")
@@ -110,7 +162,24 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", default="default")
     parser.add_argument("--real", type=Path, default=REAL,
                         help="folder with real-snow/ and real-dust/ (default ../shared/data)")
+    parser.add_argument("--instructions", action="store_true",
+                        help="count instructions per run with valgrind's callgrind instead")
+    parser.add_argument("--instrumented-run", metavar="KIND", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
+    if args.instrumented_run:
+        instrumented_run(args.instrumented_run, args.real, args.preset)
+        return 0
+
+    from smokeclean.tables import markdown_table
+
+    if args.instructions:
+        print(f"`{args.preset}`, millions of instructions per run (callgrind), one query "
+              "thread\n")
+        print(markdown_table(["scan", "whole run", "k-d tree queries", "k-d tree builds"],
+                             instructions(kinds, args.real, args.preset),
+                             [False, True, True, True]))
+        return 0
 
     from smokeclean.config import resolve
     from smokeclean.pipeline import preload, run
@@ -121,8 +190,7 @@ def main(argv=None) -> int:
     clock = StepClock()
     steps = install(clock)
     kinds, columns, totals = [], [], []
-    for kind, cloud in scans([k.strip() for k in args.kinds.split(",") if k.strip()],
-                              args.real):
+    for kind, cloud in scans(kinds, args.real):
         run(cloud, config)
         per_run, whole = [], []
         for _ in range(args.repeats):
