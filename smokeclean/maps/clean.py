@@ -40,7 +40,6 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
-from itertools import repeat
 
 import numpy as np
 
@@ -213,8 +212,13 @@ class _TileRunner:
             self.shared = self.stack.enter_context(shared_arrays(run.arrays.open()))
             self.pool = self.stack.enter_context(worker_pool(self.jobs, self.start_method))
         shared = dataclasses.replace(run, arrays=self.shared)
-        for value in self.pool.map(function, repeat(shared), tasks, chunksize=1):
-            yield value
+        # the largest tiles first, so that no worker is left with a large one at the end of
+        # the pass; the outcomes are still yielded in the order of ``tasks``
+        futures = [None] * len(tasks)
+        for i in sorted(range(len(tasks)), key=lambda i: -len(tasks[i].tile.points)):
+            futures[i] = self.pool.submit(function, shared, tasks[i])
+        for future in futures:
+            yield future.result()
             self.advance(1)
 
 
@@ -416,17 +420,20 @@ def clean_map(cloud: Cloud, config: Config, trajectory_positions_m: np.ndarray |
     fitted, seen = {}, {}
     with ExitStack() as stack:
         runner = _TileRunner(jobs, start_method, stack, advance)
+        fit_tiles = None
         if fitting:
             fit_tiles = make_tiles(x, y, max(tile_size_m, KNN_BOUND_M), KNN_BOUND_M)
             fitted, seen = _fit_pass(run, fit_tiles, fitting, runner)
-            del fit_tiles
             config = dataclasses.replace(config, **{
                 name: dataclasses.replace(getattr(config, name), **values)
                 for name, values in fitted.items()})
         r_min = config.range.min_range_m if config.range.split else None
         halo = max(_reach_of(config, Reach(max_range, np.deg2rad(0.2), r_min)), KNN_BOUND_M)
         run = dataclasses.replace(run, config=config, halo_m=halo)
-        tiles = make_tiles(x, y, max(tile_size_m, halo), halo)
+        # the fit pass's tiles serve again when the halo is the same (default: the 1 m bound)
+        tiles = fit_tiles if fit_tiles is not None and halo == KNN_BOUND_M \
+            else make_tiles(x, y, max(tile_size_m, halo), halo)
+        del fit_tiles
         codes = np.zeros(len(cloud), dtype=np.uint8)
         for segment in _segments(config, have):
             codes = _apply_pass(run, tiles, codes, segment, runner, per_stage, notes)
