@@ -39,6 +39,25 @@ def test_tiles_cover_every_point_once_and_halos_reach_far_enough():
         assert set(near.tolist()) <= inside
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_tile_halos_hold_exactly_the_points_in_the_widened_box(dtype):
+    """A tile's halo is every point of the other cells within halo_m of its core's cell (the
+    box [x_lo - h, x_hi + h) x [y_lo - h, y_hi + h)), also the points on the box's edges."""
+    rng = np.random.default_rng(1)
+    on_grid = rng.integers(0, 201, (3000, 2)) * 0.5  # many points on the cells' and boxes' edges
+    xy = np.vstack([on_grid, rng.uniform(0, 100, (3000, 2))]).astype(dtype)
+    size, halo = 10.0, 2.0
+    tiles = make_tiles(xy[:, 0], xy[:, 1], size, halo)
+    x, y = xy[:, 0].astype(np.float64), xy[:, 1].astype(np.float64)
+    x0, y0 = x.min(), y.min()
+    for tile in tiles:
+        i, j = tile.cell
+        box = ((x >= x0 + i * size - halo) & (x < x0 + i * size - halo + size + 2 * halo)
+               & (y >= y0 + j * size - halo) & (y < y0 + j * size - halo + size + 2 * halo))
+        box[tile.core] = False
+        assert sorted(tile.points[len(tile.core):].tolist()) == np.flatnonzero(box).tolist()
+
+
 @pytest.fixture(scope="module")
 def session_map() -> tuple[Cloud, np.ndarray]:
     """The bundled session map (15k points, 8 x 9 m) and its trajectory."""

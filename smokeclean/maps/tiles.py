@@ -60,6 +60,8 @@ def make_tiles(x: np.ndarray, y: np.ndarray, size_m: float, halo_m: float) -> li
     ends = np.r_[starts[1:], len(key)]
     by_cell = {divmod(int(key[s]), columns): order[s:e] for s, e in zip(starts, ends)}
     del key
+    border = {cell: _border(x, y, points, x0 + cell[0] * size_m, y0 + cell[1] * size_m,
+                            size_m, halo_m) for cell, points in by_cell.items()}
     tiles = []
     for (i, j), core in by_cell.items():
         # float64 bounds (strong scalars), so float32 coordinates compare in float64
@@ -68,7 +70,7 @@ def make_tiles(x: np.ndarray, y: np.ndarray, size_m: float, halo_m: float) -> li
         halo = []
         for di in (-1, 0, 1):
             for dj in (-1, 0, 1):
-                neighbour = by_cell.get((i + di, j + dj))
+                neighbour = border.get((i + di, j + dj))
                 if neighbour is None or (di == 0 and dj == 0):
                     continue
                 px, py = x[neighbour], y[neighbour]
@@ -76,6 +78,18 @@ def make_tiles(x: np.ndarray, y: np.ndarray, size_m: float, halo_m: float) -> li
         points = np.concatenate([core, *halo]) if halo else core
         tiles.append(Tile((i, j), core, points))
     return tiles
+
+
+def _border(x: np.ndarray, y: np.ndarray, points: np.ndarray, x_lo: float, y_lo: float,
+            size_m: float, halo_m: float) -> np.ndarray:
+    """The points of a cell (map order kept) that can lie in a neighbouring tile's halo: within
+    ``halo_m`` of one of the cell's edges, with a margin far wider than the rounding of the
+    edges, so the exact test of each tile's box sees every point it would see in the cell."""
+    margin = halo_m + 1e-6 * (1.0 + abs(x_lo) + abs(y_lo) + size_m)
+    px, py = x[points], y[points]
+    near = (px < x_lo + margin) | (px >= x_lo + size_m - margin)
+    near |= (py < y_lo + margin) | (py >= y_lo + size_m - margin)
+    return points[near]
 
 
 def _cell(values: np.ndarray, origin: float, size_m: float) -> np.ndarray:
