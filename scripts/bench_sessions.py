@@ -4,19 +4,19 @@ today) against temporal evidence (:mod:`smokeclean.temporal`), pooled per sessio
 
 THE SPLIT (whole factors held out, each set fixed before the tuning it guards). TUNING uses
 only the VLP-16 and HDL-32 sensors, the tunnel and yard scenes, and smoke, dust and snow. SEEN
-were the first held-out set: every session in it has at least one factor never seen in TUNING
-(the OS1-64 or VLP-32C sensor, OS1-64 with the ouster photon-signal model, the junction or road
-scene, or haze); its results were read while the temporal module was written, so it is tuning
-data now, and is reported only for reference. HELD_OUT is the fresh set, declared before any of
-the session-level work was tuned: new seeds (300 and up), and combinations of sensor, scene,
-aerosol and movers found in neither TUNING nor SEEN, among them a sensor no session had
-(OS0-128), an OS1-64 with calibrated counts (the velodyne model) instead of its photon signal,
-a 20 Hz session and a robot at 2.5 m/s. The first two are the kinds the session work was asked
-for: a VLP-16 junction with people walking through smoke and dust past dark rubber, and an
-OS1-64 tunnel with the drone's dust and smoke (20 scans). Walkers and vehicles move through
-every split; dark objects (tyres, a mat, a hose of reflectivity 0.03-0.035) lie near the start
-of several sessions of each. Every sensor reports with its own intensity model unless the
-variant names one; the robot drives at 1.2 m/s, 10 scans per second, unless it says otherwise.
+holds the two earlier held-out sets, both read while the temporal and session-level work was
+written, so they are tuning data now and reported only for reference: the first (seeds 200 and
+up: the OS1-64 or VLP-32C sensor, the OS1-64's photon signal, the junction or road scene, haze)
+and the second (seeds 300 and up: the OS0-128, an OS1-64 with calibrated counts, a 20 Hz
+session, a robot at 2.5 m/s). HELD_OUT is the third set, declared before the work on movers,
+clean sessions and per-stretch decisions was tuned: new seeds (400 and up) and crossings of
+sensor, scene and aerosol in no other split, among them a session with no aerosol at all (an
+HDL-32 road with people and two vehicles), a 15 Hz session, a robot at 0.6 m/s and one at
+1.8 m/s, the legacy intensity model on a VLP-32C, and the OS0-128 in a smoky tunnel; 12 to 20
+scans each so that the set runs in about ten minutes. Walkers and vehicles move through every
+split; dark objects (tyres, a mat, a hose of reflectivity 0.03-0.035) lie near the start of
+several sessions of each. Every sensor reports with its own intensity model unless the variant
+names one; the robot drives at 1.2 m/s, 10 scans per second, unless it says otherwise.
 
 Single-scan: ``pipeline.run`` on every scan with its velocity from the poses (central
 differences, smoothed over a second) and, for presets with an adaptive r_min, r_min chosen once
@@ -111,8 +111,7 @@ SEEN = (
     Variant("os1-64", "yard", "dust", 0, 1, False, 30, 207),
     Variant("vlp16", "road", "dust+snow", 3, 0, False, 30, 208),
     Variant("vlp32c", "junction", "smoke+haze", 3, 0, True, 30, 209),
-)
-HELD_OUT = (
+    # the second held-out set, seen since its results were read
     Variant("vlp16", "junction", "smoke+dust", 3, 0, True, 30, 300),
     Variant("os1-64", "tunnel", "smoke+dust", 0, 0, True, 20, 301),
     Variant("hdl32", "junction", "haze+dust", 3, 0, False, 30, 302),
@@ -124,14 +123,27 @@ HELD_OUT = (
     Variant("vlp32c", "road", "dust", 2, 2, False, 30, 308, speed_mps=2.5),
     Variant("vlp16", "yard", "smoke+dust", 3, 1, True, 30, 309),
 )
-# The tenth held-out session was declared as smoke+haze in the yard, which the simulator refuses
-# (haze is a mine drift's: tunnel and junction only); it became smoke+dust before any figure of
-# it (or of the set) was read.
+# The tenth session of the second held-out set was declared as smoke+haze in the yard, which the
+# simulator refuses (haze is a mine drift's: tunnel and junction only); it became smoke+dust
+# before any figure of it (or of the set) was read.
+HELD_OUT = (
+    Variant("vlp16", "road", "smoke", 3, 1, False, 20, 400),
+    Variant("hdl32", "junction", "smoke+dust", 3, 0, True, 20, 401),
+    Variant("os1-64", "yard", "snow", 2, 1, False, 20, 402),
+    Variant("vlp32c", "tunnel", "dust", 3, 0, False, 20, 403, rate_hz=15.0),
+    Variant("os0-128", "tunnel", "smoke", 0, 0, True, 12, 404),
+    Variant("vlp16", "junction", "haze", 3, 0, False, 20, 405, speed_mps=1.8),
+    Variant("hdl32", "road", "none", 3, 2, False, 20, 406),
+    Variant("vlp32c", "yard", "dust+snow", 3, 1, False, 20, 407, intensity_model="legacy"),
+    Variant("os1-64", "road", "dust", 3, 1, False, 20, 408),
+    Variant("hdl32", "tunnel", "smoke+dust", 3, 1, False, 20, 409, speed_mps=0.6),
+)
 
 
 SPLITS = {"held-out": HELD_OUT, "seen": SEEN, "tuning": TUNING}
 LABELS = {"held-out": "HELD-OUT (results)",
-          "seen": "SEEN (the first held-out set, read while tuning; for reference, not a result)",
+          "seen": "SEEN (the earlier held-out sets, read while tuning; for reference, not a "
+                  "result)",
           "tuning": "TUNING (what the options were chosen on; for reference, not a result)"}
 
 
