@@ -67,10 +67,13 @@ def test_temporal_evidence_is_on_with_poses_and_is_the_library_decision(tmp_path
         assert report["removed_by"]["temporal"] == int((want.stage == TEMPORAL).sum())
         kept, removed = _stage_codes(session_out, row["scan"])
         assert kept == int((want.stage == KEPT).sum()) and kept + removed == row["points"]
+        assert report["temporal"]["aerosol_seen"] == want.aerosol_seen == \
+            row["temporal_aerosol_seen"]
         for name in totals:
             totals[name] += changes[name]
     assert summary["totals"]["temporal"] == {"scans": FRAMES, **{
-        f"{name}_points": count for name, count in totals.items()}}
+        f"{name}_points": count for name, count in totals.items()},
+        "no_aerosol_scans": sum(not want.aerosol_seen for want in expected)}
     assert totals["removed"] + totals["kept"] > 0  # the evidence changed something here
     assert len(json.loads((session_out / "reports" / "000003.report.json").read_text())
                ["made_from"]["window_inputs"]) == 6

@@ -39,6 +39,7 @@ class Box:
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
     intensity: float = BRIGHT
+    scattered: bool = False  # aerosol: each beam returns from a random depth inside the box
 
 
 def directions() -> tuple[np.ndarray, np.ndarray]:
@@ -61,10 +62,11 @@ def cast(x_m: float, boxes=()) -> Cloud:
     d, ring = directions()
     _, t_room = _slabs(origin, d, ROOM_M[0], ROOM_M[1])  # inside the room: its far side
     t, intensity = t_room, np.full(len(d), BRIGHT)
+    depth = np.random.default_rng(int(x_m * 1000)).random(len(d))
     for box in boxes:
         near, far = _slabs(origin, d, box.lo, box.hi)
         hit = (near <= far) & (near > 0) & (near < t)
-        t = np.where(hit, near, t)
+        t = np.where(hit, near + depth * (far - near) if box.scattered else near, t)
         intensity = np.where(hit, box.intensity, intensity)
     p = d * t[:, None]
     return Cloud.from_arrays(p.astype(np.float32), intensity=intensity.astype(np.float32),
@@ -168,14 +170,26 @@ def test_a_wall_seen_from_several_poses_is_supported_and_persistent():
     assert np.all(result.stage == KEPT)
 
 
-BLOB = Box((5.0, -0.3, 0.8), (5.4, 0.3, 1.4), DARK)
+BLOB = Box((5.0, -0.3, 0.8), (5.4, 0.3, 1.4), DARK, scattered=True)
+# Dust that a scan's own cleaning removed: the window has seen aerosol.
+DUST = Box((-6.0, -6.5, 0.5), (-5.0, -5.5, 1.5), DARK, scattered=True)
+
+
+def with_dust(xs, boxes_of, k: int):
+    """(scans, own cleanings): scan j holds boxes_of(j), scan k also DUST, which its own
+    cleaning removed."""
+    scans = [cast(x, [*boxes_of(j), *([DUST] if j == k else [])]) for j, x in enumerate(xs)]
+    owns = [own(s, in_box(s, x, DUST) if j == k else None)
+            for j, (s, x) in enumerate(zip(scans, xs))]
+    return scans, owns
 
 
 def test_a_blob_in_one_scan_only_is_seen_through_and_removed():
     """Aerosol that drifted away: a dark blob only in scan 2, kept by scan 2's own cleaning;
     the other scans' beams pass its place, so it is transient and removed (TEMPORAL)."""
-    scans = [cast(x, [BLOB] if k == 2 else []) for k, x in enumerate(XS)]
-    result = judged(scans, XS, TIMES, 2)
+    scans, owns = with_dust(XS, lambda j: [BLOB] if j == 2 else [], 0)
+    result = judged(scans, XS, TIMES, 2, owns)
+    assert result.aerosol_seen
     blob = in_box(scans[2], XS[2], BLOB)
     assert blob.sum() > 50
     ev = result.evidence
@@ -183,6 +197,16 @@ def test_a_blob_in_one_scan_only_is_seen_through_and_removed():
     assert np.all(result.stage[blob] == TEMPORAL)
     assert np.all(result.stage[~blob] == KEPT)
     assert result.changes()["removed"] == blob.sum()
+
+
+def test_a_window_whose_cleaning_removed_nothing_removes_nothing():
+    """No scan's own cleaning removed a point: the window saw no aerosol, so the blob the other
+    views see through stays (a clean stretch stays as single-scan cleaning left it)."""
+    scans = [cast(x, [BLOB] if k == 2 else []) for k, x in enumerate(XS)]
+    result = judged(scans, XS, TIMES, 2)
+    blob = in_box(scans[2], XS[2], BLOB)
+    assert np.all(result.evidence.through[blob] >= 3)
+    assert not result.aerosol_seen and np.all(result.stage == KEPT)
 
 
 def test_a_bright_blob_seen_through_stays_when_it_is_too_small_to_be_a_body():
@@ -221,24 +245,41 @@ def test_a_box_moving_as_one_body_is_a_moving_object_kept_or_removed_on_request(
 def test_a_bright_thing_not_found_moving_keeps_its_dark_parts():
     """A car too fast to match: in scan 2 only, bright with a dark bottom (a tyre), kept by
     scan 2's own cleaning. Not found moving, but a bright group: its dark part keeps its own
-    verdict instead of going as aerosol; the same dark part alone (no bright group) goes."""
+    verdict instead of going as aerosol."""
     car = [box_at(-0.4, bottom_m=0.3), Box((5.0, -0.4, 0.0), (5.6, 0.4, 0.3), DARK)]
-    scans = [cast(x, car if k == 2 else []) for k, x in enumerate(XS)]
-    result = judged(scans, XS, TIMES, 2)
+    scans, owns = with_dust(XS, lambda j: car if j == 2 else [], 0)
+    result = judged(scans, XS, TIMES, 2, owns)
     tyre = in_box(scans[2], XS[2], car[1]) & (scans[2].column("intensity") == DARK)
     assert tyre.sum() > 10 and not result.body.any()
-    assert np.all(result.stage == KEPT)
-    alone = [cast(x, car[1:] if k == 2 else []) for k, x in enumerate(XS)]
-    lone = judged(alone, XS, TIMES, 2)
-    assert np.all(lone.stage[in_box(alone[2], XS[2], car[1])] == TEMPORAL)
+    assert np.all(result.stage[~in_box(scans[2], XS[2], DUST)] == KEPT)
+
+
+def test_a_dark_surface_seen_through_keeps_its_own_verdict():
+    """A person in dark clothes, too dark to be a body and not matched: a surface of its own
+    scan (its neighbouring returns at nearly the same range), so what its own cleaning kept
+    stays; the same place filled with scattered returns (aerosol) goes."""
+    person = Box((5.0, -0.4, 0.0), (5.4, 0.4, 1.8), DARK)
+    scans, owns = with_dust(XS, lambda j: [person] if j == 2 else [], 0)
+    body = in_box(scans[2], XS[2], person)
+    result = judged(scans, XS, TIMES, 2, owns)
+    assert body.sum() > 50 and np.all(result.evidence.through[body] >= 2)
+    assert result.aerosol_seen and np.all(result.stage[body] == KEPT)
+    smoke = Box(person.lo, person.hi, DARK, scattered=True)
+    scans, owns = with_dust(XS, lambda j: [smoke] if j == 2 else [], 0)
+    result = judged(scans, XS, TIMES, 2, owns)
+    assert (result.stage[in_box(scans[2], XS[2], smoke)] == TEMPORAL).mean() > 0.9
 
 
 def test_a_dark_blob_moving_like_aerosol_is_not_a_body():
-    """The same motion but dark: aerosol, not a body: removed."""
+    """The same motion but dark and scattered: aerosol, not a body: removed."""
     ys = [-2.0 + 2.0 * t for t in TIMES]
-    scans = [cast(x, [box_at(y, DARK)]) for x, y in zip(XS, ys)]
+
+    def blob(y):
+        return Box(box_at(y).lo, box_at(y).hi, DARK, scattered=True)
+
+    scans, owns = with_dust(XS, lambda j: [blob(ys[j])], 0)
     box = in_box(scans[2], XS[2], box_at(ys[2]))
-    result = judged(scans, XS, TIMES, 2)
+    result = judged(scans, XS, TIMES, 2, owns)
     assert not result.body.any()
     assert (result.stage[box] == TEMPORAL).mean() > 0.9
 
@@ -329,8 +370,8 @@ def test_sliding_holds_only_what_the_windows_need():
 def test_clean_session_partitions_every_scan_and_drops_what_it_no_longer_needs():
     xs = np.arange(8) * 0.3
     times = np.arange(8) * 0.25
-    scans = [cast(x, [BLOB] if k == 3 else []) for k, x in enumerate(xs)]
-    results = list(clean_session(((s, own(s)) for s in scans), np.stack([pose(x) for x in xs]),
+    scans, owns = with_dust(xs, lambda j: [BLOB] if j == 3 else [], 3)
+    results = list(clean_session(zip(scans, owns), np.stack([pose(x) for x in xs]),
                                  times, window_s=0.6, views=2))
     assert len(results) == 8
     for scan, result in zip(scans, results):
@@ -345,14 +386,14 @@ def test_clean_session_partitions_every_scan_and_drops_what_it_no_longer_needs()
 def test_the_dark_gate_reads_the_field_the_cleaning_read_as_intensity():
     """A scan whose cleaning read ``reflectivity`` as its intensity: the blob is dark there (and
     bright in ``intensity``), so it is removed; with no such field nothing is dark."""
-    scans = [cast(x, [BLOB] if k == 2 else []) for k, x in enumerate(XS)]
+    scans, dusty = with_dust(XS, lambda j: [BLOB] if j == 2 else [], 0)
     renamed = [Cloud.from_arrays(s.positions, reflectivity=s.column("intensity"),
                                  intensity=np.full(len(s), BRIGHT, np.float32),
                                  ring=s.column("ring")) for s in scans]
-    owns = [ReadAs(own(s).stage, "reflectivity") for s in renamed]
+    owns = [ReadAs(o.stage, "reflectivity") for o in dusty]
     blob = in_box(renamed[2], XS[2], BLOB)
     assert np.all(judged(renamed, XS, TIMES, 2, owns).stage[blob] == TEMPORAL)
-    owns = [ReadAs(own(s).stage, None) for s in renamed]
+    owns = [ReadAs(o.stage, None) for o in dusty]
     assert np.all(judged(renamed, XS, TIMES, 2, owns).stage == KEPT)
 
 

@@ -237,10 +237,13 @@ def _temporal_line(run) -> str:
     counts = [report["temporal"] for report in run.reports.values() if "temporal" in report]
     kept, removed, moving = (sum(c[f"{name}_points"] for c in counts)
                              for name in ("kept", "removed", "moving"))
+    quiet = sum(not c["aerosol_seen"] for c in counts)
     return (f"temporal evidence over {len(counts)} scans: kept {kept} points their own "
             f"cleaning removed, removed {removed} it kept (code 14 temporal), {moving} points "
             "of moving bodies" + (" removed (code 15 moving)" if run.plans and
-                                  run.plans[0].config.temporal.moving == "remove" else " kept"))
+                                  run.plans[0].config.temporal.moving == "remove" else " kept")
+            + (f"; {quiet} scans whose window's own cleaning removed nothing: no aerosol seen, "
+               "none removed as aerosol there" if quiet else ""))
 
 
 def _each(warnings: dict[str, list[str]]) -> list[tuple[str, str]]:

@@ -28,7 +28,8 @@ COLUMNS = ["scan", "index", "time_s", "status", "points", "removed_points", "rem
            "velocity_mps",
            "velocity_from", "r_min_m", "r_max_m", "intensity_field", "I_th", "intensity_branch",
            "milliseconds", *REMOVED_COLUMNS, "temporal_views", "temporal_kept_points",
-           "temporal_removed_points", "temporal_moving_points", "warnings"]
+           "temporal_removed_points", "temporal_moving_points", "temporal_aerosol_seen",
+           "warnings"]
 
 
 def summary_row(name: str, index: int, time_s: float | None, report: dict | None,
@@ -57,7 +58,8 @@ def summary_row(name: str, index: int, time_s: float | None, report: dict | None
         row.update(temporal_views=temporal["views"],
                    temporal_kept_points=temporal["kept_points"],
                    temporal_removed_points=temporal["removed_points"],
-                   temporal_moving_points=temporal["moving_points"])
+                   temporal_moving_points=temporal["moving_points"],
+                   temporal_aerosol_seen=temporal["aerosol_seen"])
     return row
 
 
@@ -84,7 +86,8 @@ def summary_texts(header: dict, rows: list[dict]) -> tuple[str, str]:
     if judged:
         totals["temporal"] = {"scans": len(judged), **{
             f"{name}_points": sum(r[f"temporal_{name}_points"] for r in judged)
-            for name in ("kept", "removed", "moving")}}
+            for name in ("kept", "removed", "moving")},
+            "no_aerosol_scans": sum(not r["temporal_aerosol_seen"] for r in judged)}
     data = json_safe({"schema": schema_tag(BATCH_SUMMARY), "smokeclean_version": __version__,
                       **header, "totals": totals, "scans": rows})
     buffer = io.StringIO()

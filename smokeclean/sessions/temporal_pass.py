@@ -159,6 +159,7 @@ def run_temporal_task(task: TemporalTask) -> list[Outcome]:
         window_inputs = [_read_identity(plans[read[j]], view[2]) for j, view in views.items()]
         extra = {"temporal": {**{f"{name}_points": count for name, count in
                                  temporal.changes().items()}, "views": len(usable),
+                              "aerosol_seen": temporal.aerosol_seen,
                               "milliseconds": round(temporal.milliseconds, 3)}}
         made = {"window_inputs": window_inputs}
         try:

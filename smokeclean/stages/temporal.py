@@ -60,5 +60,9 @@ class TemporalConfig(Section):
     match_m: float = option(0.15, "... and lies, shifted, within this of what a view within "
                             "0.8 s saw there", unit="m", lo=0, lo_open=True)
     match_share: float = option(0.5, "... with at least this share of its points", lo=0, hi=1)
+    surface_ratio: float = option(0.012, "a group of at least body_points candidates is a "
+                                  "surface of its own scan (solid, kept as its own cleaning "
+                                  "left it) when its neighbouring returns' ranges differ by a "
+                                  "median of at most this share of their range", lo=0)
     moving: str = option("keep", "moving bodies: keep (a robot must see people and vehicles) "
                          "or remove (map building; stage code 15)", choices=("keep", "remove"))

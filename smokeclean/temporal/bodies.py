@@ -25,9 +25,12 @@ growable points (dark or removed by the scan's own cleaning, and not persistent)
 beams beyond it at nearly the same range: the parts of a walker that the smoke around it
 darkened so much that no view saw through them.
 
-A bright group that is not found moving (a walker far away, a car too fast to match within
-0.8 s) is solid all the same: its points keep their own verdict (:mod:`.decide`), so the dark
-parts of a mover its own cleaning kept are not taken for aerosol.
+A group that is not found moving is solid all the same when it is bright (at least half its
+points: a walker far away, a car too fast to match within 0.8 s) or a surface of its own scan
+(at least ``min_points`` points whose neighbouring returns' ranges differ by a median of at
+most ``surface_ratio`` of their range, :func:`smokeclean.temporal.views.group_roughness`: a
+person in dark clothes at 7 m, 0.6 %; aerosol groups, 4 %): its points keep their own verdict
+(:mod:`.decide`), so the dark parts of a mover its own cleaning kept are not taken for aerosol.
 """
 
 from __future__ import annotations
@@ -37,7 +40,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from smokeclean.temporal.views import THROUGH, RangeImage, image_groups, image_grow, look
+from smokeclean.temporal.views import (
+    THROUGH,
+    RangeImage,
+    group_roughness,
+    image_groups,
+    image_grow,
+    look,
+)
 
 ICP_ROUNDS = 4
 # A body takes in the growable points up to this many beams beyond it.
@@ -95,19 +105,21 @@ def _moved(body: np.ndarray, moved: np.ndarray, group: np.ndarray, dt_s: float, 
 def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarray,
                   dark: np.ndarray, growable: np.ndarray, own: RangeImage, time_s: float,
                   views: list[View], *, link_m: float, min_points: int, max_speed_mps: float,
-                  support_m: float, through_m: float, match_m: float,
-                  match_share: float) -> tuple[np.ndarray, np.ndarray]:
+                  support_m: float, through_m: float, match_m: float, match_share: float,
+                  surface_ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """(moving, solid), (N,) bool each: the points of the scan's moving bodies (see the module
-    docstring), and those of the bright groups that were not found moving (too far, too fast
-    or too briefly seen to be matched; solid all the same: aerosol groups are dark).
+    docstring), and those of the groups that were not found moving (too far, too fast or too
+    briefly seen to be matched) but are bright or a surface: solid all the same.
     ``ranges_m``: the points' ranges; ``candidates``, ``dark``, ``growable``: (N,) bool;
     ``own``: the scan's range image; ``views``: the window's scans."""
     body = np.zeros(len(world), dtype=bool)
-    if (candidates & ~dark).sum() < min_points or not views:
+    if candidates.sum() < min_points or not views:
         return body, body.copy()
     group = image_groups(own, candidates, ranges_m, link_m=link_m, link_ratio=LINK_RATIO)
     inside = group >= 0
     size = np.bincount(group[inside])
+    surface = (size >= min_points) & (group_roughness(
+        own, group, ranges_m, link_m=link_m, link_ratio=LINK_RATIO) <= surface_ratio)
     bright_count = np.bincount(group[inside], ~dark[inside], minlength=len(size))
     by_gap = sorted((v for v in views if abs(v.time_s - time_s) <= MOTION_WINDOW_S),
                     key=lambda v: abs(v.time_s - time_s))
@@ -133,6 +145,7 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
                                match_share=match_share) for k, view in enumerate(by_gap))
     body[inside] = moving[group[inside]]
     solid = np.zeros(len(world), dtype=bool)
-    solid[inside] = (bright & ~moving & (bright_count >= SOLID_SHARE * size))[group[inside]]
+    solid[inside] = (~moving & ((bright & (bright_count >= SOLID_SHARE * size)) | surface)
+                     )[group[inside]]
     return image_grow(own, body, growable & ~body, ranges_m, link_m=link_m,
                       link_ratio=LINK_RATIO, steps=GROW_STEPS), solid

@@ -22,7 +22,7 @@ from smokeclean.filters.intensity_gate import (
     range_compensated,
     reference_intensity,
 )
-from smokeclean.stages import KEPT, MOVING, TEMPORAL, Partition
+from smokeclean.stages import BEYOND_R_MAX, KEPT, MOVING, TEMPORAL, Partition
 from smokeclean.stages.temporal import TemporalConfig
 from smokeclean.temporal.bodies import View, moving_bodies
 from smokeclean.temporal.decide import decide
@@ -43,14 +43,20 @@ class Prepared:
     ranges_m: np.ndarray
     milliseconds: float = 0.0
 
+    @property
+    def removed_any(self) -> bool:
+        """Whether the scan's own cleaning removed any point it judged (beyond r_max aside)."""
+        return bool(((self.stage != KEPT) & (self.stage != BEYOND_R_MAX)).any())
+
 
 @dataclass
 class TemporalResult(Partition):
     """One scan after temporal evidence: ``stage`` per point (the scan's own codes, TEMPORAL
     where the window removed a point its cleaning kept, MOVING for moving bodies when asked to
     remove them), the evidence, the moving bodies' points, the views that judged it (indices
-    into the session) and the milliseconds it cost (preparing the scan for the window and
-    judging it)."""
+    into the session), whether the scan's own cleaning or a view's removed anything
+    (``aerosol_seen``; when none did, the window removes nothing as aerosol) and the
+    milliseconds it cost (preparing the scan for the window and judging it)."""
 
     cloud: Cloud
     stage: np.ndarray
@@ -59,6 +65,7 @@ class TemporalResult(Partition):
     body: np.ndarray
     views: tuple[int, ...]
     milliseconds: float
+    aerosol_seen: bool = True
 
     def changes(self) -> dict[str, int]:
         """Points kept that the scan's cleaning removed, points removed that it kept (aerosol
@@ -110,7 +117,9 @@ def prepare(cloud: Cloud, pose: np.ndarray, time_s: float, result,
 
 def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> TemporalResult:
     """The decision on one scan from the scans of its window (:mod:`smokeclean.temporal.decide`).
-    """
+    A window in which neither the scan's own cleaning nor any view's removed a point saw no
+    aerosol: the views' seeing through is then people, vehicles and pose noise, and nothing
+    is removed as aerosol (a clean stretch stays as single-scan cleaning left it)."""
     started = time.perf_counter()
     world = scan.view.world
     evidence = scan_evidence(world, scan.ranges_m, [v.view.image for v in views.values()],
@@ -126,10 +135,15 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
                                 [v.view for v in views.values()], link_m=cfg.body_link_m,
                                 min_points=cfg.body_points, max_speed_mps=cfg.max_speed_mps,
                                 support_m=cfg.support_m, through_m=cfg.through_m,
-                                match_m=cfg.match_m, match_share=cfg.match_share)
-    stage = decide(scan.stage, evidence, dark, body, cfg, solid)
+                                match_m=cfg.match_m, match_share=cfg.match_share,
+                                surface_ratio=cfg.surface_ratio)
+    aerosol_seen = scan.removed_any or any(v.removed_any for v in views.values())
+    # no aerosol seen: no point is dark aerosol, so neither the transient rule nor the vote
+    # removes one
+    stage = decide(scan.stage, evidence, dark & aerosol_seen, body, cfg, solid)
     return TemporalResult(scan.cloud, stage, scan.stage, evidence, body, tuple(views),
-                          scan.milliseconds + (time.perf_counter() - started) * 1000)
+                          scan.milliseconds + (time.perf_counter() - started) * 1000,
+                          aerosol_seen)
 
 
 def clean_session(scans: Iterable[tuple[Cloud, object]], poses: np.ndarray, times_s: np.ndarray,

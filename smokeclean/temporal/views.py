@@ -310,6 +310,33 @@ def image_groups(image: RangeImage, members: np.ndarray, ranges_m: np.ndarray, *
     return label
 
 
+def group_roughness(image: RangeImage, label: np.ndarray, ranges_m: np.ndarray, *,
+                    link_m: float, link_ratio: float) -> np.ndarray:
+    """(max label + 1,) per group of ``label`` (from :func:`image_groups`, same links): the
+    median over its linked neighbour pairs of |r_i - r_j| / min(r_i, r_j); inf for a group
+    without a pair. A surface's neighbouring returns differ by its slope and the range noise
+    (a person at 7 m: about 0.6 %), an aerosol's by wherever each echo crossed the threshold
+    (4 %)."""
+    groups = int(label.max()) + 1 if len(label) else 0
+    roughness = np.full(groups, np.inf)
+    points = np.flatnonzero(label >= 0)
+    if not len(points):
+        return roughness
+    source, target = _linked_pairs(image, points, ranges_m, link_m=link_m,
+                                   link_ratio=link_ratio)
+    group = label[points[source]]
+    same = group == label[points[target]]
+    r_source, r_target = ranges_m[points[source[same]]], ranges_m[points[target[same]]]
+    relative = np.abs(r_source - r_target) / np.maximum(np.minimum(r_source, r_target), 1e-6)
+    group = group[same]
+    order = np.lexsort((relative, group))
+    group, relative = group[order], relative[order]
+    present, start, count = np.unique(group, return_index=True, return_counts=True)
+    low, high = start + (count - 1) // 2, start + count // 2  # the median of a sorted run
+    roughness[present] = (relative[low] + relative[high]) / 2
+    return roughness
+
+
 def image_grow(image: RangeImage, seeds: np.ndarray, allowed: np.ndarray,
                ranges_m: np.ndarray, *, link_m: float, link_ratio: float,
                steps: int) -> np.ndarray:
