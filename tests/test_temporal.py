@@ -257,13 +257,22 @@ def test_a_bright_thing_not_found_moving_keeps_its_dark_parts():
 def test_a_dark_surface_seen_through_keeps_its_own_verdict():
     """A person in dark clothes, too dark to be a body and not matched: a surface of its own
     scan (its neighbouring returns at nearly the same range), so what its own cleaning kept
-    stays; the same place filled with scattered returns (aerosol) goes."""
+    stays, and so do the few returns of a dark shred just in front of it (alone, they go);
+    the same place filled with scattered returns (aerosol) goes."""
     person = Box((5.0, -0.4, 0.0), (5.4, 0.4, 1.8), DARK)
     scans, owns = with_dust(XS, lambda j: [person] if j == 2 else [], 0)
     body = in_box(scans[2], XS[2], person)
     result = judged(scans, XS, TIMES, 2, owns)
     assert body.sum() > 50 and np.all(result.evidence.through[body] >= 2)
     assert result.aerosol_seen and np.all(result.stage[body] == KEPT)
+    shred = Box((4.5, 0.2, 1.0), (4.52, 0.3, 1.1), DARK)  # a few returns in front of it
+    scans, owns = with_dust(XS, lambda j: [person, shred] if j == 2 else [], 0)
+    result = judged(scans, XS, TIMES, 2, owns)
+    near = in_box(scans[2], XS[2], shred)
+    assert 0 < near.sum() < CFG.body_points and np.all(result.stage[near] == KEPT)
+    scans, owns = with_dust(XS, lambda j: [shred] if j == 2 else [], 0)
+    result = judged(scans, XS, TIMES, 2, owns)
+    assert np.all(result.stage[in_box(scans[2], XS[2], shred)] == TEMPORAL)  # alone: aerosol
     smoke = Box(person.lo, person.hi, DARK, scattered=True)
     scans, owns = with_dust(XS, lambda j: [smoke] if j == 2 else [], 0)
     result = judged(scans, XS, TIMES, 2, owns)

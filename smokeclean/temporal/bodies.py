@@ -31,6 +31,8 @@ points: a walker far away, a car too fast to match within 0.8 s) or a surface of
 most ``surface_ratio`` of their range, :func:`smokeclean.temporal.views.group_roughness`: a
 person in dark clothes at 7 m, 0.6 %; aerosol groups, 4 %): its points keep their own verdict
 (:mod:`.decide`), so the dark parts of a mover its own cleaning kept are not taken for aerosol.
+So are the small groups (fewer than ``min_points``) within ``FRAGMENT_M`` (0.6 m) of a body or
+a solid group: a car's glass and tyres, a walker's dark clothes broken into a few returns each.
 """
 
 from __future__ import annotations
@@ -62,6 +64,9 @@ LINK_RATIO = 0.03
 BRIGHT_SHARE = 0.25
 # A group not found moving is solid when at least this share of its points are bright.
 SOLID_SHARE = 0.5
+# A group of fewer than min_points candidates within this distance (m) of a body or a solid
+# group is solid too: the glass, tyres and dark clothes a mover's returns break up into.
+FRAGMENT_M = 0.6
 
 
 @dataclass(frozen=True)
@@ -147,5 +152,11 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
     solid = np.zeros(len(world), dtype=bool)
     solid[inside] = (~moving & ((bright & (bright_count >= SOLID_SHARE * size)) | surface)
                      )[group[inside]]
-    return image_grow(own, body, growable & ~body, ranges_m, link_m=link_m,
-                      link_ratio=LINK_RATIO, steps=GROW_STEPS), solid
+    body = image_grow(own, body, growable & ~body, ranges_m, link_m=link_m,
+                      link_ratio=LINK_RATIO, steps=GROW_STEPS)
+    fragments = inside & (size[np.maximum(group, 0)] < min_points) & ~body & ~solid
+    if fragments.any() and (body | solid).any():
+        distance, _ = cKDTree(world[body | solid]).query(
+            world[fragments], distance_upper_bound=FRAGMENT_M, workers=1)
+        solid[np.flatnonzero(fragments)[np.isfinite(distance)]] = True
+    return body, solid
