@@ -23,6 +23,8 @@ differences, smoothed over a second) and, for presets with an adaptive r_min, r_
 per second of sensor time from the first scan of the second, each scan deciding alone (as
 `batch --no-temporal --set session.decide_once=false`). ``default-once``: the same with one
 decision per session (:mod:`smokeclean.sessions.session_fit`, as `batch --no-temporal`).
+``default-stretch`` (an experiment): ``default-once`` with the session's median gate on the
+stretches where the sampled scans' own gates collapsed (the sensor inside the aerosol).
 Temporal: ``default-once`` on every scan, then :func:`smokeclean.temporal.clean_session` over
 a sliding window of the session's scans with their poses and times (as `batch` runs it).
 
@@ -39,6 +41,8 @@ module only, preparing the scan for the window and judging it, without the singl
     python scripts/bench_sessions.py --cache /tmp/bs --cost --split held-out   # cost per scan
     python scripts/bench_sessions.py --cache /tmp/bs --split tuning --methods default,default-once \
         --session-fixed range_compensation,threshold,sparse_threshold   # the gate fixed too
+    python scripts/bench_sessions.py --cache /tmp/bs --split seen --only s30 \
+        --methods default-once,default-stretch   # the session's gate where the scans' collapsed
 """
 
 from __future__ import annotations
@@ -213,34 +217,58 @@ def score_scan(scan, removed: np.ndarray) -> SessionCounts:
 def session_decided(session: SimSession, base):
     """``base`` with what `batch` fixes once per session (:mod:`smokeclean.sessions.session_fit`,
     fitted over the scans it samples)."""
-    from smokeclean.sessions.session_fit import fit_clouds, fixed_config, sample_indices
+    return session_gates(session, base)[0]
+
+
+def session_gates(session: SimSession, base):
+    """(:func:`session_decided`, {scan index: the session's median gate I_th} for the scans in a
+    stretch whose sampled scans' own gates collapsed, from the first sampled scan of the stretch
+    to the last)."""
+    from smokeclean.sessions.session_fit import (
+        collapsed_stretches,
+        fit_session,
+        fixed_config,
+        sample_indices,
+    )
 
     picks = sample_indices(len(session.scans), base.session.sample_scans)
-    return fixed_config(base, fit_clouds([session.scans[i] for i in picks], base))
+    fitted, gates = fit_session([session.scans[i] for i in picks], base)
+    collapsed = {}
+    for stretch in collapsed_stretches([str(i) for i in picks], gates):
+        for i in range(int(stretch["first"]), int(stretch["last"]) + 1):
+            collapsed[i] = stretch["session_I_th"]
+    return fixed_config(base, fitted), collapsed
 
 
-def single_scan(session: SimSession, preset: str, once: bool = False
+def single_scan(session: SimSession, preset: str, once: bool = False, stretch: bool = False
                 ) -> tuple[list[np.ndarray], list[float], list]:
     """(removed mask per scan, ms per scan, results): ``preset`` on every scan with its velocity
     and the once-a-second r_min, as `batch` runs it (``once``: with one decision per session;
-    else each scan decides alone, as `batch --set session.decide_once=false`)."""
+    else each scan decides alone, as `batch --set session.decide_once=false`; ``stretch``: the
+    scans of a stretch whose gate collapsed get the session's median gate, I_th fixed and the
+    isolated test's gate sparse_ratio times it; an experiment, not what `batch` does)."""
     import dataclasses
 
     from smokeclean.config import preset_config
     from smokeclean.pipeline import adaptive_r_min, run
     from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
-    base = preset_config(preset)
+    base, collapsed = preset_config(preset), {}
     if once:
-        base = session_decided(session, base)
+        base, collapsed = session_gates(session, base)
+    collapsed = collapsed if stretch else {}
     velocities = scan_velocities_mps(session.times, session.poses[:, :3, 3], session.times)
     adaptive = base.range.split and base.range.min_range_m is None
     firsts = once_per_second(session.times) if adaptive else [None] * len(session.scans)
     chosen: dict[int, float | None] = {}
     removed, ms, results = [], [], []
-    for scan, velocity, first in zip(session.scans, velocities, firsts):
+    for i, (scan, velocity, first) in enumerate(zip(session.scans, velocities, firsts)):
         config = dataclasses.replace(base, range=dataclasses.replace(
             base.range, velocity_mps=round(float(velocity), 6)))
+        if i in collapsed:
+            config = dataclasses.replace(config, aerosol=dataclasses.replace(
+                config.aerosol, threshold=collapsed[i],
+                sparse_threshold=config.aerosol.sparse_ratio * collapsed[i]))
         if first is not None:
             if first not in chosen:
                 chosen[first] = adaptive_r_min(session.scans[first], config)
@@ -315,8 +343,9 @@ def run_variant(variant: Variant, cache: Path | None, methods: list[str],
     for method in methods:
         if method == "temporal":
             continue
-        removed, ms, results = single_scan(session, method.removesuffix("-once"),
-                                           once=method.endswith("-once"))
+        preset = method.removesuffix("-stretch").removesuffix("-once")
+        removed, ms, results = single_scan(session, preset, once=method.endswith(
+            ("-once", "-stretch")), stretch=method.endswith("-stretch"))
         if method == "default-once":
             once_results = results
         out[method] = (pooled_counts(session, removed), ms)
@@ -374,7 +403,8 @@ def main(argv=None) -> int:
     parser.add_argument("--cache", type=Path, help="folder caching the simulated sessions")
     parser.add_argument("--methods", default=",".join(PRESETS + ("default-once", "temporal")),
                         help="comma-separated presets (PRESET-once: with one decision per "
-                        "session), and/or temporal")
+                        "session; PRESET-stretch: and the session's gate on the stretches where "
+                        "the scans' own gates collapsed), and/or temporal")
     parser.add_argument("--session-fixed", metavar="OPTION,...",
                         help="the aerosol options one decision per session fixes [default: "
                         "smokeclean.sessions.session_fit.FIXED]")

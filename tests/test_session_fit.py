@@ -11,7 +11,13 @@ from test_batch import invoke
 import smokeclean
 from smokeclean.config import preset_config
 from smokeclean.pipeline import run
-from smokeclean.sessions.session_fit import fit_clouds, fixed_config, sample_indices
+from smokeclean.sessions.session_fit import (
+    collapsed_stretches,
+    fit_clouds,
+    fit_session,
+    fixed_config,
+    sample_indices,
+)
 
 from conftest import box_tunnel_scan
 
@@ -69,3 +75,48 @@ def test_batch_puts_every_scan_of_a_session_on_one_scale(tmp_path):
     samples = [json.loads(p.read_text())["intensity_sample"]["range_compensated"]
                for p in sorted((tmp_path / "alone" / "mixed" / "reports").glob("*.report.json"))]
     assert samples == [True, True, False, True, True]
+
+
+def test_the_stretches_whose_gate_collapsed_are_found():
+    names = ["a", "b", "c", "d", "e", "f"]
+    assert collapsed_stretches(names, [4.0, 4.0, 1.0, None, 1.5, 4.0]) == [
+        {"first": "c", "last": "e", "I_th": 1.25, "session_I_th": 4.0}]
+    assert collapsed_stretches(names, [4.0, 3.0, 4.0, 2.5, 4.0, 3.5]) == []
+    assert collapsed_stretches(names[:2], [4.0, 0.5]) == []  # too few gates to tell
+
+
+def test_each_sampled_scan_keeps_its_own_gate_on_the_sessions_scale():
+    """Scans whose intensities are a fifth of the others' (the sensor inside the smoke: every
+    return attenuated) fit a gate below half the session's: a collapsed stretch."""
+    config = preset_config("default")
+    clear = [box_tunnel_scan(seed=i, beams=16, columns=512) for i in range(3)]
+    dim = []
+    for i in range(3, 5):
+        cloud = box_tunnel_scan(seed=i, beams=16, columns=512)
+        cloud.fields["intensity"] = (cloud.fields["intensity"] / 5).astype(np.float32)
+        dim.append(cloud)
+    fitted, gates = fit_session(clear + dim, config)
+    assert fitted == fit_clouds(clear + dim, config) and len(gates) == 5
+    assert all(g is not None and g > 0 for g in gates)
+    assert max(gates[3:]) < 0.5 * min(gates[:3])
+    stretches = collapsed_stretches(["0", "1", "2", "3", "4"], gates)
+    assert [(s["first"], s["last"]) for s in stretches] == [("3", "4")]
+
+
+def test_batch_says_where_the_gate_collapsed(tmp_path):
+    scans = tmp_path / "dim" / "scans"
+    scans.mkdir(parents=True)
+    for i in range(5):
+        cloud = box_tunnel_scan(seed=i, beams=16, columns=512)
+        if i >= 3:
+            cloud.fields["intensity"] = (cloud.fields["intensity"] / 5).astype(np.float32)
+        smokeclean.save(cloud, scans / f"{i:06d}.pcd")
+    out = tmp_path / "out"
+    result = invoke(scans.parent, "-o", out, "-j", "1")
+    assert result.exit_code == 0, result.output
+    assert "on sampled scans 000003 to 000004 (the sensor inside the aerosol" in result.output
+    decision = json.loads((out / "dim" / "summary.json").read_text())["session_decision"]
+    assert [(c["first"], c["last"]) for c in decision["collapsed"]] == [("000003", "000004")]
+    ledger = json.loads((out / "dim" / "reports" / "session.json").read_text())
+    assert ledger["gates"] == decision["gates"] and set(ledger["gates"]) == {
+        f"{i:06d}" for i in range(5)}

@@ -226,7 +226,10 @@ def _decision_line(decision: dict) -> str:
     gate = f", I_th {fixed['threshold']:.4g}" if "threshold" in fixed else \
         " (each scan fits its own gate on it)"
     return (f"one decision per session from {sampled} scans: intensity scale "
-            f"{decision['scale']}{gate}")
+            f"{decision['scale']}{gate}" + "".join(
+                f"; the gate fell from I_th {c['session_I_th']:.4g} to {c['I_th']:.4g} on "
+                f"sampled scans {c['first']} to {c['last']} (the sensor inside the aerosol: "
+                "low recall there)" for c in decision.get("collapsed", [])))
 
 
 def _temporal_line(run) -> str:

@@ -5,8 +5,15 @@ names it) fitted once from a sample of the session's scans and fixed for all of 
 The fit is the stage's own :class:`~smokeclean.stages.base.StageFit`, the one a map uses: each
 sampled scan gives a part (``gather``), one ``combine`` over the pooled parts returns the option
 values, and :data:`FIXED` says which of them a session fixes. A session whose sensor drives into
-smoke keeps the scale and gate of its clear stretches, which a scan inside the smoke, whose
-returns are mostly smoke, cannot tell.
+smoke keeps the scale of its clear stretches, which a scan inside the smoke, whose returns are
+mostly smoke, cannot tell.
+
+Each sampled scan's own gate (I_th from its part alone, on the session's scale) is kept too;
+the stretches of sampled scans whose gate fell below :data:`COLLAPSED_SHARE` of the session's
+median are said (:func:`collapsed_stretches`): there the sensor is inside the aerosol, the
+surfaces' reference is smoke, and single-scan recall is low. The gate is not changed there:
+the clear stretches' gate on such a stretch removes the attenuated environment and people with
+the smoke (docs/sessions.md, "One decision per session").
 """
 
 from __future__ import annotations
@@ -25,6 +32,9 @@ from smokeclean.errors import SmokecleanError
 # scale. Fixing the gate too (threshold, sparse_threshold) lost F1 on the tuning sessions
 # (docs/sessions.md, "One decision per session").
 FIXED = {"aerosol": ("range_compensation",)}
+# A sampled scan whose own gate is below this share of the session's median gate lies in a
+# stretch where the gate collapsed.
+COLLAPSED_SHARE = 0.5
 
 
 def sample_indices(scans: int, sample_scans: int) -> list[int]:
@@ -38,12 +48,21 @@ def sample_indices(scans: int, sample_scans: int) -> list[int]:
 def fit_clouds(clouds: Iterable[Cloud], config: Config) -> dict[str, dict]:
     """Stage name -> the option values of :data:`FIXED` fitted over ``clouds`` (a scan that
     cannot be cleaned, or has no intensity, gives no part); {} when nothing was fitted."""
+    return fit_session(clouds, config)[0]
+
+
+def fit_session(clouds: Iterable[Cloud], config: Config
+                ) -> tuple[dict[str, dict], list[float | None]]:
+    """(:func:`fit_clouds`, each cloud's own aerosol gate I_th on the fitted scale: None for a
+    cloud that gave no part or no gate)."""
     from smokeclean.pipeline import prepare
     from smokeclean.stages import BY_NAME
 
     stride = config.session.sample_stride
     parts: dict[str, list] = {name: [] for name in FIXED if getattr(config, name).enabled}
-    for cloud in clouds:
+    owner: list[int] = []  # the cloud of each aerosol part
+    count = 0
+    for count, cloud in enumerate(clouds, start=1):
         try:
             prepared = prepare(cloud, config)
         except SmokecleanError:
@@ -59,12 +78,40 @@ def fit_clouds(clouds: Iterable[Cloud], config: Config) -> dict[str, dict]:
             parts[stage.name].append(stage.fit.gather(
                 prepared.scan, index, np.arange(0, len(index), stride), section,
                 np.inf if bound_m is None else bound_m))
+            owner += [count - 1] if stage.name == "aerosol" else []
     fitted = {}
     for name, got in parts.items():
         if got:
             values = BY_NAME[name].fit.combine(got, getattr(config, name))
             fitted[name] = {key: values[key] for key in FIXED[name] if key in values}
-    return {name: values for name, values in fitted.items() if values}
+    fitted = {name: values for name, values in fitted.items() if values}
+    gates: list[float | None] = [None] * count
+    if parts.get("aerosol"):
+        section = fixed_config(config, fitted).aerosol
+        for cloud, part in zip(owner, parts["aerosol"]):
+            gates[cloud] = BY_NAME["aerosol"].fit.combine([part], section).get("threshold")
+    return fitted, gates
+
+
+def collapsed_stretches(names: list[str], gates: list[float | None]) -> list[dict]:
+    """The runs of consecutive sampled scans whose own gate is below COLLAPSED_SHARE of the
+    median gate (scans without a gate left out): {"first", "last" (scan names), "I_th" (their
+    median gate), "session_I_th"}."""
+    names, gates = zip(*[(n, g) for n, g in zip(names, gates) if g is not None]) \
+        if any(g is not None for g in gates) else ((), ())
+    if len(gates) < 3:
+        return []
+    median = float(np.median(gates))
+    low = [g < COLLAPSED_SHARE * median for g in gates]
+    stretches, start = [], None
+    for i, is_low in enumerate([*low, False]):
+        if is_low and start is None:
+            start = i
+        elif not is_low and start is not None:
+            stretches.append({"first": names[start], "last": names[i - 1],
+                              "I_th": float(np.median(gates[start:i])), "session_I_th": median})
+            start = None
+    return stretches
 
 
 def fixed_config(config: Config, fitted: dict[str, dict]) -> Config:
@@ -101,15 +148,19 @@ def session_decision(session, config: Config, ledger: Path, config_sha256: str
         kept = json.loads(ledger.read_text())
     except (OSError, ValueError):
         kept = None
-    if isinstance(kept, dict) and kept.get("made_from") == made_from:
-        fitted = kept["fitted"]
+    if isinstance(kept, dict) and kept.get("made_from") == made_from and "gates" in kept:
+        fitted, gates = kept["fitted"], kept["gates"]
     else:
-        fitted = fit_clouds((cloud for _, cloud, _ in session.read(refs)
-                             if not isinstance(cloud, SmokecleanError)), config)
+        read = [(ref.name, cloud) for ref, cloud, _ in session.read(refs)
+                if not isinstance(cloud, SmokecleanError)]
+        fitted, own = fit_session((cloud for _, cloud in read), config)
+        gates = dict(zip((name for name, _ in read), own))
         ledger.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(ledger) as tmp:
-            tmp.write_text(json.dumps({"made_from": made_from, "fitted": fitted}, indent=2)
-                           + "\n")
-    record = {"sampled_scans": [ref.name for ref in refs], "fixed": fitted,
-              "scale": scale_of(fitted)}
+            tmp.write_text(json.dumps({"made_from": made_from, "fitted": fitted,
+                                       "gates": gates}, indent=2) + "\n")
+    names = [ref.name for ref in refs]
+    record = {"sampled_scans": names, "fixed": fitted, "scale": scale_of(fitted),
+              "gates": gates, "collapsed": collapsed_stretches(
+                  names, [gates.get(name) for name in names])}
     return fixed_config(config, fitted), record
