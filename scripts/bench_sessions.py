@@ -217,7 +217,10 @@ def score_scan(scan, removed: np.ndarray) -> SessionCounts:
 def session_decided(session: SimSession, base):
     """``base`` with what `batch` fixes once per session (:mod:`smokeclean.sessions.session_fit`,
     fitted over the scans it samples)."""
-    return session_gates(session, base)[0]
+    from smokeclean.sessions.session_fit import fit_clouds, fixed_config, sample_indices
+
+    picks = sample_indices(len(session.scans), base.session.sample_scans)
+    return fixed_config(base, fit_clouds([session.scans[i] for i in picks], base))
 
 
 def session_gates(session: SimSession, base):
@@ -254,9 +257,10 @@ def single_scan(session: SimSession, preset: str, once: bool = False, stretch: b
     from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
     base, collapsed = preset_config(preset), {}
-    if once:
+    if stretch:
         base, collapsed = session_gates(session, base)
-    collapsed = collapsed if stretch else {}
+    elif once:
+        base = session_decided(session, base)
     velocities = scan_velocities_mps(session.times, session.poses[:, :3, 3], session.times)
     adaptive = base.range.split and base.range.min_range_m is None
     firsts = once_per_second(session.times) if adaptive else [None] * len(session.scans)
