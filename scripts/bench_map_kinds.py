@@ -18,7 +18,15 @@ The split holds out whole factors, not seeds (TUNING_* and HELD_OUT_* below):
   the road, VLP-16 in the junction; the VLP-16 yard only with the ``legacy`` intensity model),
   leaves 0.1, 0.3 and 0.4 m, aerosols and mixes not used with
   those sensors (smoke+snow, dust+haze, dust+snow), people walking through (``walkers``), one
-  session with the ``legacy`` intensity model, and aerosol loads from about 1 % to 45 %.
+  session with the ``legacy`` intensity model, and aerosol loads from about 1 % to 45 %. Its
+  per-map tables are in docs/map_kinds.md, so it is "seen" from then on, not a result;
+* second fresh held out (FRESH2_GRID, the result), declared before any tuning of the changes
+  measured on it and run once per algorithm: seeds 60-65, six sessions crossing a sensor with a
+  scene (and intensity model) in no other set (HDL-32 on the road with vehicles, VLP-32C in the
+  tunnel with dark rubber objects and, with ``legacy`` intensities, in the yard, OS0-128 in the
+  tunnel with walkers and on the road with walkers and dark objects, OS1-64 in the junction with
+  ``velodyne`` intensities), leaves 0.05-0.4 m, every map kind at least four times (FAST-LIO and
+  first-point included), every intensity model of the simulator.
 
 Each session is simulated once (SessionSpec: the drive, the aerosol, the seed) and every map of
 the grid built from it (MapSpec: kind and leaf). The aerosol load of the maps spans about 1 %
@@ -40,6 +48,7 @@ seconds of ``clean_map``; per map and pooled (counts summed).
     python scripts/bench_map_kinds.py --cache /tmp/bmk --quick    # three maps
     python scripts/bench_map_kinds.py --cache /tmp/bmk --analyse  # and why default does what
     python scripts/bench_map_kinds.py --cache /tmp/bmk --sets tuning  # only the tuning maps
+    python scripts/bench_map_kinds.py --cache /tmp/bmk --sets fresh2 --build-only  # build only
 """
 
 from __future__ import annotations
@@ -73,11 +82,15 @@ class SessionSpec:
     seed: int
     walkers: int = 0
     intensity_model: str | None = None  # None: the sensor's own
+    vehicles: int = 0
+    dark_objects: bool = False
 
     @property
     def name(self) -> str:
         extra = (f"_w{self.walkers}" if self.walkers else "") + (
-            f"_{self.intensity_model}" if self.intensity_model else "")
+            f"_{self.intensity_model}" if self.intensity_model else "") + (
+            f"_c{self.vehicles}" if self.vehicles else "") + (
+            "_dark" if self.dark_objects else "")
         return (f"{self.sensor}_{self.scene}_{self.aerosol}_f{self.frames}_v{self.speed_mps:g}"
                 f"_r{self.rate_hz:g}_s{self.seed}{extra}")
 
@@ -144,6 +157,29 @@ FRESH_GRID = [
     *_maps(S("vlp16", "yard", "dust", 30, 0.3, 10.0, 45, intensity_model="legacy"),
            {"pcl": (0.1,), "dlio": (0.3,), "liosam": (0.4,)}),
 ]
+# The second fresh set, declared before any tuning of the change measured on it (FRESH_GRID's
+# per-map tables are in docs/map_kinds.md, so it is seen from then on); see the module docstring.
+FRESH2_SEEDS = (60, 61, 62, 63, 64, 65)
+FRESH2_GRID = [
+    *_maps(S("hdl32", "road", "dust+snow", 20, 4.0, 5.0, 60, vehicles=2),
+           {"pcl": (0.2,), "first": (0.2,), "dlo": (0.25,), "liosam": (0.3,),
+            "fastlio": (None,)}),
+    *_maps(S("vlp32c", "tunnel", "smoke", 30, 1.2, 2.5, 61, dark_objects=True),
+           {"pcl": (0.05,), "first": (0.05,), "dlo": (0.4,), "dlio": (0.2,),
+            "fastlio": (None,)}),
+    *_maps(S("os0-128", "tunnel", "dust+haze", 15, 1.2, 2.5, 62, walkers=2),
+           {"pcl": (0.2,), "first": (0.2,), "dlo": (0.2,), "dlio": (0.1,),
+            "liosam": (0.1,)}),
+    *_maps(S("os1-64", "junction", "smoke+dust", 20, 1.2, 2.5, 63, intensity_model="velodyne"),
+           {"pcl": (0.15,), "first": (0.3,), "dlio": (0.3,), "liosam": (0.2,),
+            "fastlio": (None,)}),
+    *_maps(S("vlp32c", "yard", "haze+snow", 25, 3.0, 5.0, 64, intensity_model="legacy"),
+           {"pcl": (0.3,), "dlo": (0.3,), "dlio": (0.4,), "liosam": (0.4,),
+            "fastlio": (None,)}),
+    *_maps(S("os0-128", "road", "smoke", 15, 4.0, 5.0, 65, walkers=3, dark_objects=True),
+           {"first": (0.4,), "dlo": (0.15,), "dlio": (0.25,), "liosam": (0.25,),
+            "fastlio": (None,)}),
+]
 QUICK = ("pcl_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s0",
          "dlo_0.25_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20",
          "liosam_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20")
@@ -160,11 +196,19 @@ def _check_split() -> None:
             for s in TUNING_GRID + HELD_OUT_GRID}
     crossed = {(s.session.sensor, s.session.scene, s.session.intensity_model)
                for s in TUNING_GRID + HELD_OUT_GRID}
-    for spec in FRESH_GRID:
-        s = spec.session
-        assert s.seed in FRESH_SEEDS and (s.sensor, s.scene, s.intensity_model) not in crossed, \
-            spec.name
-        assert (spec.kind, spec.leaf_m, s.sensor, s.scene, s.aerosol) not in seen, spec.name
+    for grid, seeds in ((FRESH_GRID, FRESH_SEEDS), (FRESH2_GRID, FRESH2_SEEDS)):
+        for spec in grid:
+            s = spec.session
+            assert s.seed in seeds and (s.sensor, s.scene, s.intensity_model) not in crossed, \
+                spec.name
+            assert (spec.kind, spec.leaf_m, s.sensor, s.scene, s.aerosol) not in seen, \
+                spec.name
+        seen |= {(s.kind, s.leaf_m, s.session.sensor, s.session.scene, s.session.aerosol)
+                 for s in grid}
+        crossed |= {(s.session.sensor, s.session.scene, s.session.intensity_model)
+                    for s in grid}
+    kinds = [s.kind for s in FRESH2_GRID]
+    assert all(kinds.count(kind) >= 4 for kind in ALL_MAP_KINDS), kinds
 
 
 _check_split()
@@ -195,7 +239,8 @@ def load_session(cache: Path, spec: SessionSpec):
                            data["poses"], data["times"], None)
     session = simulate_session(spec.sensor, spec.scene, spec.aerosol, frames=spec.frames,
                                speed_mps=spec.speed_mps, rate_hz=spec.rate_hz, seed=spec.seed,
-                               walkers=spec.walkers, intensity_model=spec.intensity_model)
+                               walkers=spec.walkers, intensity_model=spec.intensity_model,
+                               vehicles=spec.vehicles, dark_objects=spec.dark_objects)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = list(session.scans[0].fields)
     with atomic_path(path) as tmp:
@@ -411,7 +456,8 @@ def _clean_task(args):
 
 def run(cache: Path, specs: list[MapSpec], jobs: int, presets: tuple[str, ...] = PRESETS
         ) -> tuple[list[Run], dict]:
-    """Build what is missing, clean every map; (runs, timings)."""
+    """Build what is missing, clean every map with ``presets`` (none: only build); (runs,
+    timings)."""
     from smokeclean.workers import worker_pool
 
     sessions: dict[SessionSpec, list[MapSpec]] = {}
@@ -425,8 +471,8 @@ def run(cache: Path, specs: list[MapSpec], jobs: int, presets: tuple[str, ...] =
         timings["build"] = time.perf_counter() - started
         timings["map building"] = sum(build_seconds)
         started = time.perf_counter()
-        runs = [r for rs in pool.map(_clean_task, [(cache, s, presets) for s in specs])
-                for r in rs]
+        runs = [r for rs in pool.map(_clean_task, [(cache, s, presets) for s in specs
+                                                    if presets]) for r in rs]
     timings["cleaning"] = time.perf_counter() - started
     return runs, timings
 
@@ -439,27 +485,32 @@ def main(argv=None) -> int:
     parser.add_argument("--analyse", action="store_true",
                         help="also print what default's intensity gate and geometry saw")
     parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
-    parser.add_argument("--sets", default="fresh,seen,tuning",
-                        help="which sets to run, comma-separated: fresh (the fresh held-out "
-                             "maps: the result), seen (the held-out maps of the analysis), "
-                             "tuning")
+    parser.add_argument("--sets", default="fresh2,fresh,seen,tuning",
+                        help="which sets to run, comma-separated: fresh2 (the second fresh "
+                             "held-out maps: the result), fresh (the first fresh set, seen "
+                             "since its tables were read), seen (the held-out maps of the "
+                             "analysis), tuning")
     parser.add_argument("--presets", default=",".join(PRESETS),
                         help="which presets to run, comma-separated")
+    parser.add_argument("--build-only", action="store_true",
+                        help="build the maps and print their table; clean nothing")
     args = parser.parse_args(argv)
 
-    grids = {"fresh": ("Fresh held-out maps (the result)", FRESH_GRID),
+    grids = {"fresh2": ("Second fresh held-out maps (the result)", FRESH2_GRID),
+             "fresh": ("First fresh held-out maps (seen, not a result)", FRESH_GRID),
              "seen": ("Held-out maps seen in the analysis (not a result)", HELD_OUT_GRID),
              "tuning": ("Tuning maps (what may be tuned on, not a result)", TUNING_GRID)}
     chosen = [name for name in grids if name in args.sets.split(",")]
     sets = {name: [s for s in grids[name][1] if not args.quick or s.name in QUICK]
             for name in chosen}
     specs = [s for name in chosen for s in sets[name]]
-    presets = tuple(p for p in PRESETS if p in args.presets.split(","))
+    presets = () if args.build_only else tuple(p for p in PRESETS
+                                               if p in args.presets.split(","))
     started = time.perf_counter()
     runs, timings = run(args.cache, specs, args.jobs, presets)
     print("**The maps**\n")
     print(maps_table(args.cache, specs))
-    for name in chosen:
+    for name in chosen if presets else ():
         names = {s.name for s in sets[name]}
         print()
         print(report(grids[name][0], [r for r in runs if r.map in names], sets[name]))
