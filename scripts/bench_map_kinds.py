@@ -303,12 +303,13 @@ def _near_offsets(positions: np.ndarray, scan_positions_m: np.ndarray) -> np.nda
     return positions - scan_positions_m[index]
 
 
-def clean_one(cache: Path, spec: MapSpec, presets: tuple[str, ...] = PRESETS) -> list[Run]:
+def clean_one(cache: Path, spec: MapSpec, presets: tuple[str, ...] = PRESETS,
+              overrides: dict | None = None) -> list[Run]:
     """Every preset of ``presets`` on the cached map of ``spec``, with and without its
-    trajectory."""
+    trajectory; ``overrides`` (``{"aerosol.k_nn": 24}``) change ``default`` (for tuning)."""
     import smokeclean
     from smokeclean.analysis.metrics import count
-    from smokeclean.config import preset_config
+    from smokeclean.config import preset_config, resolve
     from smokeclean.maps.clean import clean_map
     from smokeclean.sim.maps import MANIFEST
     from smokeclean.trajectories import read_trajectory
@@ -321,7 +322,8 @@ def clean_one(cache: Path, spec: MapSpec, presets: tuple[str, ...] = PRESETS) ->
     offsets = _near_offsets(cloud.positions, np.asarray(facts["scan_positions_m"]))
     runs = []
     for preset in presets:
-        config = preset_config(preset)
+        config = resolve(preset, overrides=overrides)[1] if preset == "default" and overrides \
+            else preset_config(preset)
         for with_trajectory in (True, False):
             started = time.perf_counter()
             result = clean_map(cloud, config, trajectory if with_trajectory else None, jobs=1)
@@ -450,12 +452,12 @@ def _build_task(args):
 
 
 def _clean_task(args):
-    cache, spec, presets = args
-    return clean_one(cache, spec, presets)
+    cache, spec, presets, overrides = args
+    return clean_one(cache, spec, presets, overrides)
 
 
-def run(cache: Path, specs: list[MapSpec], jobs: int, presets: tuple[str, ...] = PRESETS
-        ) -> tuple[list[Run], dict]:
+def run(cache: Path, specs: list[MapSpec], jobs: int, presets: tuple[str, ...] = PRESETS,
+        overrides: dict | None = None) -> tuple[list[Run], dict]:
     """Build what is missing, clean every map with ``presets`` (none: only build); (runs,
     timings)."""
     from smokeclean.workers import worker_pool
@@ -471,10 +473,21 @@ def run(cache: Path, specs: list[MapSpec], jobs: int, presets: tuple[str, ...] =
         timings["build"] = time.perf_counter() - started
         timings["map building"] = sum(build_seconds)
         started = time.perf_counter()
-        runs = [r for rs in pool.map(_clean_task, [(cache, s, presets) for s in specs
-                                                    if presets]) for r in rs]
+        runs = [r for rs in pool.map(_clean_task, [(cache, s, presets, overrides)
+                                                    for s in specs if presets]) for r in rs]
     timings["cleaning"] = time.perf_counter() - started
     return runs, timings
+
+
+def _override(text: str) -> tuple[str, object]:
+    """``aerosol.k_nn=24`` -> ("aerosol.k_nn", 24): the value read as JSON, else a string."""
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise SystemExit(f"--set {text}: write SECTION.OPTION=VALUE")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
 
 
 def main(argv=None) -> int:
@@ -492,6 +505,9 @@ def main(argv=None) -> int:
                              "analysis), tuning")
     parser.add_argument("--presets", default=",".join(PRESETS),
                         help="which presets to run, comma-separated")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.OPTION=VALUE",
+                        help="change an option of default (tuning; repeatable), e.g. "
+                             "aerosol.k_nn=24")
     parser.add_argument("--build-only", action="store_true",
                         help="build the maps and print their table; clean nothing")
     args = parser.parse_args(argv)
@@ -507,7 +523,8 @@ def main(argv=None) -> int:
     presets = () if args.build_only else tuple(p for p in PRESETS
                                                if p in args.presets.split(","))
     started = time.perf_counter()
-    runs, timings = run(args.cache, specs, args.jobs, presets)
+    overrides = dict(_override(text) for text in args.set)
+    runs, timings = run(args.cache, specs, args.jobs, presets, overrides)
     print("**The maps**\n")
     print(maps_table(args.cache, specs))
     for name in chosen if presets else ():

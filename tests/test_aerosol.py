@@ -603,10 +603,13 @@ def test_a_maps_fit_pools_the_tiles_samples():
         "beam_spacing_rad": np.median(ratios), "min_spacing_m": _min_spacing_m(nearest, ranges),
         "surface_floor_m": np.median(floors[floor_values > reference]),
         "range_compensation": "off", "threshold": 0.5 * reference,
-        "sparse_threshold": 1.5 * reference, "volume_ratio": 0.0})
+        "sparse_threshold": 1.5 * reference, "volume_ratio": 0.0, "context_share": 1.0})
     assert _combine([], AerosolConfig()) == {
         "beam_spacing_rad": np.deg2rad(0.2), "min_spacing_m": 0.0, "surface_floor_m": 0.0,
-        "range_compensation": "off", "volume_ratio": 0.0}
+        "range_compensation": "off", "volume_ratio": 0.0, "context_share": 1.0}
+    bounded = _combine(parts, AerosolConfig(max_distance_m=1.0, map_context_share=0.5))
+    assert bounded["max_distance_m"] == max(1.0, 4 * _min_spacing_m(nearest, ranges))
+    assert bounded["context_share"] == 0.5
 
 
 def test_a_maps_fit_with_range_compensation_gates_and_floors_i_r_squared():
@@ -1015,3 +1018,73 @@ def test_volume_ratio_is_free_of_the_spacing_and_small_objects_are_surfaces_insi
     box += rng.normal(0, 1e-4, box.shape)
     nbr = kdtree(box).query(box, 17)[1][:, 1:]
     assert np.median(volume_ratio(box, nbr)) > np.median(volume_ratio(box, nbr, inner_k=4))
+
+
+# --- maps: the dark context's share and the search bound of a coarse map ---------------------
+
+
+def test_dark_context_level_is_the_m_th_darkest_neighbour():
+    from smokeclean.filters.aerosol import dark_context_level
+
+    around = np.array([[1.0, 9.0, 2.0, 3.0], [5.0, 4.0, 7.0, 6.0]])
+    assert dark_context_level(around).tolist() == [9.0, 7.0]
+    assert dark_context_level(around, 0.75).tolist() == [3.0, 6.0]
+    assert dark_context_level(around, 0.5).tolist() == [2.0, 5.0]
+    assert dark_context_level(around, 0.01).tolist() == [1.0, 4.0]
+
+
+def test_a_context_share_below_one_lets_bright_neighbours_into_the_context():
+    """The ball of the mode test, every fourth return at 2.5 with I_th = 1: needing every one of
+    the 8 nearest dark breaks nearly every context; needing half of them dark does not."""
+    rng = np.random.default_rng(6)
+    ball = rng.normal(0, 0.15, (800, 3)) + [2.0, 0.0, 0.0]
+    intensity = np.where(np.arange(800) % 4 == 0, 2.5, 1.0)
+    ranges = np.linalg.norm(ball, axis=1)
+    common = dict(threshold=1.0, sparse_threshold=1.0, alpha_rad=0.003, floor_m=0.001,
+                  beta=1e3)
+    assert len(aerosol_seeds(ball, ranges, intensity, **common).rows) < 100
+    half = aerosol_seeds(ball, ranges, intensity, context_share=0.5, **common)
+    assert len(half.rows) > 0.9 * (intensity <= 1.0).sum()
+
+
+def _coarse_voxel_map(seed: int = 0) -> tuple[Cloud, np.ndarray, np.ndarray]:
+    """A 0.5 m voxel map: a bright floor and two walls on the voxel grid, and a dark snowfall in
+    15 % of the voxels of an 8 x 8 x 3 m box above the floor (232 points, 16 nearest within
+    about 1.5 m); the trajectory runs through it 1.5 m above the floor."""
+    rng = np.random.default_rng(seed)
+    g = np.arange(-10, 10.01, 0.5)
+    fx, fy = np.meshgrid(g, g)
+    wx, wz = np.meshgrid(g, np.arange(0.5, 4.01, 0.5))
+    surfaces = np.r_[np.c_[fx.ravel(), fy.ravel(), np.zeros(fx.size)],
+                     np.c_[wx.ravel(), np.full(wx.size, -10.0), wz.ravel()],
+                     np.c_[wx.ravel(), np.full(wx.size, 10.0), wz.ravel()]]
+    centres = np.arange(-4, 4, 0.5) + 0.25
+    cells = np.stack(np.meshgrid(centres, centres, np.arange(0.5, 3.5, 0.5) + 0.25),
+                     -1).reshape(-1, 3)
+    snow = cells[rng.random(len(cells)) < 0.15]
+    intensity = np.r_[rng.uniform(20, 60, len(surfaces)), rng.uniform(0, 2, len(snow))]
+    label = np.r_[np.zeros(len(surfaces)), np.ones(len(snow))].astype(np.uint8)
+    cloud = Cloud.from_arrays(np.r_[surfaces, snow].astype(np.float32),
+                              intensity=intensity.astype(np.float32), label=label)
+    trajectory = np.c_[np.linspace(-8, 8, 17), np.zeros(17), np.full(17, 1.5)]
+    return cloud, trajectory, label
+
+
+def test_a_coarse_maps_neighbour_search_reaches_four_spacing_floors(monkeypatch):
+    """The 0.5 m voxel map's 16 nearest snow points lie beyond the tile halo's 1 m: searched
+    within 4 s_min = 2 m the snowfall is a volume and goes, the surfaces stay; cut at 1 m (as
+    before the bound followed the spacing) nothing is removed."""
+    import smokeclean.stages.aerosol as stage
+    from smokeclean.config import resolve
+    from smokeclean.maps.clean import clean_map
+
+    cloud, trajectory, label = _coarse_voxel_map()
+    _, config = resolve("default", overrides={"aerosol.threshold": 5.0})
+    result = clean_map(cloud, config, trajectory)
+    assert result.fitted["aerosol"]["min_spacing_m"] == pytest.approx(0.5)
+    assert result.fitted["aerosol"]["max_distance_m"] == pytest.approx(2.0)
+    removed = result.smoke_mask
+    assert (removed & (label == 1)).sum() > 0.7 * (label == 1).sum()
+    assert not (removed & (label == 0)).any()
+    monkeypatch.setattr(stage, "SEARCH_SPACINGS", 0.0)
+    assert not clean_map(cloud, config, trajectory).smoke_mask.any()

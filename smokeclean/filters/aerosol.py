@@ -10,9 +10,10 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
   s_min) the point spacing at range r: alpha r the beam spacing (alpha the scan's angular
   spacing), s_min the spacing below which a cloud holds no points (a voxel-filtered map's voxel;
   0 in a scan);
-* dark context: all of its ``k_context`` nearest points are darker than max(context_ratio x its
-  branch's gate, ``context_min``: the end of the aerosol's intensity mode) (aerosol returns are
-  weak, so are their neighbours; a dropout on a surface has brighter neighbours);
+* dark context: all of its ``k_context`` nearest points (``context_share`` < 1: at least
+  ceil(context_share x k_context) of them) are darker than max(context_ratio x its branch's
+  gate, ``context_min``: the end of the aerosol's intensity mode) (aerosol returns are weak, so
+  are their neighbours; a dropout on a surface has brighter neighbours);
 * volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
   max(thickness s(r), noise_multiple floor), or (``min_volume_ratio`` > 0: maps)
   sqrt(lambda_3 / lambda_1) exceeds it at the scales of ``k_context`` and ``k_nn`` points
@@ -171,7 +172,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   threshold: float, sparse_threshold: float, alpha_rad: float,
                   floor_m: float | np.ndarray, min_spacing_m: float = 0.0,
                   k_nn: int = 16, k_context: int = 8, context_ratio: float = 1.5,
-                  context_min: float = 0.0,
+                  context_min: float = 0.0, context_share: float = 1.0,
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
                   min_volume_ratio: float = 0.0, isolated: bool = True,
@@ -206,7 +207,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                       np.ones(len(band_sparse), dtype=bool)]
     is_dense = ~is_sparse  # near, dark and not sparse: the volume test
     gate = np.where(is_sparse, sparse_threshold, threshold)
-    brightest = row_max(values[nbr[:, :k_context]])
+    brightest = dark_context_level(values[nbr[:, :k_context]], context_share)
     context = (brightest <= np.maximum(context_ratio * gate, context_min)) | geometry_only
     thick = np.ones(len(tested), dtype=bool)
     rows = np.flatnonzero(is_dense & context)
@@ -231,6 +232,17 @@ def row_max(values: np.ndarray) -> np.ndarray:
     """The largest value of each row of an (M, k) array, one column at a time (k passes over M
     values are faster than M reductions of k; the same values)."""
     return functools.reduce(np.maximum, values.T)
+
+
+def dark_context_level(around: np.ndarray, share: float = 1.0) -> np.ndarray:
+    """Per row of ``around`` (the intensities of a candidate's k_context nearest points): the
+    m-th darkest, m = ceil(share x k_context); share 1: the brightest (every neighbour must be
+    dark, :func:`row_max`)."""
+    k = around.shape[1]
+    m = min(max(int(np.ceil(share * k - 1e-9)), 1), k)
+    if m == k:
+        return row_max(around)
+    return np.partition(around, m - 1, axis=1)[:, m - 1]
 
 
 def row_min(values: np.ndarray) -> np.ndarray:

@@ -83,6 +83,11 @@ class AerosolConfig(Section):
                             lo=1, hi=64)
     context_ratio: float = option(1.5, "... all darker than context_ratio x the branch's gate",
                                   lo=0, lo_open=True)
+    context_share: float = option(1.0, "... at least this share of them (1: all; maps: "
+                                  "map_context_share, fixed by the fit)", lo=0, hi=1,
+                                  lo_open=True)
+    map_context_share: float = option(1.0, "maps: the dark context's context_share", lo=0,
+                                      hi=1, lo_open=True)
     context_mode: bool = option(False, "... or within the lowest intensity mode (its end, at "
                                 "most max_ratio x the surfaces' intensity)")
     beta: float = option(3.0, "isolated: no other point within beta alpha r (DROR's beta)",
@@ -270,6 +275,7 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           k_nn=cfg.k_nn, k_context=cfg.k_context,
                           context_ratio=cfg.context_ratio, beta=cfg.beta,
                           context_min=_context_min(gate, reference, cfg),
+                          context_share=cfg.context_share,
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
                           min_volume_ratio=cfg.volume_ratio, isolated=cfg.isolated,
@@ -416,10 +422,17 @@ def _seen(parts: list, cfg: AerosolConfig) -> dict:
     return gate_seen(values, threshold, gate)
 
 
+# A map's k-nn searches reach at least this many spacing floors s_min: k_nn = 16 points of a
+# surface sampled every s_min lie within about sqrt(16 / pi) s_min = 2.3 s_min, so a coarse voxel
+# map (0.3-0.5 m leaves) keeps whole neighbourhoods where the tile halo's 1 m would cut them.
+SEARCH_SPACINGS = 4.0
+
+
 def _combine(parts: list, cfg: AerosolConfig) -> dict:
     """Over the pooled sample: whether to range-compensate (``auto`` decided once), I_th, alpha
-    (median ratio), s_min (:func:`_min_spacing_m`) and the surface floor (median thickness of
-    the sampled neighbourhoods brighter than the surfaces' reference)."""
+    (median ratio), s_min (:func:`_min_spacing_m`), the search bound (at least
+    :data:`SEARCH_SPACINGS` x s_min) and the surface floor (median thickness of the sampled
+    neighbourhoods brighter than the surfaces' reference)."""
     values, ranges, ratios, nearest, floors, floor_values, floor_ranges, shape = _pooled(parts)
     if len(floors) < 3 * cfg.k_nn:  # as surface_floor_m on one cloud: too few to measure
         floors = floor_values = floor_ranges = np.zeros(0)
@@ -430,10 +443,13 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
     reference = _reference(values, ranges)
     bright = floor_values > reference
     alpha = float(np.median(ratios)) if len(ratios) else np.deg2rad(0.2)
-    out = {"beam_spacing_rad": cfg.beam_spacing_rad or alpha,
-           "min_spacing_m": _min_spacing_m(nearest, ranges) if len(ranges) else 0.0,
+    spacing = _min_spacing_m(nearest, ranges) if len(ranges) else 0.0
+    out = {"beam_spacing_rad": cfg.beam_spacing_rad or alpha, "min_spacing_m": spacing,
            "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0,
-           "range_compensation": "on" if on else "off", "volume_ratio": cfg.map_volume_ratio}
+           "range_compensation": "on" if on else "off", "volume_ratio": cfg.map_volume_ratio,
+           "context_share": cfg.map_context_share}
+    if cfg.max_distance_m is not None:
+        out["max_distance_m"] = max(cfg.max_distance_m, SEARCH_SPACINGS * spacing)
     threshold, sparse, _ = _map_gate(values, shape, reference, cfg)
     if threshold is not None:
         out.update(threshold=threshold, sparse_threshold=sparse)
