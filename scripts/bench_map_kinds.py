@@ -173,7 +173,7 @@ FRESH2_GRID = [
     *_maps(S("os1-64", "junction", "smoke+dust", 20, 1.2, 2.5, 63, intensity_model="velodyne"),
            {"pcl": (0.15,), "first": (0.3,), "dlio": (0.3,), "liosam": (0.2,),
             "fastlio": (None,)}),
-    *_maps(S("vlp32c", "yard", "haze+snow", 25, 3.0, 5.0, 64, intensity_model="legacy"),
+    *_maps(S("vlp32c", "yard", "smoke+snow", 25, 3.0, 5.0, 64, intensity_model="legacy"),
            {"pcl": (0.3,), "dlo": (0.3,), "dlio": (0.4,), "liosam": (0.4,),
             "fastlio": (None,)}),
     *_maps(S("os0-128", "road", "smoke", 15, 4.0, 5.0, 65, walkers=3, dark_objects=True),
