@@ -28,7 +28,7 @@ darkened so much that no view saw through them.
 A group that is not found moving is solid all the same when it is bright (at least half its
 points: a walker far away, a car too fast to match within 0.8 s) or a surface of its own scan
 (at least ``min_points`` points whose neighbouring returns' ranges differ by a median of at
-most ``surface_ratio`` of their range, :func:`smokeclean.temporal.views.group_roughness`: a
+most ``surface_ratio`` of their range, :func:`smokeclean.temporal.views.image_groups_roughness`: a
 person in dark clothes at 7 m, 0.6 %; aerosol groups, 4 %): its points keep their own verdict
 (:mod:`.decide`), so the dark parts of a mover its own cleaning kept are not taken for aerosol.
 So are the small groups (fewer than ``min_points``) within ``FRAGMENT_M`` (0.6 m) of a body or
@@ -45,8 +45,8 @@ from scipy.spatial import cKDTree
 from smokeclean.temporal.views import (
     THROUGH,
     RangeImage,
-    group_roughness,
     image_groups,
+    image_groups_roughness,
     image_grow,
     look,
 )
@@ -120,11 +120,11 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
     body = np.zeros(len(world), dtype=bool)
     if candidates.sum() < min_points or not views:
         return body, body.copy()
-    group = image_groups(own, candidates, ranges_m, link_m=link_m, link_ratio=LINK_RATIO)
+    group, roughness = image_groups_roughness(own, candidates, ranges_m, link_m=link_m,
+                                              link_ratio=LINK_RATIO)
     inside = group >= 0
     size = np.bincount(group[inside])
-    surface = (size >= min_points) & (group_roughness(
-        own, group, ranges_m, link_m=link_m, link_ratio=LINK_RATIO) <= surface_ratio)
+    surface = (size >= min_points) & (roughness <= surface_ratio)
     bright_count = np.bincount(group[inside], ~dark[inside], minlength=len(size))
     by_gap = sorted((v for v in views if abs(v.time_s - time_s) <= MOTION_WINDOW_S),
                     key=lambda v: abs(v.time_s - time_s))

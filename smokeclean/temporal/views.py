@@ -295,46 +295,49 @@ def image_groups(image: RangeImage, members: np.ndarray, ranges_m: np.ndarray, *
     neighbours in the range image (the next column, the next row, or diagonally) with ranges
     within link_m + link_ratio x range of each other share a label. Neighbouring beams, not a
     distance in space: the rows of a sparse sensor lie half a metre apart on a car 20 m away."""
+    return _groups(image, members, ranges_m, link_m=link_m, link_ratio=link_ratio)[0]
+
+
+def image_groups_roughness(image: RangeImage, members: np.ndarray, ranges_m: np.ndarray, *,
+                           link_m: float, link_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`image_groups`, the roughness of each group from the same links): per group, the
+    median over its linked neighbour pairs of |r_i - r_j| / min(r_i, r_j); inf for a group
+    without a pair. A surface's neighbouring returns differ by its slope and the range noise
+    (a person at 7 m: about 0.6 %), an aerosol's by wherever each echo crossed the threshold
+    (4 %)."""
+    label, points, source, target = _groups(image, members, ranges_m, link_m=link_m,
+                                            link_ratio=link_ratio)
+    roughness = np.full(int(label.max()) + 1 if len(points) else 0, np.inf)
+    if not len(source):
+        return label, roughness
+    group = label[points[source]]  # a link joins two points of one group
+    r_source, r_target = ranges_m[points[source]], ranges_m[points[target]]
+    relative = np.abs(r_source - r_target) / np.maximum(np.minimum(r_source, r_target), 1e-6)
+    order = np.lexsort((relative, group))
+    group, relative = group[order], relative[order]
+    present, start, count = np.unique(group, return_index=True, return_counts=True)
+    low, high = start + (count - 1) // 2, start + count // 2  # the median of a sorted run
+    roughness[present] = (relative[low] + relative[high]) / 2
+    return label, roughness
+
+
+def _groups(image: RangeImage, members: np.ndarray, ranges_m: np.ndarray, *, link_m: float,
+            link_ratio: float) -> tuple[np.ndarray, ...]:
+    """(label, the members' indices, the links' source and target positions within them)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     label = np.full(len(members), -1, dtype=np.int64)
     points = np.flatnonzero(members & (image.cell_of >= 0))
     if not len(points):
-        return label
+        empty = np.zeros(0, dtype=np.int64)
+        return label, points, empty, empty
     source, target = _linked_pairs(image, points, ranges_m, link_m=link_m,
                                    link_ratio=link_ratio)
     graph = coo_matrix((np.ones(len(source), dtype=np.int8), (source, target)),
                        shape=(len(points), len(points)))
     label[points] = connected_components(graph, directed=False)[1]
-    return label
-
-
-def group_roughness(image: RangeImage, label: np.ndarray, ranges_m: np.ndarray, *,
-                    link_m: float, link_ratio: float) -> np.ndarray:
-    """(max label + 1,) per group of ``label`` (from :func:`image_groups`, same links): the
-    median over its linked neighbour pairs of |r_i - r_j| / min(r_i, r_j); inf for a group
-    without a pair. A surface's neighbouring returns differ by its slope and the range noise
-    (a person at 7 m: about 0.6 %), an aerosol's by wherever each echo crossed the threshold
-    (4 %)."""
-    groups = int(label.max()) + 1 if len(label) else 0
-    roughness = np.full(groups, np.inf)
-    points = np.flatnonzero(label >= 0)
-    if not len(points):
-        return roughness
-    source, target = _linked_pairs(image, points, ranges_m, link_m=link_m,
-                                   link_ratio=link_ratio)
-    group = label[points[source]]
-    same = group == label[points[target]]
-    r_source, r_target = ranges_m[points[source[same]]], ranges_m[points[target[same]]]
-    relative = np.abs(r_source - r_target) / np.maximum(np.minimum(r_source, r_target), 1e-6)
-    group = group[same]
-    order = np.lexsort((relative, group))
-    group, relative = group[order], relative[order]
-    present, start, count = np.unique(group, return_index=True, return_counts=True)
-    low, high = start + (count - 1) // 2, start + count // 2  # the median of a sorted run
-    roughness[present] = (relative[low] + relative[high]) / 2
-    return roughness
+    return label, points, source, target
 
 
 def image_grow(image: RangeImage, seeds: np.ndarray, allowed: np.ndarray,
