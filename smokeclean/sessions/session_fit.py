@@ -61,8 +61,9 @@ def fit_session(clouds: Iterable[Cloud], config: Config
     stride = config.session.sample_stride
     parts: dict[str, list] = {name: [] for name in FIXED if getattr(config, name).enabled}
     owner: list[int] = []  # the cloud of each aerosol part
-    count = 0
-    for count, cloud in enumerate(clouds, start=1):
+    count = 0  # clouds read
+    for number, cloud in enumerate(clouds):
+        count = number + 1
         try:
             prepared = prepare(cloud, config)
         except SmokecleanError:
@@ -78,7 +79,8 @@ def fit_session(clouds: Iterable[Cloud], config: Config
             parts[stage.name].append(stage.fit.gather(
                 prepared.scan, index, np.arange(0, len(index), stride), section,
                 np.inf if bound_m is None else bound_m))
-            owner += [count - 1] if stage.name == "aerosol" else []
+            if stage.name == "aerosol":
+                owner.append(number)
     fitted = {}
     for name, got in parts.items():
         if got:
