@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from smokeclean.errors import InputError
-from smokeclean.filters.neighbors import kdtree
+from smokeclean.filters.neighbors import kdtree, query_workers
 
 # Edges (m) of the point-to-origin range histogram in the map report.
 RANGE_EDGES_M = (0.0, 2.0, 5.0, 10.0, 20.0, 30.0, 50.0, 100.0, np.inf)
@@ -31,7 +31,7 @@ def nearest_origins(positions, trajectory_positions_m: np.ndarray
     for start in range(0, count, _CHUNK):
         chunk = _chunk(positions, start, start + _CHUNK)
         finite = np.isfinite(chunk).all(axis=1)
-        d, i = tree.query(chunk[finite], k=1, workers=-1)
+        d, i = tree.query(chunk[finite], k=1, workers=query_workers())
         index[start:start + len(chunk)][finite] = i
         distance[start:start + len(chunk)][finite] = d
     return index, distance
