@@ -234,6 +234,11 @@ def row_max(values: np.ndarray) -> np.ndarray:
     return functools.reduce(np.maximum, values.T)
 
 
+def row_min(values: np.ndarray) -> np.ndarray:
+    """The smallest value of each row of an (M, k) array (:func:`row_max`)."""
+    return functools.reduce(np.minimum, values.T)
+
+
 def dark_context_level(around: np.ndarray, share: float = 1.0) -> np.ndarray:
     """Per row of ``around`` (the intensities of a candidate's k_context nearest points): the
     m-th darkest, m = ceil(share x k_context); share 1: the brightest (every neighbour must be
@@ -243,11 +248,6 @@ def dark_context_level(around: np.ndarray, share: float = 1.0) -> np.ndarray:
     if m == k:
         return row_max(around)
     return np.partition(around, m - 1, axis=1)[:, m - 1]
-
-
-def row_min(values: np.ndarray) -> np.ndarray:
-    """The smallest value of each row of an (M, k) array (:func:`row_max`)."""
-    return functools.reduce(np.minimum, values.T)
 
 
 def direction_tree(points: np.ndarray, ranges_m: np.ndarray, *, soon: bool = False):
