@@ -166,3 +166,24 @@ def test_windows_are_planned_from_the_poses(folder):
     record = plans[0].made_from["temporal"]
     assert [view["scan"] for view in record["window"]] == ["000001", "000004", "000007"]
     assert record["window"][0]["config_sha256"] == plans[1].made_from["config_sha256"]
+
+
+@pytest.mark.parametrize("scans, workers, runs", [(100, 1, [100]), (100, 2, [50, 50]),
+                                                  (600, 2, [150] * 4), (513, 1, [171] * 3)])
+def test_temporal_runs_are_a_multiple_of_the_workers_of_equal_lengths(tmp_path, scans, workers,
+                                                                      runs):
+    from smokeclean.sessions.folder import FolderSource
+    from smokeclean.sessions.source import ScanRef, SessionOutput
+
+    refs = [ScanRef(i, f"{i:06d}", i / 10, tmp_path / f"{i:06d}.pcd") for i in range(scans)]
+    session = FolderSource("s", tmp_path, refs)
+    windows = temporal_pass.Windows(np.tile(np.eye(4), (scans, 1, 1)), np.arange(scans) / 10,
+                                    [np.asarray([j for j in (i - 15, i + 15) if 0 <= j < scans])
+                                     for i in range(scans)])
+    plans = [None] * scans
+    tasks = temporal_pass.temporal_tasks(session, plans, list(range(scans)), windows,
+                                         SessionOutput(tmp_path / "out"), None, workers=workers)
+    assert [len(task.run) for task in tasks] == runs
+    assert [i for task in tasks for i in task.run] == list(range(scans))
+    last = tasks[-1]  # its halo: the 15 scans before it, which its first scans' windows hold
+    assert len(last.plans) == len(last.run) + (15 if len(tasks) > 1 else 0)

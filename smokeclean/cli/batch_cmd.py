@@ -166,7 +166,8 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
         check_folder_writable(out_dir)
     velocity = velocity_mps if velocity_mps is not None else config.range.velocity_mps
     failed_scans = 0
-    with _executor(jobs or default_jobs(), dask) as executor:
+    jobs = jobs or default_jobs()
+    with _executor(jobs, dask) as executor:
         for session in progress(found, unit=" sessions", total=len(found)):
             for note in session.notes:
                 warning_line(f"{session.name}: {note}")
@@ -176,7 +177,7 @@ def batch_command(sessions, out_dir, jobs, preset, config_path, velocity_mps, in
                     run = clean_session(session, config, out_dir, velocity_mps=velocity,
                                         pictures=pictures, force=force,
                                         drop_failed=drop_failed, executor=executor,
-                                        advance=bar.update)
+                                        workers=jobs, advance=bar.update)
             except SmokecleanError as error:
                 error_line(_naming(str(error), session.name))
                 failed.append(session.root)

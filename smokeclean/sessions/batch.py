@@ -211,12 +211,14 @@ def _read_report(path: Path) -> dict | None:
 
 def clean_session(session: ScanSource, config: Config, out_root: Path, *, velocity_mps: float,
                   pictures: Pictures = NO_FIGURE, force: bool = False, drop_failed: bool = False,
-                  executor=None, advance=lambda count: None) -> SessionRun:
+                  executor=None, workers: int = 1,
+                  advance=lambda count: None) -> SessionRun:
     """Clean every scan of ``session`` that is not up to date into ``out_root/<name>/``, then
     write its summary, histogram and (for a bag) the cleaned bag, in which a scan that failed
     is passed through unchanged (left out with ``drop_failed``). ``advance(n)`` is called as
-    scans finish (for a progress bar). A scan that fails is in ``run.failed``; when the
-    session's own files cannot be written, ``run.error`` says why."""
+    scans finish (for a progress bar); ``workers`` is how many processes ``executor`` runs
+    tasks on (the temporal runs are cut in a multiple of it). A scan that fails is in
+    ``run.failed``; when the session's own files cannot be written, ``run.error`` says why."""
     from smokeclean.io.atomic import remove_stale_temporaries
     from smokeclean.sessions.resume import finished_reports
     from smokeclean.sessions.runner import run_each
@@ -246,7 +248,8 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
     if windows is not None and wanted:
         halo = sorted({int(j) for i in wanted for j in windows.windows[i]} - set(wanted))
         plans = choose_r_min(session, plans, sorted({*wanted, *halo}))
-        tasks = temporal_tasks(session, plans, wanted, windows, out, pictures)
+        tasks = temporal_tasks(session, plans, wanted, windows, out, pictures,
+                               workers=workers if executor is not None else 1)
         work = run_temporal_task
     else:
         plans = choose_r_min(session, plans, wanted)

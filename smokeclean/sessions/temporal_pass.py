@@ -30,9 +30,10 @@ from smokeclean.outputs.files import Pictures
 from smokeclean.sessions.runner import Outcome
 from smokeclean.sessions.source import ScanSource, SessionOutput
 
-# Scans per run: the halo (the window's reach on both sides, ~30 scans at 10 Hz and 1.5 s) is
-# cleaned once more for each neighbouring run, so runs are long; a worker holds only a window.
-RUN_SCANS = 128
+# Scans per run at most: the halo (the window's reach on both sides, ~30 scans at 10 Hz and
+# 1.5 s) is cleaned once more for each neighbouring run, so runs are long; a worker holds only a
+# window, and a run reports its scans (the progress bar) when it ends.
+RUN_SCANS = 256
 
 
 @dataclass(frozen=True)
@@ -98,15 +99,18 @@ class TemporalTask:
 
 
 def temporal_tasks(session: ScanSource, plans: list, wanted: list[int], windows: Windows,
-                   out: SessionOutput, pictures: Pictures,
-                   run_scans: int | None = None) -> list[TemporalTask]:
+                   out: SessionOutput, pictures: Pictures, run_scans: int | None = None,
+                   workers: int = 1) -> list[TemporalTask]:
     """Runs of consecutive wanted scans, each with its halo: as few runs of at most
-    ``run_scans`` (default :data:`RUN_SCANS`) as will do, of equal lengths (200 scans: two of
-    100, not 128 and 72, so two workers finish together)."""
+    ``run_scans`` (default :data:`RUN_SCANS`) as will do, a multiple of ``workers`` of them,
+    of equal lengths (200 scans on two workers: two of 100, so both start at once and finish
+    together; 600: four of 150, not 256, 256 and 88)."""
     reader = session.for_workers()
     tasks = []
     most = run_scans or RUN_SCANS
-    size = -(-len(wanted) // max(1, -(-len(wanted) // most)))
+    workers = max(1, workers)
+    runs = workers * -(-len(wanted) // (workers * most))
+    size = max(1, -(-len(wanted) // max(1, runs)))
     for run in session.chunks(wanted, size):
         read = sorted({*run, *(int(j) for i in run for j in windows.windows[i])})
         tasks.append(TemporalTask(
