@@ -120,3 +120,26 @@ def test_batch_says_where_the_gate_collapsed(tmp_path):
     ledger = json.loads((out / "dim" / "reports" / "session.json").read_text())
     assert ledger["gates"] == decision["gates"] and set(ledger["gates"]) == {
         f"{i:06d}" for i in range(5)}
+
+
+def test_the_decision_fitted_on_the_pool_is_the_one_of_one_process(tmp_path):
+    """The sampled scans read and gathered by the workers, combined in the parent: the same
+    ledger (the fitted scale and every sampled scan's gate) as without workers."""
+    scans = tmp_path / "dim" / "scans"
+    scans.mkdir(parents=True)
+    for i in range(5):
+        cloud = box_tunnel_scan(seed=i, beams=16, columns=512) if i == 2 else _photon(i)
+        if i >= 3:
+            cloud.fields["intensity"] = (cloud.fields["intensity"] / 5).astype(np.float32)
+        smokeclean.save(cloud, scans / f"{i:06d}.pcd")
+    (scans / "000001.pcd").write_text("not a cloud\n")  # a sampled scan that cannot be read
+    ledgers = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"out{jobs}"
+        result = invoke(scans.parent, "-o", out, "-j", jobs, "--no-temporal")
+        assert result.exit_code == 1, result.output  # the unreadable scan fails alone
+        ledgers.append((out / "dim" / "reports" / "session.json").read_text())
+    assert ledgers[0] == ledgers[1]
+    ledger = json.loads(ledgers[0])
+    assert ledger["fitted"] == {"aerosol": {"range_compensation": "on"}}
+    assert sorted(ledger["gates"]) == ["000000", "000002", "000003", "000004"]

@@ -235,7 +235,8 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
         remove_stale_temporaries(folder)
     given = config
     config, decision = session_decision(session, config, out.reports / "session.json",
-                                        config_digest(config))
+                                        config_digest(config), executor,
+                                        lambda: _preload(given))
     plans = plan_session(session, config, velocity_mps, pictures)
     run = SessionRun(session, out, plans, drop_failed=drop_failed, decision=decision)
     finished = {} if force else finished_reports(
@@ -256,7 +257,7 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
         tasks, work = tasks_for(session, plans, wanted, out, pictures), run_task
     run.temporal = windows is not None
     if wanted and executor is not None:
-        _preload()
+        _preload(config)
     for outcome in run_each(tasks, work, executor=executor):
         task = outcome.item
         names = [plan.ref.name for plan in task.plans] if windows is None else \
@@ -277,13 +278,18 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
     return run
 
 
-def _preload() -> None:
-    """Import what cleaning needs before the worker processes fork, so each does not pay the
-    imports."""
+def _preload(config: Config) -> None:
+    """Import what cleaning and writing need (the stages ``config`` enables) before the worker
+    processes fork, so each does not pay the imports."""
     import smokeclean.outputs.files  # noqa: F401
+    import smokeclean.outputs.report  # noqa: F401
+    import smokeclean.outputs.session_summary  # noqa: F401
+    import smokeclean.sessions.scan_output  # noqa: F401
     from smokeclean.pipeline import preload
 
-    preload()
+    if config.temporal.enabled:
+        import smokeclean.temporal  # noqa: F401
+    preload(config)
 
 
 def _write_summary(run: SessionRun, config: Config, finished: dict[str, dict]) -> None:

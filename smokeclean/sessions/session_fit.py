@@ -55,31 +55,47 @@ def fit_session(clouds: Iterable[Cloud], config: Config
                 ) -> tuple[dict[str, dict], list[float | None]]:
     """(:func:`fit_clouds`, each cloud's own aerosol gate I_th on the fitted scale: None for a
     cloud that gave no part or no gate)."""
+    return fit_parts((cloud_parts(cloud, config) for cloud in clouds), config)
+
+
+def cloud_parts(cloud: Cloud, config: Config) -> dict[str, object]:
+    """Stage name -> the part (``StageFit.gather``) one cloud gives each fitting stage of
+    :data:`FIXED`; {} for a cloud that cannot be cleaned or has no intensity."""
     from smokeclean.pipeline import prepare
-    from smokeclean.stages import BY_NAME
 
     stride = config.session.sample_stride
+    try:
+        prepared = prepare(cloud, config)
+    except SmokecleanError:
+        return {}
+    if prepared.scan.intensity is None:
+        return {}
+    parts = {}
+    for stage in prepared.stages:
+        if stage.name not in FIXED or not getattr(config, stage.name).enabled:
+            continue
+        section = getattr(config, stage.name)
+        index = np.flatnonzero(prepared.split.bands[prepared.band(stage)])
+        bound_m = getattr(section, "max_distance_m", None)
+        parts[stage.name] = stage.fit.gather(
+            prepared.scan, index, np.arange(0, len(index), stride), section,
+            np.inf if bound_m is None else bound_m)
+    return parts
+
+
+def fit_parts(per_cloud: Iterable[dict[str, object]], config: Config
+              ) -> tuple[dict[str, dict], list[float | None]]:
+    """:func:`fit_session` from each cloud's :func:`cloud_parts`, in the clouds' order."""
+    from smokeclean.stages import BY_NAME
+
     parts: dict[str, list] = {name: [] for name in FIXED if getattr(config, name).enabled}
     owner: list[int] = []  # the cloud of each aerosol part
     count = 0  # clouds read
-    for number, cloud in enumerate(clouds):
+    for number, got in enumerate(per_cloud):
         count = number + 1
-        try:
-            prepared = prepare(cloud, config)
-        except SmokecleanError:
-            continue
-        if prepared.scan.intensity is None:
-            continue
-        for stage in prepared.stages:
-            if stage.name not in parts:
-                continue
-            section = getattr(config, stage.name)
-            index = np.flatnonzero(prepared.split.bands[prepared.band(stage)])
-            bound_m = getattr(section, "max_distance_m", None)
-            parts[stage.name].append(stage.fit.gather(
-                prepared.scan, index, np.arange(0, len(index), stride), section,
-                np.inf if bound_m is None else bound_m))
-            if stage.name == "aerosol":
+        for name, part in got.items():
+            parts[name].append(part)
+            if name == "aerosol":
                 owner.append(number)
     fitted = {}
     for name, got in parts.items():
@@ -130,12 +146,21 @@ def scale_of(fitted: dict[str, dict]) -> str | None:
     return None if compensation is None else ("I r^2" if compensation == "on" else "I")
 
 
-def session_decision(session, config: Config, ledger: Path, config_sha256: str
-                     ) -> tuple[Config, dict | None]:
+def read_parts(source, config: Config, refs) -> list[tuple[str, dict[str, object]]]:
+    """(name, :func:`cloud_parts`) of each of ``refs`` that ``source`` can read, in order."""
+    return [(ref.name, cloud_parts(cloud, config)) for ref, cloud, _ in source.read(refs)
+            if not isinstance(cloud, SmokecleanError)]
+
+
+def session_decision(session, config: Config, ledger: Path, config_sha256: str,
+                     executor=None, preload=lambda: None) -> tuple[Config, dict | None]:
     """(the config every scan of ``session`` runs, what was decided) with
     ``session.decide_once``: :data:`FIXED` fitted over ``session.sample_scans`` scans spread
     over the session. ``ledger`` keeps the fit with what it was made from (the config's
-    ``config_sha256`` and the sampled scans' identities), so a rerun reads no scan for it."""
+    ``config_sha256`` and the sampled scans' identities), so a rerun reads no scan for it.
+    With an ``executor`` the sampled scans are read and gathered there, one task each
+    (``preload()`` first, so forked workers inherit its imports), and combined here in their
+    order: the same decision as in one process."""
     import json
 
     from smokeclean.io.atomic import atomic_path
@@ -153,9 +178,14 @@ def session_decision(session, config: Config, ledger: Path, config_sha256: str
     if isinstance(kept, dict) and kept.get("made_from") == made_from and "gates" in kept:
         fitted, gates = kept["fitted"], kept["gates"]
     else:
-        read = [(ref.name, cloud) for ref, cloud, _ in session.read(refs)
-                if not isinstance(cloud, SmokecleanError)]
-        fitted, own = fit_session((cloud for _, cloud in read), config)
+        if executor is None:
+            read = read_parts(session, config, refs)
+        else:
+            preload()
+            reader = session.for_workers()
+            futures = [executor.submit(read_parts, reader, config, [ref]) for ref in refs]
+            read = [item for future in futures for item in future.result()]
+        fitted, own = fit_parts((parts for _, parts in read), config)
         gates = dict(zip((name for name, _ in read), own))
         ledger.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(ledger) as tmp:
