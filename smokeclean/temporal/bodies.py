@@ -40,7 +40,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from smokeclean.temporal.views import (
     THROUGH,
@@ -91,6 +90,8 @@ def _moved(body: np.ndarray, moved: np.ndarray, group: np.ndarray, dt_s: float, 
     moved, group = moved[near], group[near]
     if len(moved) < 3:
         return False
+    from scipy.spatial import cKDTree  # here: a rerun that plans windows needs no scipy
+
     tree = cKDTree(moved)
     labels, size = np.unique(group, return_counts=True)
     centre = body.mean(axis=0)
@@ -156,6 +157,8 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
                       link_ratio=LINK_RATIO, steps=GROW_STEPS)
     fragments = inside & (size[np.maximum(group, 0)] < min_points) & ~body & ~solid
     if fragments.any() and (body | solid).any():
+        from scipy.spatial import cKDTree
+
         distance, _ = cKDTree(world[body | solid]).query(
             world[fragments], distance_upper_bound=FRAGMENT_M, workers=1)
         solid[np.flatnonzero(fragments)[np.isfinite(distance)]] = True
