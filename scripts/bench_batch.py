@@ -125,6 +125,7 @@ def main(argv=None) -> int:
         wall, cpu = wall_cpu
         rows.append([sensor, run, f"{args.scans / wall:.1f}" if rate else "", f"{wall:.2f}",
                      f"{1e3 * cpu / args.scans:.0f}", note])
+        print(" | ".join(rows[-1]), file=sys.stderr, flush=True)  # as it comes, on a long run
 
     with tempfile.TemporaryDirectory() as tmp:
         for sensor in args.sensors.split(","):
