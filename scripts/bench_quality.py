@@ -6,8 +6,12 @@ halves of the real frames (falling snow seq13, mine dust 024) and tuned on the T
 below: the ``legacy`` and ``ouster`` intensity models, VLP-16 / OS1-64 / OS0-128 sensors, tunnels
 and junctions, seeds 0 and 1. Every HELD_OUT variant has at least one factor never seen there:
 the ``velodyne`` intensity model (the one matched to the real frames), the ``yard`` or ``road``
-scene, or the ``hdl32`` or ``vlp32c`` sensor; seeds 20 and 21. Scans with no aerosol at all
-(CONTROLS) measure what a clean scan loses.
+scene, or the ``hdl32`` or ``vlp32c`` sensor; seeds 20 and 21. HELD_OUT has been looked at
+many times since: it is now a seen set. FRESH was declared before the next round of tuning and
+is run once per round, when the code is frozen: new sensor x scene x aerosol x intensity model
+crossings (in neither TUNING nor HELD_OUT), seeds 40 and 41, dark rubber near the sensor (two
+tyres, a mat, a hose) or people walking through the aerosol, and one scan with no aerosol but
+both. Scans with no aerosol at all (CONTROLS) measure what a clean scan loses.
 
 Then the real labelled frames in ../shared/data/ (real-snow, real-dust) when present: every
 preset pooled over each set, ``default`` on each set's halves, and the trade-off of its main knob
@@ -15,6 +19,7 @@ for that set (KNOBS): F1 against the environment kept within 5 m, written as a P
 
     python scripts/bench_quality.py --cache /tmp/bq                 # about 10 minutes
     python scripts/bench_quality.py --cache /tmp/bq --plot docs/img/tradeoff.png
+    python scripts/bench_quality.py --cache /tmp/bq --fresh        # FRESH only, default only
 """
 
 from __future__ import annotations
@@ -28,8 +33,8 @@ import numpy as np
 
 PRESETS = ("default", "paper", "ror", "sor", "dror", "dsor", "lior", "lidror")
 CLASSIC = ("ror", "sor", "dror", "dsor", "lior", "lidror")
-TUNING_SEEDS, HELD_OUT_SEEDS = (0, 1), (20, 21)
-# (sensor, scene, aerosol, intensity model)
+TUNING_SEEDS, HELD_OUT_SEEDS, FRESH_SEEDS = (0, 1), (20, 21), (40, 41)
+# (sensor, scene, aerosol, intensity model[, extras]); extras "dark", "walkers" or "dark+walkers"
 TUNING = [
     ("vlp16", "tunnel", "smoke", "legacy"), ("os1-64", "junction", "smoke+dust", "legacy"),
     ("os0-128", "tunnel", "haze", "legacy"), ("vlp16", "junction", "dust", "legacy"),
@@ -44,6 +49,21 @@ HELD_OUT = [
     ("hdl32", "road", "snow", "legacy"), ("vlp32c", "tunnel", "smoke", "legacy"),
     ("hdl32", "yard", "dust", "ouster"), ("os1-64", "road", "snow", "ouster"),
 ]
+FRESH = [
+    ("hdl32", "tunnel", "smoke", "ouster", "dark"),
+    ("vlp16", "yard", "snow", "velodyne", "walkers"),
+    ("vlp32c", "junction", "haze+dust", "ouster"),
+    ("os1-64", "yard", "smoke", "velodyne", "dark"),
+    ("vlp16", "road", "dust", "legacy"),
+    ("os0-128", "junction", "dust", "velodyne", "walkers"),
+    ("hdl32", "junction", "smoke+haze", "velodyne", "dark"),
+    ("vlp32c", "road", "dust+snow", "velodyne"),
+    ("os1-64", "junction", "haze", "legacy", "walkers"),
+    ("os0-128", "road", "snow", "velodyne"),
+    ("hdl32", "yard", "smoke+dust", "legacy", "walkers"),
+    ("vlp16", "junction", "none", "velodyne", "dark+walkers"),
+]
+WALKERS = 3
 CONTROLS = [("vlp32c", "road", "none", "velodyne"), ("hdl32", "yard", "none", "velodyne"),
             ("vlp16", "tunnel", "none", "velodyne"), ("os1-64", "tunnel", "none", "ouster")]
 REAL_SETS = ("real-snow", "real-dust")
@@ -63,11 +83,15 @@ def simulated(variant, seed: int, cache: Path | None):
     import smokeclean
     from smokeclean.sim import simulate_scan
 
-    sensor, scene, aerosol, model = variant
-    path = cache / f"{sensor}_{scene}_{aerosol}_{model}_s{seed}.pcd" if cache else None
+    sensor, scene, aerosol, model, *extras = variant
+    extras = extras[0].split("+") if extras else []
+    stem = "_".join([sensor, scene, aerosol, model, *extras])
+    path = cache / f"{stem}_s{seed}.pcd" if cache else None
     if path is not None and path.exists():
         return smokeclean.load(path)
-    cloud = simulate_scan(sensor, scene, aerosol, seed=seed, intensity_model=model)
+    cloud = simulate_scan(sensor, scene, aerosol, seed=seed, intensity_model=model,
+                          walkers=WALKERS if "walkers" in extras else 0,
+                          dark_objects="dark" in extras)
     if path is not None:
         smokeclean.save(cloud, path)
     return cloud
@@ -111,6 +135,53 @@ def variant_table(variants, seeds, methods, cache) -> tuple[str, list, dict]:
                       rows)
     return table + "\n\nPooled over these variants:\n\n" + markdown_table(
         [pooled[m] for m in PRESETS]), verdicts, pooled
+
+
+def fresh_table(variants, seeds, config, cache) -> str:
+    """Markdown rows of ``default`` per variant, pooled over ``seeds``: aerosol F1, the
+    environment kept (all, within 5 m), the objects kept, the dark rubber and the walkers kept
+    (sources tyre/mat/hose and walker), and the share of the scan removed."""
+    from smokeclean.analysis.evaluation import NEAR_M
+    from smokeclean.pipeline import run
+    from smokeclean.sim import codes
+
+    dark = (codes.SOURCE_TYRE, codes.SOURCE_MAT, codes.SOURCE_HOSE)
+    rows, totals = [], np.zeros(9)
+    for variant in variants:
+        n = np.zeros(9)  # tp, fp, fn, env, env kept, near, near kept, objects, objects kept
+        groups = {"dark": np.zeros(2), "walkers": np.zeros(2)}
+        removed = []
+        for seed in seeds:
+            cloud = simulated(variant, seed, cache)
+            mask = run(cloud, config).smoke_mask
+            label, source = cloud.column("label"), cloud.column("source")
+            aerosol, env = label == codes.LABEL_AEROSOL, label == codes.LABEL_ENVIRONMENT
+            objects = label == codes.LABEL_OBJECT
+            near = env & (np.linalg.norm(cloud.positions, axis=1) < NEAR_M)
+            n += [np.sum(mask & aerosol), np.sum(mask & ~aerosol), np.sum(~mask & aerosol),
+                  env.sum(), np.sum(env & ~mask), near.sum(), np.sum(near & ~mask),
+                  objects.sum(), np.sum(objects & ~mask)]
+            for group, sources in (("dark", dark), ("walkers", (codes.SOURCE_WALKER,))):
+                inside = np.isin(source, sources)
+                groups[group] += [inside.sum(), np.sum(inside & ~mask)]
+            removed.append(mask.mean())
+        totals += n
+        rows.append([variant_name(variant), *_fresh_cells(n),
+                     *(_share(kept, total) for total, kept in groups.values()),
+                     f"{100 * np.mean(removed):.2f}"])
+    rows.append(["**pooled**", *_fresh_cells(totals), "", "", ""])
+    return _markdown(["variant", "F1", "env kept %", "env <5 m kept %", "objects kept %",
+                      "dark rubber kept %", "walkers kept %", "removed %"], rows)
+
+
+def _fresh_cells(n) -> list[str]:
+    tp, fp, fn = n[:3]
+    f1 = "n/a" if tp + fn == 0 else f"{2 * tp / max(2 * tp + fp + fn, 1):.3f}"
+    return [f1, _share(n[4], n[3]), _share(n[6], n[5]), _share(n[8], n[7])]
+
+
+def _share(part, whole) -> str:
+    return "n/a" if whole == 0 else f"{100 * part / whole:.2f}"
 
 
 def _markdown(header, rows) -> str:
@@ -206,14 +277,22 @@ def main(argv=None) -> int:
                         / "shared" / "data", help="folder with real-snow/ and real-dust/")
     parser.add_argument("--plot", type=Path, help="write the trade-off curves here (PNG)")
     parser.add_argument("--skip-tuning", action="store_true")
+    parser.add_argument("--fresh", action="store_true",
+                        help="run only the FRESH variants, with default")
     args = parser.parse_args(argv)
 
     from smokeclean.config import resolve
 
     if args.cache:
         args.cache.mkdir(parents=True, exist_ok=True)
-    methods = [resolve(p) for p in PRESETS]
     started = time.perf_counter()
+    if args.fresh:
+        print(f"**Fresh held-out simulator variants** ({len(FRESH)} variants x seeds "
+              f"{', '.join(map(str, FRESH_SEEDS))}; default)\n")
+        print(fresh_table(FRESH, FRESH_SEEDS, resolve("default")[1], args.cache))
+        print(f"\n(benchmark took {time.perf_counter() - started:.0f} s)", file=sys.stderr)
+        return 0
+    methods = [resolve(p) for p in PRESETS]
     table, verdicts, _ = variant_table(HELD_OUT, HELD_OUT_SEEDS, methods, args.cache)
     print(f"**Held-out simulator variants** ({len(HELD_OUT)} variants x seeds "
           f"{', '.join(map(str, HELD_OUT_SEEDS))}; F1 per preset)\n")
