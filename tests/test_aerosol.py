@@ -18,6 +18,7 @@ from smokeclean.filters.aerosol import (
     in_front,
     local_extent,
     local_thickness,
+    range_coherent,
     resolve_seeds,
     seen_through,
     surface_floor_m,
@@ -651,6 +652,59 @@ def test_seen_through_compares_with_the_k_returns_nearest_in_direction():
     assert seen_through(points, ranges, three, k=3).tolist() == [False]
     assert in_front(points, ranges, three, k=3, ratio=0.7).tolist() == [True]  # 5 < 0.7 x 8
     assert in_front(points, ranges, three, k=2, ratio=0.7).tolist() == [False]
+
+
+def test_range_coherent_counts_the_returns_nearest_in_direction_at_its_own_range():
+    """Beam 3 at 5 m: of its two nearest beams, 2 (5.1 m) lies within 5 % of its range and 4
+    (2 m) does not; 1 of 2 is half of them, not all, and 0.1 m is beyond 1 % of 5 m."""
+    points, ranges = _fan([1.0, 1.0, 5.1, 5.0, 2.0, 8.0])
+    three = np.array([3])
+    assert range_coherent(points, ranges, three, k=2, tolerance=0.05, share=0.5).tolist() == [True]
+    assert range_coherent(points, ranges, three, k=2, tolerance=0.05, share=1.0).tolist() == [False]
+    assert range_coherent(points, ranges, three, k=2, tolerance=0.01, share=0.5).tolist() == [False]
+    assert range_coherent(points, ranges, np.arange(6), k=6).tolist() == [False] * 6
+
+
+def _sparse_dark_wall() -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """A dark wall 15 m ahead sampled every 0.5 m (7 x 7 returns, isolated at beta alpha r =
+    0.23 m) and 5 dark flakes 11 m ahead in front of it, 1 m apart; gates 2 and 4."""
+    y, z = np.meshgrid(np.arange(-3, 4) * 0.5, np.arange(-3, 4) * 0.5)
+    wall = np.c_[np.full(49, 15.0), y.ravel(), z.ravel()]
+    flakes = np.c_[np.full(5, 11.0), np.arange(-2, 3) * 1.0 + 0.25, np.full(5, 0.25)]
+    points = np.r_[wall, flakes]
+    options = dict(threshold=2.0, sparse_threshold=4.0, alpha_rad=0.005, floor_m=0.0,
+                   dense_range_m=10.0)
+    return points, np.linalg.norm(points, axis=1), np.ones(len(points)), options
+
+
+def test_a_dark_surface_beyond_the_dense_range_is_range_coherent_and_no_seed():
+    """Every return of the wall and every flake is isolated; with the coherence test only the
+    flakes (their direction neighbours are the wall, 4 m behind) stay seeds. Within the dense
+    range the test does not run."""
+    points, ranges, intensity, options = _sparse_dark_wall()
+    directions = direction_tree(points, ranges)
+    before = aerosol_seeds(points, ranges, intensity, **options)
+    assert before.rows.tolist() == list(range(54)) and before.sparse == 54
+    after = aerosol_seeds(points, ranges, intensity, coherent_tolerance=0.05,
+                          directions=directions, **options)
+    assert after.rows.tolist() == list(range(49, 54))
+    near = aerosol_seeds(points, ranges, intensity, coherent_tolerance=0.05,
+                         directions=directions, **{**options, "dense_range_m": 20.0})
+    assert near.rows.tolist() == list(range(54))
+
+
+def test_the_stages_coherence_test_runs_on_scans_only():
+    """The stage keeps the wall with coherent_tolerance and removes it without; a map's tile
+    (no sensor origin, no range image) never runs the test."""
+    points, _, intensity, _ = _sparse_dark_wall()
+    view, index = scan_view(points, intensity=intensity)
+    cfg = AerosolConfig(threshold=2.0, sparse_threshold=4.0, beam_spacing_rad=0.005,
+                        surface_floor_m=0.0, min_component=1, coherent_tolerance=0.05)
+    assert np.flatnonzero(~apply(view, index, cfg, {}).keep).tolist() == list(range(49, 54))
+    off = replace(cfg, coherent_tolerance=0.0)
+    assert (~apply(view, index, off, {}).keep).sum() == 54
+    tile = STAGE.groups.seeds(view, index, index, cfg)
+    assert tile.rows.tolist() == list(range(54))
 
 
 def test_direction_tests_judge_each_query_by_its_own_neighbours():

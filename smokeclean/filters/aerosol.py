@@ -26,6 +26,11 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
   as smooth as a wall at a few metres and thinner than the range noise at one metre; what no
   surface does is float in mid-air with the beams beside it reaching the walls behind.
 
+On a scan, an isolated candidate beyond ``dense_range_m`` that is :func:`range_coherent` (half
+of its returns nearest in direction at its own range, within a share of it) is no seed: a dark
+surface sampled sparsely, not a flake in front of the surfaces behind it. Nearer, where dust
+fills a volume, its sparse edge is as coherent as a surface, so the test does not run there.
+
 Then the seeds linked by their k-nn graph form components; components of fewer than
 ``min_component`` seeds go (a dark patch on a dark object is small, a dust cloud or a snowfall
 is not). A candidate whose in-degree among the kept seeds' k-nn lists is at least join_share x
@@ -178,12 +183,16 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   min_volume_ratio: float = 0.0, isolated: bool = True,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None, front_ratio: float = 0.0, front_k: int = 8,
+                  coherent_tolerance: float = 0.0, coherent_share: float = 0.5,
                   directions=None) -> Seeds:
     """The seeds among the candidates (see the module docstring); only ``queries`` (indices;
     default all points) are tested, against every point. ``floor_m``: one surface floor, or one
     per point (:func:`floor_by_range`). ``front_ratio`` > 0 (one sensor origin): a dense
     candidate that fails the volume test is a seed when it is :func:`in_front` of its
-    ``front_k`` returns nearest in direction (``directions``: their :func:`direction_tree`)."""
+    ``front_k`` returns nearest in direction (``directions``: their :func:`direction_tree`).
+    ``coherent_tolerance`` > 0 (one sensor origin): an isolated candidate beyond
+    ``dense_range_m`` that is :func:`range_coherent` with its ``front_k`` returns nearest in
+    direction is no seed."""
     queries = np.arange(len(points)) if queries is None else queries
     values = intensity
     wide = queries[values[queries] <= sparse_threshold]
@@ -223,6 +232,11 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
         thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio,
                                tree=directions)
     seed = context & thick
+    if coherent_tolerance:  # beyond the dense range: no aerosol volume a surface could be part of
+        lone = np.flatnonzero(seed & is_sparse & (ranges_m[tested] > dense_range_m))
+        seed[lone] = ~range_coherent(points, ranges_m, tested[lone], k=front_k,
+                                     tolerance=coherent_tolerance, share=coherent_share,
+                                     tree=directions)
     listed = nbr[seed]
     return Seeds(wide, tested[seed], np.where(listed == tested[seed][:, None], -1, listed),
                  int((seed & is_dense).sum()), int((seed & is_sparse).sum()), is_sparse[seed])
@@ -274,6 +288,22 @@ def in_front(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *, k
     if len(queries) == 0 or len(points) <= k:
         return np.zeros(len(queries), dtype=bool)
     return ranges_m[queries] < ratio * row_max(_around(points, ranges_m, queries, k, tree))
+
+
+def range_coherent(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *,
+                   k: int = 8, tolerance: float = 0.05, share: float = 0.5,
+                   tree=None) -> np.ndarray:
+    """One bool per query: at least ceil(share x k) of the k returns nearest in direction lie
+    at its range within a share ``tolerance`` of it, |r_n - r| <= tolerance x r. The query
+    continues the surface the beams beside it see (a dark car door sampled by every other
+    beam of its ring looks isolated in 3D, as a snowflake does); a flake or a haze droplet
+    floats in front of the surfaces its direction neighbours reach. Needs one sensor origin;
+    ``tree``: a :func:`direction_tree` of ``points``."""
+    if len(queries) == 0 or len(points) <= k:
+        return np.zeros(len(queries), dtype=bool)
+    r = ranges_m[queries][:, None]
+    close = np.abs(_around(points, ranges_m, queries, k, tree) - r) <= tolerance * r
+    return close.sum(axis=1) >= np.ceil(share * k - 1e-9)
 
 
 def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, *,

@@ -125,6 +125,12 @@ class AerosolConfig(Section):
                                 "is a seed when one of its direction_k returns reaches beyond "
                                 "its range / front_ratio: it floats in front of the surface "
                                 "the beams beside it see (0: off)", lo=0, hi=1)
+    coherent_tolerance: float = option(0.0, "scans: an isolated candidate beyond "
+                                       "dense_range_m is no seed when "
+                                       "coherent_share of its direction_k returns lie at its "
+                                       "range within this share of it: a dark surface, not a "
+                                       "flake (0: off)", lo=0, hi=1)
+    coherent_share: float = option(0.5, "... this share of them", lo=0, hi=1, lo_open=True)
     through_front: float = option(0.0, "scans: a removed point that is not an isolated seed "
                                   "stays when one of its direction_k returns is nearer than "
                                   "through_front x its range ... (0: off)", lo=0, hi=1)
@@ -281,7 +287,9 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           min_volume_ratio=cfg.volume_ratio, isolated=cfg.isolated,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
                           front_ratio=cfg.front_ratio if directions is not None else 0.0,
-                          front_k=cfg.direction_k, directions=directions)
+                          front_k=cfg.direction_k, directions=directions,
+                          coherent_tolerance=cfg.coherent_tolerance if directions is not None
+                          else 0.0, coherent_share=cfg.coherent_share)
     notes = tuple(gate.notes) + (("range-compensated: I r^2",) if compensated else ())
     details = AerosolDetails(gate.branch, threshold, sparse_threshold,
                              gate.fit if np.isfinite(threshold) else None, gate.mode_edge, alpha,
@@ -329,7 +337,7 @@ def _floor_summary(floor: float | np.ndarray, candidates: np.ndarray) -> float:
 def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> StageOutput:
     points, ranges = scan.positions[index], scan.ranges_m[index]
     directions = direction_tree(points, ranges, soon=True) \
-        if cfg.front_ratio or cfg.through_front else None  # built while the seeds are found
+        if cfg.front_ratio or cfg.through_front or cfg.coherent_tolerance else None
     seeds, details = seeds_of(scan, index, cfg, directions=directions)
     if seeds is None:
         return StageOutput.keep_all(len(index), UNTESTED, details)
@@ -471,7 +479,7 @@ def without_origin(cfg: AerosolConfig) -> AerosolConfig:
     beams."""
     return replace(cfg, beam_spacing_rad=ORIGIN_FREE_ALPHA_RAD, range_compensation="off",
                    isolated=False, dense_range_m=ORIGIN_FREE_RANGE_M, floor_bins=0,
-                   front_ratio=0.0, through_front=0.0)
+                   front_ratio=0.0, through_front=0.0, coherent_tolerance=0.0)
 
 
 def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
