@@ -707,6 +707,35 @@ def test_the_stages_coherence_test_runs_on_scans_only():
     assert tile.rows.tolist() == list(range(54))
 
 
+def _dark_volume(wall_m: float, share: float):
+    """A 20 x 10 degree view on a 0.5 degree grid: ``share`` of the beams (every beam: 1)
+    return from a dark volume 1.5-2.5 m out (intensity 1), the rest from a wall at ``wall_m``
+    (intensity 40)."""
+    rng = np.random.default_rng(3)
+    az, el = np.meshgrid(np.deg2rad(np.arange(-10, 10, 0.5)), np.deg2rad(np.arange(-5, 5, 0.5)))
+    d = np.c_[np.cos(el.ravel()) * np.cos(az.ravel()), np.cos(el.ravel()) * np.sin(az.ravel()),
+              np.sin(el.ravel())]
+    volume = rng.random(len(d)) < share
+    ranges = np.where(volume, rng.uniform(1.5, 2.5, len(d)), wall_m)
+    return d * ranges[:, None], np.where(volume, 1.0, 40.0), volume
+
+
+def test_a_dark_volume_that_no_beam_sees_past_is_kept_with_front_share():
+    """Scattered dark returns with beams beside them reaching a wall at 8 m go; the same
+    volume filling the view, a wall 3 m out (nothing twice as far), is a surface for
+    front_share (and goes without it)."""
+    cfg = AerosolConfig(threshold=2.0, sparse_threshold=4.0, beam_spacing_rad=0.0087,
+                        surface_floor_m=0.003, front_ratio=0.5, front_share=0.005)
+    points, intensity, volume = _dark_volume(8.0, 0.7)
+    view, index = scan_view(points, intensity=intensity)
+    removed = ~apply(view, index, cfg, {}).keep
+    assert removed[volume].mean() > 0.9 and not removed[~volume].any()
+    points, intensity, volume = _dark_volume(3.0, 1.0)
+    view, index = scan_view(points, intensity=intensity)
+    assert apply(view, index, cfg, {}).keep.all()
+    assert (~apply(view, index, replace(cfg, front_share=0.0), {}).keep).mean() > 0.9
+
+
 def test_direction_tests_judge_each_query_by_its_own_neighbours():
     """Beams 3 and 4 at once: 4 (2 m) floats in front of beams 3 and 5; 3 does not, and is the
     farthest of beams 4 and 2 whatever 5 (8 m, not among its two nearest) reaches."""
@@ -772,6 +801,25 @@ def test_seeds_resolve_into_components_and_join_the_listed_candidates():
     assert resolve(1) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
     assert resolve(1, rows[-1:], neighbours[-1:]) == ([8], 1)
     assert resolve(1, rows[:0], neighbours[:0]) == ([], 0)
+
+
+def test_a_component_that_no_beam_sees_past_is_kept_with_front_share():
+    """The components of the test above with min_component 1: {0, 1, 2} has one seed of three
+    floating in front of a surface, {5, 6} none, {8} its one seed. front_share 0.5 keeps {0, 1,
+    2} (1/3 < 0.5) and {5, 6}; 1/3 keeps {5, 6} only; without ``floating`` nothing changes."""
+    rows = np.array([0, 1, 2, 5, 6, 8])
+    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
+    floating = np.array([False, True, False, False, False, True])
+
+    def resolve(front_share, floating=floating):
+        removed, kept = resolve_seeds(np.array([3, 4, 9]), rows, neighbours, 10,
+                                      min_component=1, join_share=0.5, k_nn=2,
+                                      floating=floating, front_share=front_share)
+        return np.flatnonzero(removed).tolist(), kept
+
+    assert resolve(0.5) == ([8], 1)
+    assert resolve(1 / 3) == ([0, 1, 2, 3, 8], 4)
+    assert resolve(0.0) == resolve(0.5, None) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
 
 
 # --- the geometry on tiny crafted clouds ------------------------------------------------------

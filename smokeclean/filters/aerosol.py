@@ -32,10 +32,12 @@ surface sampled sparsely, not a flake in front of the surfaces behind it. Nearer
 fills a volume, its sparse edge is as coherent as a surface, so the test does not run there.
 
 Then the seeds linked by their k-nn graph form components; components of fewer than
-``min_component`` seeds go (a dark patch on a dark object is small, a dust cloud or a snowfall
-is not). A candidate whose in-degree among the kept seeds' k-nn lists is at least join_share x
-k_nn joins them (aerosol beside aerosol whose own context failed). On a scan, a removed point
-that is not an isolated seed stays when it is a surface seen through aerosol
+``min_component`` seeds are kept (a dark patch on a dark object is small, a dust cloud or a
+snowfall is not); on a scan, so are components of which fewer than ``front_share`` of the seeds
+are :func:`in_front` (a solid surface hides what is behind it, aerosol does not). A candidate
+whose in-degree among the kept seeds' k-nn lists is at least join_share x k_nn joins them
+(aerosol beside aerosol whose own context failed). On a scan, a removed point that is not an
+isolated seed stays when it is a surface seen through aerosol
 (:func:`seen_through`: the farthest of the returns around it in direction, with one well in
 front of it).
 
@@ -327,17 +329,25 @@ def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, 
 
 def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarray,
                   n_points: int, *, min_component: int = 64, join_share: float = 0.375,
-                  k_nn: int = 16) -> tuple[np.ndarray, int]:
+                  k_nn: int = 16, floating: np.ndarray | None = None,
+                  front_share: float = 0.0) -> tuple[np.ndarray, int]:
     """(removed mask over the ``n_points``, kept seeds): the seeds in k-nn graph components of
     at least ``min_component`` seeds, and the candidates listed by at least join_share x k_nn of
-    the kept seeds (``neighbours`` -1: no neighbour)."""
+    the kept seeds (``neighbours`` -1: no neighbour). With ``floating`` (one bool per seed: it
+    floats in front of the surfaces the beams beside it reach, :func:`in_front`) and
+    ``front_share`` > 0, a component of which fewer than front_share of the seeds float is kept
+    too: beams see past aerosol to the surfaces behind it, never past a solid surface."""
     removed = np.zeros(n_points, dtype=bool)
     if len(rows) == 0:
         return removed, 0
     keep = np.ones(len(rows), dtype=bool)
-    if min_component > 1:
+    if min_component > 1 or front_share:
         label = seed_components(rows, neighbours, n_points)
-        keep = np.bincount(label)[label] >= min_component
+        size = np.bincount(label)
+        keep = size[label] >= min_component
+        if front_share and floating is not None:
+            seen_past = np.bincount(label, weights=floating, minlength=len(size))
+            keep &= (seen_past >= front_share * size)[label]
     kept = rows[keep]
     listed = neighbours[keep].ravel()
     indegree = np.bincount(listed[listed >= 0], minlength=n_points)

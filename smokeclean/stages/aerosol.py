@@ -21,6 +21,7 @@ from smokeclean.filters.aerosol import (
     aerosol_seeds,
     direction_tree,
     floor_by_range,
+    in_front,
     local_extent,
     nearest_others,
     resolve_seeds,
@@ -125,6 +126,11 @@ class AerosolConfig(Section):
                                 "is a seed when one of its direction_k returns reaches beyond "
                                 "its range / front_ratio: it floats in front of the surface "
                                 "the beams beside it see (0: off)", lo=0, hi=1)
+    front_share: float = option(0.0, "scans: a component of seeds is kept when fewer than "
+                                "this share of them float in front of the surface the beams "
+                                "beside them see (one of their direction_k returns beyond "
+                                "their range / front_ratio, 0.5 when front_ratio is 0): a "
+                                "solid surface, nothing seen past it (0: off)", lo=0, hi=1)
     coherent_tolerance: float = option(0.0, "scans: an isolated candidate beyond "
                                        "dense_range_m is no seed when "
                                        "coherent_share of its direction_k returns lie at its "
@@ -337,11 +343,16 @@ def _floor_summary(floor: float | np.ndarray, candidates: np.ndarray) -> float:
 def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> StageOutput:
     points, ranges = scan.positions[index], scan.ranges_m[index]
     directions = direction_tree(points, ranges, soon=True) \
-        if cfg.front_ratio or cfg.through_front or cfg.coherent_tolerance else None
+        if cfg.front_ratio or cfg.through_front or cfg.coherent_tolerance or cfg.front_share \
+        else None
     seeds, details = seeds_of(scan, index, cfg, directions=directions)
     if seeds is None:
         return StageOutput.keep_all(len(index), UNTESTED, details)
-    removed, kept = _resolve(seeds, len(index), cfg)
+    floating = None
+    if cfg.front_share:
+        floating = in_front(points, ranges, seeds.rows, k=cfg.direction_k,
+                            ratio=cfg.front_ratio or 0.5, tree=directions)
+    removed, kept = _resolve(seeds, len(index), cfg, floating)
     through = 0
     if cfg.through_front:
         tested = removed.copy()
@@ -357,10 +368,11 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
                        details.notes, warnings=(quiet,) if quiet else ())
 
 
-def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig) -> tuple[np.ndarray, int]:
+def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig,
+             floating: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     return resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, n_points,
                          min_component=cfg.min_component, join_share=cfg.join_share,
-                         k_nn=cfg.k_nn)
+                         k_nn=cfg.k_nn, floating=floating, front_share=cfg.front_share)
 
 
 # --- maps: fit once, seeds per tile, components over the whole map ----------------------------
@@ -479,7 +491,7 @@ def without_origin(cfg: AerosolConfig) -> AerosolConfig:
     beams."""
     return replace(cfg, beam_spacing_rad=ORIGIN_FREE_ALPHA_RAD, range_compensation="off",
                    isolated=False, dense_range_m=ORIGIN_FREE_RANGE_M, floor_bins=0,
-                   front_ratio=0.0, through_front=0.0, coherent_tolerance=0.0)
+                   front_ratio=0.0, through_front=0.0, coherent_tolerance=0.0, front_share=0.0)
 
 
 def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
