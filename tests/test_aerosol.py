@@ -51,6 +51,23 @@ def test_reference_is_the_surfaces_median_even_when_aerosol_is_most_of_the_scan(
     assert np.percentile(wall_i, 10) < reference <= np.median(wall_i)
 
 
+def test_a_scans_reference_reaches_the_farthest_quarter_when_dust_fills_the_farther_half():
+    """Dust is 80 % of the scan, within 0.8 m: 60 % of the farther half (its median is the
+    dust's) and 20 % of the farthest quarter (a wall's). The scan's reference with share 0.25
+    is the larger of the two; with 0.5, the farther half's; without dust both are the wall's."""
+    from smokeclean.stages.aerosol import _reference
+
+    dust_r, dust_i = np.linspace(0.3, 0.8, 800), np.full(800, 2.0)
+    wall_r, wall_i = np.linspace(2, 20, 200), np.full(200, 40.0)
+    ranges, values = np.r_[dust_r, wall_r], np.r_[dust_i, wall_i]
+    assert reference_intensity(values, ranges) == 2.0
+    assert reference_intensity(values, ranges, 0.25) == 40.0
+    assert _reference(values, ranges, 0.25) == 40.0 and _reference(values, ranges) == 2.0
+    far_dark = np.r_[np.full(150, 40.0), np.full(50, 10.0)]  # the farthest quarter darker:
+    assert _reference(far_dark, wall_r, 0.25) == 25.0  # the farther half's median (40 and 10)
+    assert _reference(np.zeros(0), np.zeros(0), 0.25) == 0.0
+
+
 def test_falloff_of_a_photon_signal_is_minus_two_and_of_reflectivity_zero():
     rng = np.random.default_rng(1)
     ranges = np.exp(rng.uniform(0, np.log(50), 20000))  # dense near the sensor, as in a scan

@@ -64,13 +64,14 @@ def range_profile(values: np.ndarray, ranges_m: np.ndarray, bins: int = RANGE_BI
             np.array([np.median(v[c]) for c in chunks]))
 
 
-def reference_intensity(values: np.ndarray, ranges_m: np.ndarray) -> float:
-    """The surfaces' intensity: the median intensity of the farther half of the returns (range
-    >= the median range). Aerosol returns exist only near the sensor (their backscatter and
-    detection fall with range), so they can be most of the near half (dust around a drone) and
-    the cloud's median can be theirs, but they are a minority of the farther half unless they
-    are three quarters of the scan."""
-    far = ranges_m >= np.median(ranges_m)
+def reference_intensity(values: np.ndarray, ranges_m: np.ndarray, share: float = 0.5) -> float:
+    """The surfaces' intensity: the median intensity of the farthest ``share`` of the returns
+    (range >= the (1 - share) quantile of the ranges; 0.5: the farther half). Aerosol returns
+    exist only near the sensor (their backscatter and detection fall with range), so they can
+    be most of the near half (dust around a drone) and the cloud's median can be theirs, but
+    they are a minority of the farther half unless they are three quarters of the scan, and of
+    the farthest quarter unless they are seven eighths of it."""
+    far = ranges_m >= np.quantile(ranges_m, 1 - share)
     return float(np.median(values[far]))
 
 

@@ -67,6 +67,11 @@ class AerosolConfig(Section):
     fallback_quantile: float = option(FALLBACK_QUANTILE, "no separate low mode: the paper's "
                                       "Weibull of every value, I_th = Q(p)", lo=0, hi=1,
                                       lo_open=True, hi_open=True, eq="Eq. 4b")
+    reference_share: float = option(0.5, "scans without range compensation: the surfaces' "
+                                    "intensity is the larger of the medians of the farther "
+                                    "half and of the farthest this share of the returns "
+                                    "(0.5: the farther half; maps: the farther half)", lo=0,
+                                    hi=1, lo_open=True)
     max_ratio: float = option(MAX_RATIO, "I_th is at most this times the surfaces' intensity (the "
                               "median of the farther half of the returns)", lo=0, lo_open=True)
     no_mode: str = option(NO_MODE, "no separate low mode: reference (I_th = max_ratio x the "
@@ -251,8 +256,15 @@ def _compensates(values: np.ndarray, ranges_m: np.ndarray, cfg: AerosolConfig) -
                                               and photon_signal(values, ranges_m))
 
 
-def _reference(values: np.ndarray, ranges_m: np.ndarray) -> float:
-    return reference_intensity(values, ranges_m) if len(values) else 0.0
+def _reference(values: np.ndarray, ranges_m: np.ndarray, share: float = 0.5) -> float:
+    """The surfaces' intensity (:func:`reference_intensity`): the median of the farther half of
+    the returns or, with another ``share``, the larger of it and the median of the farthest
+    ``share`` (aerosol can only lower a median: dust filling 70 % of a scan within a metre is
+    a third of the farther half, none of the farthest quarter)."""
+    if not len(values):
+        return 0.0
+    half = reference_intensity(values, ranges_m)
+    return half if share == 0.5 else max(half, reference_intensity(values, ranges_m, share))
 
 
 def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None,
@@ -268,7 +280,8 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
     compensated = _compensates(values, ranges, cfg)
     if compensated:
         values = range_compensated(values, ranges)
-    reference = _reference(values, ranges)
+    # I r^2 of the farthest returns carries the range law's error squared: the farther half only
+    reference = _reference(values, ranges, 0.5 if compensated else cfg.reference_share)
     threshold, sparse_threshold, gate = _gate(values, reference, cfg)
     geometry = threshold is None and cfg.constant_intensity == "geometry"
     seen = gate_seen(values, threshold, gate)
