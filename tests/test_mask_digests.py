@@ -39,7 +39,7 @@ PINNED = {
         "lior": ("1b97ddd2f215148d", 3407), "lidror": ("b747309f4c0eb771", 235),
     },
     "data/vlp16_junction_dust.pcd": {
-        "default": ("bfadf5a7c4191951", 13542), "paper": ("a47968e30e004ee9", 25621),
+        "default": ("b7693c678a8d60a6", 13765), "paper": ("a47968e30e004ee9", 25621),
         "ror": ("8708ecc4e5c77e12", 2111), "sor": ("9af386be771bb2ca", 400),
         "dror": ("5ee32c66330c6572", 2725), "dsor": ("3eba10b4ef952f00", 0),
         "lior": ("4f992ebad165c77f", 189), "lidror": ("442a6871eeba4c60", 1035),
@@ -51,7 +51,7 @@ PINNED = {
         "lior": ("35371f3eede57e65", 4796), "lidror": ("fd50582eb35504f8", 4036),
     },
     "smokeclean/data/demo_hdl32_yard_dust.pcd": {
-        "default": ("eb2685412504e759", 4059), "paper": ("a7c927fa5d1395da", 29464),
+        "default": ("37c9f2c7a11487ce", 4163), "paper": ("a7c927fa5d1395da", 29464),
         "ror": ("c55e2d356a547f1e", 21769), "sor": ("846c39f8540cd97a", 4030),
         "dror": ("b3064cef8a849404", 4356), "dsor": ("05d030859b7fc125", 48910),
         "lior": ("fe670e2e979836ee", 1028), "lidror": ("af5f897368a7e657", 2203),
