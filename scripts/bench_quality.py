@@ -20,6 +20,7 @@ for that set (KNOBS): F1 against the environment kept within 5 m, written as a P
     python scripts/bench_quality.py --cache /tmp/bq                 # about 10 minutes
     python scripts/bench_quality.py --cache /tmp/bq --plot docs/img/tradeoff.png
     python scripts/bench_quality.py --cache /tmp/bq --fresh        # FRESH only, default only
+    python scripts/bench_quality.py --near-field                   # real snow within 5 m
 """
 
 from __future__ import annotations
@@ -238,6 +239,47 @@ def real_sets(root: Path, methods):
     return "\n\n".join(parts), curves
 
 
+def near_field_table(root: Path, config, near_m: float = 5.0) -> str:
+    """What ``default`` removes within ``near_m`` of the real snow frames, against what it keeps
+    there and the snow it removes there: per group, the points, the share at intensity 0, the
+    median distance to the nearest other environment-labelled point, and the share with at
+    least 4 of their 8 direction neighbours at their own range within 5 % (a surface)."""
+    from scipy.spatial import cKDTree
+
+    import smokeclean
+    from smokeclean.filters.aerosol import direction_tree, range_coherent
+    from smokeclean.pipeline import run
+
+    groups = {"environment removed": [], "environment kept": [], "snow removed": []}
+    for path in sorted((root / "real-snow").glob("*.pcd")):
+        cloud = smokeclean.load(path)
+        removed = run(cloud, config).smoke_mask
+        label, intensity = cloud.column("label"), cloud.column("intensity")
+        points = cloud.positions.astype(np.float64)
+        ranges = np.linalg.norm(points, axis=1)
+        near, env = ranges < near_m, label == 0
+        tree, directions = cKDTree(points[env]), direction_tree(points, ranges)
+        for group, chosen in (("environment removed", env & removed),
+                              ("environment kept", env & ~removed),
+                              ("snow removed", (label == 1) & removed)):
+            rows = np.flatnonzero(near & chosen)
+            if not len(rows):
+                continue
+            dist, _ = tree.query(points[rows], k=2)
+            nearest = np.where(env[rows], dist[:, 1], dist[:, 0])  # itself left out
+            coherent = range_coherent(points, ranges, rows, k=8, tolerance=0.05, share=0.5,
+                                      tree=directions)
+            groups[group].append(np.c_[intensity[rows] == 0, nearest, coherent])
+    rows = []
+    for group, parts in groups.items():
+        if parts:
+            v = np.concatenate(parts)
+            rows.append([group, str(len(v)), f"{100 * v[:, 0].mean():.1f}",
+                         f"{np.median(v[:, 1]):.3f}", f"{100 * v[:, 2].mean():.1f}"])
+    return _markdown([f"real snow, within {near_m:g} m", "points", "intensity 0 %",
+                      "nearest environment point m (median)", "range-coherent %"], rows)
+
+
 def _halves(name: str, clouds):
     """The tuning half and the held-out half of a real set (by sequence / base scan)."""
     tuning = ("wads_seq13", "mine_dust_024")
@@ -279,6 +321,8 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-tuning", action="store_true")
     parser.add_argument("--fresh", action="store_true",
                         help="run only the FRESH variants, with default")
+    parser.add_argument("--near-field", action="store_true",
+                        help="only what default removes within 5 m of the real snow frames")
     args = parser.parse_args(argv)
 
     from smokeclean.config import resolve
@@ -286,6 +330,9 @@ def main(argv=None) -> int:
     if args.cache:
         args.cache.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
+    if args.near_field:
+        print(near_field_table(args.real, resolve("default")[1]))
+        return 0
     if args.fresh:
         print(f"**Fresh held-out simulator variants** ({len(FRESH)} variants x seeds "
               f"{', '.join(map(str, FRESH_SEEDS))}; default)\n")
