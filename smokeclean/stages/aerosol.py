@@ -125,7 +125,8 @@ class AerosolConfig(Section):
     join_share: float = option(0.375, "a candidate joins when this share of k_nn kept seeds "
                                "list it among their nearest", lo=0, hi=1)
     direction_k: int = option(8, "scans: the returns nearest in direction (the range image) "
-                              "that front_ratio and the seen-through test compare with",
+                              "that the direction tests (front_ratio, front_share, "
+                              "coherent_tolerance, seen through) compare with",
                               unit="points", lo=1, hi=64)
     front_ratio: float = option(0.0, "scans: a near dark candidate that fails the volume test "
                                 "is a seed when one of its direction_k returns reaches beyond "
