@@ -73,7 +73,8 @@ class AerosolConfig(Section):
                                     "(0.5: the farther half; maps: the farther half)", lo=0,
                                     hi=1, lo_open=True)
     max_ratio: float = option(MAX_RATIO, "I_th is at most this times the surfaces' intensity (the "
-                              "median of the farther half of the returns)", lo=0, lo_open=True)
+                              "median of the farther half of the returns; scans: "
+                              "reference_share)", lo=0, lo_open=True)
     no_mode: str = option(NO_MODE, "no separate low mode: reference (I_th = max_ratio x the "
                           "surfaces' intensity; the geometry decides) or paper (the Weibull of "
                           "every value, fallback_quantile)", choices=("reference", "paper"))
