@@ -17,6 +17,8 @@ from smokeclean.sessions.session_fit import (
     fit_session,
     fixed_config,
     sample_indices,
+    stretch_configs,
+    stretch_names,
 )
 
 from conftest import box_tunnel_scan
@@ -103,23 +105,53 @@ def test_each_sampled_scan_keeps_its_own_gate_on_the_sessions_scale():
     assert [(s["first"], s["last"]) for s in stretches] == [("3", "4")]
 
 
-def test_batch_says_where_the_gate_collapsed(tmp_path):
-    scans = tmp_path / "dim" / "scans"
+def test_a_collapsed_stretch_gets_the_sessions_gate_from_its_first_sampled_scan_to_its_last():
+    names = [f"{i:02d}" for i in range(10)]
+    stretch = {"first": "03", "last": "06", "I_th": 1.0, "session_I_th": 4.0}
+    assert stretch_names(names, stretch) == ["03", "04", "05", "06"]
+    config = preset_config("default")
+    gated = stretch_configs(config, names, [stretch])
+    assert sorted(gated) == ["03", "04", "05", "06"]
+    own, said = gated["05"]
+    assert own.aerosol.threshold == 4.0
+    assert own.aerosol.sparse_threshold == config.aerosol.sparse_ratio * 4.0
+    assert said == stretch and own.range == config.range
+    off = fixed_config(config, {"session": {"stretch_gate": False}})
+    assert stretch_configs(off, names, [stretch]) == {}
+
+
+def _dim_session(folder):
+    """Five tunnel scans, the last two with a fifth of the intensities (the sensor inside the
+    smoke: every return attenuated)."""
+    scans = folder / "scans"
     scans.mkdir(parents=True)
     for i in range(5):
         cloud = box_tunnel_scan(seed=i, beams=16, columns=512)
         if i >= 3:
             cloud.fields["intensity"] = (cloud.fields["intensity"] / 5).astype(np.float32)
         smokeclean.save(cloud, scans / f"{i:06d}.pcd")
+    return folder
+
+
+def _reports(out):
+    return {p.name.split(".")[0]: json.loads(p.read_text())
+            for p in sorted(out.glob("*.report.json"))}
+
+
+def test_batch_says_where_the_gate_collapsed(tmp_path):
+    session = _dim_session(tmp_path / "dim")
     out = tmp_path / "out"
-    result = invoke(scans.parent, "-o", out, "-j", "1")
+    result = invoke(session, "-o", out, "-j", "1")
     assert result.exit_code == 0, result.output
-    assert "on sampled scans 000003 to 000004 (the sensor inside the aerosol" in result.output
+    assert "on sampled scans 000003 to 000004 (the sensor inside the aerosol: its 2 scans use " \
+        "the session's gate)" in result.output
     decision = json.loads((out / "dim" / "summary.json").read_text())["session_decision"]
-    assert [(c["first"], c["last"]) for c in decision["collapsed"]] == [("000003", "000004")]
+    assert [(c["first"], c["last"], c["scans"], c["applied"]) for c in decision["collapsed"]] \
+        == [("000003", "000004", 2, True)]
     ledger = json.loads((out / "dim" / "reports" / "session.json").read_text())
     assert ledger["gates"] == decision["gates"] and set(ledger["gates"]) == {
         f"{i:06d}" for i in range(5)}
+    assert ledger["collapsed"] == decision["collapsed"]
 
 
 def test_the_decision_fitted_on_the_pool_is_the_one_of_one_process(tmp_path):
@@ -143,3 +175,37 @@ def test_the_decision_fitted_on_the_pool_is_the_one_of_one_process(tmp_path):
     ledger = json.loads(ledgers[0])
     assert ledger["fitted"] == {"aerosol": {"range_compensation": "on"}}
     assert sorted(ledger["gates"]) == ["000000", "000002", "000003", "000004"]
+
+
+def test_the_scans_of_a_collapsed_stretch_run_with_the_sessions_gate(tmp_path):
+    """The two dim scans run with the session's median gate fixed, each report says so, the
+    others fit their own; a rerun redoes nothing and changes no byte; off, every scan fits its
+    own gate."""
+    session = _dim_session(tmp_path / "dim")
+    out = tmp_path / "out"
+    assert invoke(session, "-o", out, "-j", "1").exit_code == 0
+    decision = json.loads((out / "dim" / "summary.json").read_text())["session_decision"]
+    session_gate = decision["collapsed"][0]["session_I_th"]
+    reports = _reports(out / "dim" / "reports")
+    for name, report in reports.items():
+        aerosol = report["config"]["aerosol"]
+        if name in ("000003", "000004"):
+            assert report["session_gate"] == {key: decision["collapsed"][0][key] for key in
+                                              ("first", "last", "I_th", "session_I_th")}
+            assert aerosol["threshold"] == session_gate and report["I_th"] == session_gate
+        else:
+            assert "session_gate" not in report and aerosol["threshold"] is None
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    again = invoke(session, "-o", out, "-j", "1")
+    assert again.exit_code == 0 and "up to date 5" in again.output, again.output
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
+    off = tmp_path / "off"
+    assert invoke(session, "-o", off, "-j", "1", "--set", "session.stretch_gate=false"
+                  ).exit_code == 0
+    alone = _reports(off / "dim" / "reports")
+    assert all("session_gate" not in r and r["config"]["aerosol"]["threshold"] is None
+               for r in alone.values())
+    assert alone["000003"]["I_th"] < 0.5 * session_gate
+    collapsed = json.loads((off / "dim" / "summary.json").read_text())["session_decision"][
+        "collapsed"]
+    assert [(c["scans"], c["applied"]) for c in collapsed] == [(2, False)]

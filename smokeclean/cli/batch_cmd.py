@@ -230,7 +230,8 @@ def _decision_line(decision: dict) -> str:
             f"{decision['scale']}{gate}" + "".join(
                 f"; the gate fell from I_th {c['session_I_th']:.4g} to {c['I_th']:.4g} on "
                 f"sampled scans {c['first']} to {c['last']} (the sensor inside the aerosol: "
-                "low recall there)" for c in decision.get("collapsed", [])))
+                + (f"its {c['scans']} scans use the session's gate)" if c["applied"] else
+                   "low recall there)") for c in decision.get("collapsed", [])))
 
 
 def _temporal_line(run) -> str:

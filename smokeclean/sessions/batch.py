@@ -48,6 +48,7 @@ class ScanPlan:
     window_first: int | None  # the scan whose ranges choose r_min, None when not adaptive
     config: Config
     made_from: dict
+    session_gate: dict | None = None  # the collapsed stretch whose gate the scan runs with
 
 
 @dataclass(frozen=True)
@@ -102,10 +103,14 @@ def made_from(session: ScanSource, ref: ScanRef, options: dict, window_first: Sc
 
 
 def plan_session(session: ScanSource, config: Config, velocity_mps: float,
-                 pictures: Pictures = NO_FIGURE) -> list[ScanPlan]:
+                 pictures: Pictures = NO_FIGURE,
+                 own: dict[str, tuple[Config, dict]] | None = None) -> list[ScanPlan]:
     """Per scan: velocity from the trajectory (or ``velocity_mps``), the scan that chooses its
     r_min (once per second of sensor time, when r_min is adaptive) and its made-from record
-    (with temporal evidence, its window: :mod:`smokeclean.sessions.temporal_pass`).
+    (with temporal evidence, its window: :mod:`smokeclean.sessions.temporal_pass`). ``own``:
+    scan name -> (the config that scan runs instead of ``config``, what its report says of it):
+    the session's gate on a collapsed stretch (:func:`~smokeclean.sessions.session_fit.
+    stretch_configs`).
 
     ``config`` here has no velocity or r_min of the scan yet; r_min is filled in by
     :func:`choose_r_min` for the scans that will run."""
@@ -122,17 +127,21 @@ def plan_session(session: ScanSource, config: Config, velocity_mps: float,
         velocities, source = np.full(len(refs), velocity_mps), "--velocity"
     adaptive = config.range.split and config.range.min_range_m is None and times is not None
     firsts = once_per_second(times) if adaptive else [None] * len(refs)
-    options = config.to_dict()
+    own = own or {}
+    options = {id(config): config.to_dict()} | {id(c): c.to_dict() for c, _ in own.values()}
     plans = []
     for ref, velocity, first in zip(refs, velocities, firsts):
         velocity = round(float(velocity), 6)
+        base, gate = own.get(ref.name, (config, None))
         scan_config = dataclasses.replace(
-            config, range=dataclasses.replace(config.range, velocity_mps=velocity))
-        options["range"]["velocity_mps"] = velocity
+            base, range=dataclasses.replace(base.range, velocity_mps=velocity))
+        options[id(base)]["range"]["velocity_mps"] = velocity
         window_first = refs[first] if first is not None else None
         plans.append(ScanPlan(ref, velocity, source, None if first is None else int(first),
                               scan_config,
-                              made_from(session, ref, options, window_first, pictures)))
+                              made_from(session, ref, options[id(base)], window_first,
+                                        pictures),
+                              gate))
     if windows is not None:  # what the scans that judge each scan are made from
         for plan in plans:
             plan.made_from["temporal"] = windows.record(plans, plan.ref.index)
@@ -234,10 +243,10 @@ def clean_session(session: ScanSource, config: Config, out_root: Path, *, veloci
                                            for folder in _folders(out.tree(kind)))):
         remove_stale_temporaries(folder)
     given = config
-    config, decision = session_decision(session, config, out.reports / "session.json",
-                                        config_digest(config), executor,
-                                        lambda: _preload(given))
-    plans = plan_session(session, config, velocity_mps, pictures)
+    config, decision, own = session_decision(session, config, out.reports / "session.json",
+                                             config_digest(config), executor,
+                                             lambda: _preload(given))
+    plans = plan_session(session, config, velocity_mps, pictures, own)
     run = SessionRun(session, out, plans, drop_failed=drop_failed, decision=decision)
     finished = {} if force else finished_reports(
         plans, lambda plan: out.report(plan.ref),

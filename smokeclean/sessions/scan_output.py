@@ -22,7 +22,9 @@ def write_scan(source: ScanSource, ref: ScanRef, plan, result, sha256: str | Non
     parts.update(pictures_of(ref, result, out, pictures))
     report = scan_report(result, ref.path or f"{source.root} scan {ref.index}", made_from,
                          {"velocity_from": plan.velocity_from,
-                          "intensity_sample": intensity_sample(result), **(extra or {})})
+                          "intensity_sample": intensity_sample(result),
+                          **({} if plan.session_gate is None else
+                             {"session_gate": plan.session_gate}), **(extra or {})})
     write_set({"report": out.report(ref), **{kind: path for kind, (path, _) in parts.items()}},
               {}, report, files={kind: write for kind, (_, write) in parts.items()})
 

@@ -11,9 +11,9 @@ mostly smoke, cannot tell.
 Each sampled scan's own gate (I_th from its part alone, on the session's scale) is kept too;
 the stretches of sampled scans whose gate fell below :data:`COLLAPSED_SHARE` of the session's
 median are said (:func:`collapsed_stretches`): there the sensor is inside the aerosol, the
-surfaces' reference is smoke, and single-scan recall is low. The gate is not changed there:
-the clear stretches' gate on such a stretch removes the attenuated environment and people with
-the smoke (docs/sessions.md, "One decision per session").
+surfaces' reference is smoke, and single-scan recall is low. With ``session.stretch_gate`` the
+scans of such a stretch, from its first sampled scan to its last, run with the session's median
+gate fixed (:func:`stretch_configs`): one explicit config per scan, chosen here.
 """
 
 from __future__ import annotations
@@ -132,6 +132,35 @@ def collapsed_stretches(names: list[str], gates: list[float | None]) -> list[dic
     return stretches
 
 
+def stretch_names(names: list[str], stretch: dict) -> list[str]:
+    """The scans of ``names`` (the session's, in order) from the stretch's first sampled scan
+    to its last."""
+    return names[names.index(stretch["first"]):names.index(stretch["last"]) + 1]
+
+
+def gate_config(config: Config, threshold: float) -> Config:
+    """``config`` with the aerosol gate fixed at ``threshold`` (the isolated test's gate
+    ``sparse_ratio`` times it)."""
+    return dataclasses.replace(config, aerosol=dataclasses.replace(
+        config.aerosol, threshold=threshold,
+        sparse_threshold=config.aerosol.sparse_ratio * threshold))
+
+
+def stretch_configs(config: Config, names: list[str], collapsed: list[dict]
+                    ) -> dict[str, tuple[Config, dict]]:
+    """Scan name -> (its own config, what its report says of it: the stretch's ``first``,
+    ``last``, ``I_th`` and ``session_I_th``) for the scans of the collapsed stretches: ``config``
+    with the session's median gate (``session_I_th``); {} without ``session.stretch_gate``."""
+    if not config.session.stretch_gate:
+        return {}
+    gated = {}
+    for stretch in collapsed:
+        said = {key: stretch[key] for key in ("first", "last", "I_th", "session_I_th")}
+        gate = gate_config(config, stretch["session_I_th"])
+        gated.update({name: (gate, said) for name in stretch_names(names, stretch)})
+    return gated
+
+
 def fixed_config(config: Config, fitted: dict[str, dict]) -> Config:
     """``config`` with the ``fitted`` option values fixed."""
     return dataclasses.replace(config, **{
@@ -153,12 +182,14 @@ def read_parts(source, config: Config, refs) -> list[tuple[str, dict[str, object
 
 
 def session_decision(session, config: Config, ledger: Path, config_sha256: str,
-                     executor=None, preload=lambda: None) -> tuple[Config, dict | None]:
-    """(the config every scan of ``session`` runs, what was decided) with
-    ``session.decide_once``: :data:`FIXED` fitted over ``session.sample_scans`` scans spread
-    over the session. ``ledger`` keeps the fit with what it was made from (the config's
-    ``config_sha256`` and the sampled scans' identities), so a rerun reads no scan for it.
-    With an ``executor`` the sampled scans are read and gathered there, one task each
+                     executor=None, preload=lambda: None
+                     ) -> tuple[Config, dict | None, dict[str, tuple[Config, dict]]]:
+    """(the config every scan of ``session`` runs, what was decided, :func:`stretch_configs`
+    for the scans of a collapsed stretch) with ``session.decide_once``: :data:`FIXED`
+    fitted over ``session.sample_scans`` scans spread over the session, and the stretches
+    where their own gates collapsed. ``ledger`` keeps the fit with what it was made from (the
+    config's ``config_sha256`` and the sampled scans' identities), so a rerun reads no scan
+    for it. With an ``executor`` the sampled scans are read and gathered there, one task each
     (``preload()`` first, so forked workers inherit its imports), and combined here in their
     order: the same decision as in one process."""
     import json
@@ -166,17 +197,18 @@ def session_decision(session, config: Config, ledger: Path, config_sha256: str,
     from smokeclean.io.atomic import atomic_path
 
     if not config.session.decide_once or not session.scans:
-        return config, None
+        return config, None, {}
     refs = [session.scans[i] for i in sample_indices(len(session.scans),
                                                      config.session.sample_scans)]
+    names = [ref.name for ref in refs]
     made_from = {"config_sha256": config_sha256,
                  "sampled": [session.identity(ref) for ref in refs]}
     try:
         kept = json.loads(ledger.read_text())
     except (OSError, ValueError):
         kept = None
-    if isinstance(kept, dict) and kept.get("made_from") == made_from and "gates" in kept:
-        fitted, gates = kept["fitted"], kept["gates"]
+    if isinstance(kept, dict) and kept.get("made_from") == made_from and "collapsed" in kept:
+        fitted, gates, collapsed = kept["fitted"], kept["gates"], kept["collapsed"]
     else:
         if executor is None:
             read = read_parts(session, config, refs)
@@ -187,12 +219,17 @@ def session_decision(session, config: Config, ledger: Path, config_sha256: str,
             read = [item for future in futures for item in future.result()]
         fitted, own = fit_parts((parts for _, parts in read), config)
         gates = dict(zip((name for name, _ in read), own))
+        collapsed = collapsed_stretches(names, [gates.get(name) for name in names])
+        for stretch in collapsed:
+            stretch["scans"] = len(stretch_names([ref.name for ref in session.scans], stretch))
+            stretch["applied"] = config.session.stretch_gate
         ledger.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(ledger) as tmp:
             tmp.write_text(json.dumps({"made_from": made_from, "fitted": fitted,
-                                       "gates": gates}, indent=2) + "\n")
-    names = [ref.name for ref in refs]
+                                       "gates": gates, "collapsed": collapsed}, indent=2)
+                           + "\n")
     record = {"sampled_scans": names, "fixed": fitted, "scale": scale_of(fitted),
-              "gates": gates, "collapsed": collapsed_stretches(
-                  names, [gates.get(name) for name in names])}
-    return fixed_config(config, fitted), record
+              "gates": gates, "collapsed": collapsed}
+    decided = fixed_config(config, fitted)
+    return decided, record, stretch_configs(decided, [ref.name for ref in session.scans],
+                                            collapsed)

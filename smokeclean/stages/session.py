@@ -19,3 +19,6 @@ class SessionConfig(Section):
                                unit="scans", lo=1, hi=1000)
     sample_stride: int = option(4, "... every this many points of each sampled scan",
                                 unit="points", lo=1)
+    stretch_gate: bool = option(True, "batch: the scans of a stretch whose sampled scans' own "
+                                "gates collapsed (below half the session's median: the sensor "
+                                "inside the aerosol) use the session's median gate I_th")
