@@ -4,29 +4,36 @@ today) against temporal evidence (:mod:`smokeclean.temporal`), pooled per sessio
 
 THE SPLIT (whole factors held out, each set fixed before the tuning it guards). TUNING uses
 only the VLP-16 and HDL-32 sensors, the tunnel and yard scenes, and smoke, dust and snow. SEEN
-holds the two earlier held-out sets, both read while the temporal and session-level work was
+holds the three earlier held-out sets, each read while the temporal and session-level work was
 written, so they are tuning data now and reported only for reference: the first (seeds 200 and
-up: the OS1-64 or VLP-32C sensor, the OS1-64's photon signal, the junction or road scene, haze)
-and the second (seeds 300 and up: the OS0-128, an OS1-64 with calibrated counts, a 20 Hz
-session, a robot at 2.5 m/s). HELD_OUT is the third set, declared before the work on movers,
-clean sessions and per-stretch decisions was tuned: new seeds (400 and up) and crossings of
-sensor, scene and aerosol in no other split, among them a session with no aerosol at all (an
-HDL-32 road with people and two vehicles), a 15 Hz session, a robot at 0.6 m/s and one at
-1.8 m/s, the legacy intensity model on a VLP-32C, and the OS0-128 in a smoky tunnel; 12 to 20
-scans each so that the set runs in about ten minutes. Walkers and vehicles move through every
-split; dark objects (tyres, a mat, a hose of reflectivity 0.03-0.035) lie near the start of
-several sessions of each. Every sensor reports with its own intensity model unless the variant
-names one; the robot drives at 1.2 m/s, 10 scans per second, unless it says otherwise.
+up: the OS1-64 or VLP-32C sensor, the OS1-64's photon signal, the junction or road scene, haze),
+the second (seeds 300 and up: the OS0-128, an OS1-64 with calibrated counts, a 20 Hz session, a
+robot at 2.5 m/s) and the third (seeds 400 and up: a session with no aerosol, a 15 Hz session,
+robots at 0.6 and 1.8 m/s, the legacy intensity model on a VLP-32C, the OS0-128 in a smoky
+tunnel, the HDL-32 inside smoke and dust from its first scan). HELD_OUT is the fourth set,
+declared before the work on per-stretch decisions, smoke the sensor is inside and close walkers
+was tuned: new seeds (500 and up) and crossings of sensor x scene x aerosol in no other split,
+with movers, rates and speeds crossed anew: an HDL-32 driving at 2 m/s into junction smoke, an
+OS1-64 at 0.6 m/s inside junction smoke and drone dust from its first scan, a VLP-32C tunnel in
+smoke with walkers coming towards the sensor and passing it (the nearest within a metre or two),
+a VLP-32C junction with no aerosol, a 20 Hz OS1-64 in haze, the OS0-128 on a snowy road, a 15 Hz
+HDL-32 in drone dust with dark objects, the OS1-64 with calibrated counts in yard smoke and the
+legacy intensity model on a VLP-16 in haze and dust; 12 to 30 scans each so that the set runs in
+about ten minutes. Walkers and vehicles move through every split; dark objects (tyres, a mat, a
+hose of reflectivity 0.03-0.035) lie near the start of several sessions of each. Every sensor
+reports with its own intensity model unless the variant names one; the robot drives at 1.2 m/s,
+10 scans per second, unless it says otherwise.
 
 Single-scan: ``pipeline.run`` on every scan with its velocity from the poses (central
 differences, smoothed over a second) and, for presets with an adaptive r_min, r_min chosen once
 per second of sensor time from the first scan of the second, each scan deciding alone (as
 `batch --no-temporal --set session.decide_once=false`). ``default-once``: the same with one
-decision per session (:mod:`smokeclean.sessions.session_fit`, as `batch --no-temporal`).
-``default-stretch`` (an experiment): ``default-once`` with the session's median gate on the
-stretches where the sampled scans' own gates collapsed (the sensor inside the aerosol).
-Temporal: ``default-once`` on every scan, then :func:`smokeclean.temporal.clean_session` over
-a sliding window of the session's scans with their poses and times (as `batch` runs it).
+decision per session, the intensity scale (:mod:`smokeclean.sessions.session_fit`, as `batch
+--no-temporal --set session.stretch_gate=false`). ``default-stretch``: and the session's median
+gate on the stretches where the sampled scans' own gates collapsed (the sensor inside the
+aerosol), as `batch --no-temporal`. Temporal: ``default-stretch`` on every scan, then
+:func:`smokeclean.temporal.clean_session` over a sliding window of the session's scans with
+their poses and times (as `batch` runs it); ``temporal-once``: the same on ``default-once``.
 
 Metrics, pooled over the scans of a session (counts summed): P, R, F1 of aerosol (label 1);
 environment (label 0) kept within 5 m of the sensor; static objects kept (label 2, not a mover);
@@ -42,7 +49,8 @@ module only, preparing the scan for the window and judging it, without the singl
     python scripts/bench_sessions.py --cache /tmp/bs --split tuning --methods default,default-once \
         --session-fixed range_compensation,threshold,sparse_threshold   # the gate fixed too
     python scripts/bench_sessions.py --cache /tmp/bs --split seen --only s30 \
-        --methods default-once,default-stretch   # the session's gate where the scans' collapsed
+        --methods default-once,default-stretch,temporal-once,temporal   # with and without the
+        # session's gate where the sampled scans' own gates collapsed
 """
 
 from __future__ import annotations
@@ -56,6 +64,8 @@ from typing import NamedTuple
 import numpy as np
 
 PRESETS = ("default", "paper", "ror", "sor", "dror", "dsor", "lior", "lidror")
+# What `batch` runs on every scan before temporal evidence (session.stretch_gate on).
+BATCH_SINGLE = "default-stretch"
 RATE_HZ = 10.0
 SPEED_MPS = 1.2
 
@@ -126,11 +136,10 @@ SEEN = (
     Variant("hdl32", "tunnel", "smoke+haze", 0, 0, True, 30, 307),
     Variant("vlp32c", "road", "dust", 2, 2, False, 30, 308, speed_mps=2.5),
     Variant("vlp16", "yard", "smoke+dust", 3, 1, True, 30, 309),
-)
-# The tenth session of the second held-out set was declared as smoke+haze in the yard, which the
-# simulator refuses (haze is a mine drift's: tunnel and junction only); it became smoke+dust
-# before any figure of it (or of the set) was read.
-HELD_OUT = (
+    # The tenth session of the second held-out set was declared as smoke+haze in the yard, which the
+    # simulator refuses (haze is a mine drift's: tunnel and junction only); it became smoke+dust
+    # before any figure of it (or of the set) was read.
+    # the third held-out set, seen since its results were read
     Variant("vlp16", "road", "smoke", 3, 1, False, 20, 400),
     Variant("hdl32", "junction", "smoke+dust", 3, 0, True, 20, 401),
     Variant("os1-64", "yard", "snow", 2, 1, False, 20, 402),
@@ -141,6 +150,18 @@ HELD_OUT = (
     Variant("vlp32c", "yard", "dust+snow", 3, 1, False, 20, 407, intensity_model="legacy"),
     Variant("os1-64", "road", "dust", 3, 1, False, 20, 408),
     Variant("hdl32", "tunnel", "smoke+dust", 3, 1, False, 20, 409, speed_mps=0.6),
+)
+HELD_OUT = (
+    Variant("hdl32", "junction", "smoke", 3, 0, True, 30, 500, speed_mps=2.0),
+    Variant("os1-64", "junction", "smoke+dust", 2, 0, False, 20, 501, speed_mps=0.6),
+    Variant("vlp32c", "tunnel", "smoke", 3, 0, False, 30, 502),
+    Variant("vlp32c", "junction", "none", 3, 1, False, 20, 503),
+    Variant("os1-64", "tunnel", "haze", 3, 1, False, 20, 504, rate_hz=20.0),
+    Variant("vlp16", "yard", "dust", 3, 1, False, 20, 505, speed_mps=1.8),
+    Variant("os0-128", "road", "snow", 3, 1, False, 12, 506),
+    Variant("hdl32", "tunnel", "dust", 3, 1, True, 20, 507, rate_hz=15.0),
+    Variant("os1-64", "yard", "smoke", 2, 1, False, 20, 508, intensity_model="velodyne"),
+    Variant("vlp16", "junction", "haze+dust", 3, 0, True, 20, 509, intensity_model="legacy"),
 )
 
 
@@ -215,64 +236,53 @@ def score_scan(scan, removed: np.ndarray) -> SessionCounts:
 
 
 def session_decided(session: SimSession, base):
-    """``base`` with what `batch` fixes once per session (:mod:`smokeclean.sessions.session_fit`,
-    fitted over the scans it samples)."""
-    from smokeclean.sessions.session_fit import fit_clouds, fixed_config, sample_indices
-
-    picks = sample_indices(len(session.scans), base.session.sample_scans)
-    return fixed_config(base, fit_clouds([session.scans[i] for i in picks], base))
-
-
-def session_gates(session: SimSession, base):
-    """(:func:`session_decided`, {scan index: the session's median gate I_th} for the scans in a
-    stretch whose sampled scans' own gates collapsed, from the first sampled scan of the stretch
-    to the last)."""
+    """(``base`` with what `batch` fixes once per session, {scan index as text: (its own
+    config, what its report says)} for the scans of a stretch whose sampled scans' own gates
+    collapsed, with ``session.stretch_gate``), as :mod:`smokeclean.sessions.session_fit` fits
+    them over the scans it samples."""
     from smokeclean.sessions.session_fit import (
         collapsed_stretches,
         fit_session,
         fixed_config,
         sample_indices,
+        stretch_configs,
     )
 
     picks = sample_indices(len(session.scans), base.session.sample_scans)
     fitted, gates = fit_session([session.scans[i] for i in picks], base)
-    collapsed = {}
-    for stretch in collapsed_stretches([str(i) for i in picks], gates):
-        for i in range(int(stretch["first"]), int(stretch["last"]) + 1):
-            collapsed[i] = stretch["session_I_th"]
-    return fixed_config(base, fitted), collapsed
+    decided = fixed_config(base, fitted)
+    collapsed = collapsed_stretches([str(i) for i in picks], gates)
+    return decided, stretch_configs(decided, [str(i) for i in range(len(session.scans))],
+                                    collapsed)
 
 
 def single_scan(session: SimSession, preset: str, once: bool = False, stretch: bool = False
                 ) -> tuple[list[np.ndarray], list[float], list]:
     """(removed mask per scan, ms per scan, results): ``preset`` on every scan with its velocity
-    and the once-a-second r_min, as `batch` runs it (``once``: with one decision per session;
-    else each scan decides alone, as `batch --set session.decide_once=false`; ``stretch``: the
-    scans of a stretch whose gate collapsed get the session's median gate, I_th fixed and the
-    isolated test's gate sparse_ratio times it; an experiment, not what `batch` does)."""
+    and the once-a-second r_min, as `batch` runs it (``once``: with one decision per session,
+    the intensity scale, as `batch --set session.stretch_gate=false`; ``stretch``: and the
+    session's median gate on the stretches where the sampled scans' own gates collapsed, as
+    `batch`; neither: each scan decides alone, as `batch --set session.decide_once=false`)."""
     import dataclasses
 
     from smokeclean.config import preset_config
     from smokeclean.pipeline import adaptive_r_min, run
     from smokeclean.sessions.velocity import once_per_second, scan_velocities_mps
 
-    base, collapsed = preset_config(preset), {}
-    if stretch:
-        base, collapsed = session_gates(session, base)
-    elif once:
-        base = session_decided(session, base)
+    base, own = preset_config(preset), {}
+    if once or stretch:
+        base = dataclasses.replace(base, session=dataclasses.replace(base.session,
+                                                                     stretch_gate=stretch))
+        base, own = session_decided(session, base)
     velocities = scan_velocities_mps(session.times, session.poses[:, :3, 3], session.times)
     adaptive = base.range.split and base.range.min_range_m is None
     firsts = once_per_second(session.times) if adaptive else [None] * len(session.scans)
     chosen: dict[int, float | None] = {}
     removed, ms, results = [], [], []
     for i, (scan, velocity, first) in enumerate(zip(session.scans, velocities, firsts)):
-        config = dataclasses.replace(base, range=dataclasses.replace(
-            base.range, velocity_mps=round(float(velocity), 6)))
-        if i in collapsed:
-            config = dataclasses.replace(config, aerosol=dataclasses.replace(
-                config.aerosol, threshold=collapsed[i],
-                sparse_threshold=config.aerosol.sparse_ratio * collapsed[i]))
+        scan_base = own.get(str(i), (base, None))[0]
+        config = dataclasses.replace(scan_base, range=dataclasses.replace(
+            scan_base.range, velocity_mps=round(float(velocity), 6)))
         if first is not None:
             if first not in chosen:
                 chosen[first] = adaptive_r_min(session.scans[first], config)
@@ -343,25 +353,27 @@ def run_variant(variant: Variant, cache: Path | None, methods: list[str],
     """{method: (pooled counts, ms per scan)} of one session."""
     session = load_session(variant, cache)
     out = {}
-    once_results = None
+    own = {}  # the single-scan results temporal evidence starts from
     for method in methods:
-        if method == "temporal":
+        if method.startswith("temporal"):
             continue
         preset = method.removesuffix("-stretch").removesuffix("-once")
         removed, ms, results = single_scan(session, preset, once=method.endswith(
             ("-once", "-stretch")), stretch=method.endswith("-stretch"))
-        if method == "default-once":
-            once_results = results
+        if method in ("default-once", "default-stretch"):
+            own[method] = results
         out[method] = (pooled_counts(session, removed), ms)
-    if "temporal" in methods:
+    for method in [m for m in methods if m.startswith("temporal")]:
         from smokeclean.temporal import clean_session
 
-        if once_results is None:
-            _, _, once_results = single_scan(session, "default", once=True)
-        temporal = list(clean_session(zip(session.scans, once_results), session.poses,
+        start = "default-once" if method == "temporal-once" else BATCH_SINGLE
+        if start not in own:
+            own[start] = single_scan(session, "default", once=True,
+                                     stretch=start == "default-stretch")[2]
+        temporal = list(clean_session(zip(session.scans, own[start]), session.poses,
                                       session.times, **options))
-        out["temporal"] = (pooled_counts(session, [r.smoke_mask for r in temporal]),
-                           [r.milliseconds for r in temporal])
+        out[method] = (pooled_counts(session, [r.smoke_mask for r in temporal]),
+                       [r.milliseconds for r in temporal])
     return out
 
 
@@ -408,12 +420,13 @@ def main(argv=None) -> int:
     parser.add_argument("--methods", default=",".join(PRESETS + ("default-once", "temporal")),
                         help="comma-separated presets (PRESET-once: with one decision per "
                         "session; PRESET-stretch: and the session's gate on the stretches where "
-                        "the scans' own gates collapsed), and/or temporal")
+                        "the scans' own gates collapsed), and/or temporal (on default-stretch, "
+                        "as batch) and temporal-once (on default-once)")
     parser.add_argument("--session-fixed", metavar="OPTION,...",
                         help="the aerosol options one decision per session fixes [default: "
                         "smokeclean.sessions.session_fit.FIXED]")
     parser.add_argument("--only", default="", help="run only the sessions whose folder name "
-                        "contains this text")
+                        "contains one of these comma-separated texts")
     parser.add_argument("--set", action="append", default=[], metavar="OPTION=VALUE",
                         help="a temporal option (repeatable)")
     parser.add_argument("--cost", action="store_true",
@@ -434,16 +447,21 @@ def main(argv=None) -> int:
     print("command: python scripts/bench_sessions.py " + " ".join(
         sys.argv[1:] if argv is None else argv) + "\n")
     splits = [(name, items) for name, items in SPLITS.items() if args.split in (name, "all")]
+    only = [text for text in args.only.split(",") if text]
+
+    def chosen(variant: Variant) -> bool:
+        return not only or any(text in variant.folder for text in only)
+
     started = time.perf_counter()
     if args.cost:
         rows = [cost_row(v, args.cache, options) for _, items in splits for v in items
-                if args.only in v.folder]
+                if chosen(v)]
         print(cost_table(rows))
         return 0
     for split, variants in splits:
         rows, totals = [], {}
         for variant in variants:
-            if args.only and args.only not in variant.folder:
+            if not chosen(variant):
                 continue
             results = run_variant(variant, args.cache, methods, options)
             for method, (counts, ms) in results.items():
