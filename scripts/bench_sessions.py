@@ -13,16 +13,18 @@ robots at 0.6 and 1.8 m/s, the legacy intensity model on a VLP-32C, the OS0-128 
 tunnel, the HDL-32 inside smoke and dust from its first scan). HELD_OUT is the fourth set,
 declared before the work on per-stretch decisions, smoke the sensor is inside and close walkers
 was tuned: new seeds (500 and up) and crossings of sensor x scene x aerosol in no other split,
-with movers, rates and speeds crossed anew: an HDL-32 driving at 2 m/s into junction smoke, an
-OS1-64 at 0.6 m/s inside junction smoke and drone dust from its first scan, a VLP-32C tunnel in
-smoke with walkers coming towards the sensor and passing it (the nearest within a metre or two),
-a VLP-32C junction with no aerosol, a 20 Hz OS1-64 in haze, the OS0-128 on a snowy road, a 15 Hz
-HDL-32 in drone dust with dark objects, the OS1-64 with calibrated counts in yard smoke and the
-legacy intensity model on a VLP-16 in haze and dust; 12 to 30 scans each so that the set runs in
-about ten minutes. Walkers and vehicles move through every split; dark objects (tyres, a mat, a
-hose of reflectivity 0.03-0.035) lie near the start of several sessions of each. Every sensor
-reports with its own intensity model unless the variant names one; the robot drives at 1.2 m/s,
-10 scans per second, unless it says otherwise.
+with movers, rates and speeds crossed anew: an HDL-32 driving at 2 m/s into junction smoke and
+a VLP-32C driving into tunnel smoke (aerosol 1 and 4 % of the first scan's returns, 48 and 45 %
+of the last's), an OS1-64 at 0.6 m/s inside junction smoke and drone dust from its first scan
+(30 % of its returns aerosol within 2 m), a VLP-32C junction with no aerosol, walkers passing
+the sensor 1.0 and 1.3 m away (HDL-32 and VLP-32C junctions), a 20 Hz OS1-64 in haze, the
+OS0-128 on a snowy road, a 15 Hz HDL-32 in drone dust with dark objects, the OS1-64 with
+calibrated counts in yard smoke and the legacy intensity model on a VLP-16 in haze and dust;
+12 to 30 scans each so that the set runs in about ten minutes. Walkers and vehicles move
+through every split; dark objects (tyres, a mat, a hose of reflectivity 0.03-0.035) lie near
+the start of several sessions of each. Every sensor reports with its own intensity model unless
+the variant names one; the robot drives at 1.2 m/s, 10 scans per second, unless it says
+otherwise.
 
 Single-scan: ``pipeline.run`` on every scan with its velocity from the poses (central
 differences, smoothed over a second) and, for presets with an adaptive r_min, r_min chosen once
