@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from test_batch import invoke
+from test_batch import assert_same_outputs, invoke
 
 import smokeclean
 from smokeclean.config import preset_config
@@ -209,3 +209,18 @@ def test_the_scans_of_a_collapsed_stretch_run_with_the_sessions_gate(tmp_path):
     collapsed = json.loads((off / "dim" / "summary.json").read_text())["session_decision"][
         "collapsed"]
     assert [(c["scans"], c["applied"]) for c in collapsed] == [(2, False)]
+
+
+def test_a_stretch_scan_redone_after_a_kill_comes_out_as_before(tmp_path):
+    """A scan of the collapsed stretch whose report is missing (the run was killed before it)
+    is redone with the same per-scan gate: the same clouds, the same report but for timings."""
+    import shutil
+
+    session = _dim_session(tmp_path / "dim")
+    out = tmp_path / "out"
+    assert invoke(session, "-o", out, "-j", "1").exit_code == 0
+    shutil.copytree(out, tmp_path / "whole")
+    (out / "dim" / "reports" / "000004.report.json").unlink()
+    again = invoke(session, "-o", out, "-j", "1")
+    assert again.exit_code == 0 and "up to date 4" in again.output, again.output
+    assert_same_outputs(tmp_path / "whole", out)
