@@ -183,7 +183,10 @@ def test_the_scans_of_a_collapsed_stretch_run_with_the_sessions_gate(tmp_path):
     own gate."""
     session = _dim_session(tmp_path / "dim")
     out = tmp_path / "out"
-    assert invoke(session, "-o", out, "-j", "1").exit_code == 0
+    result = invoke(session, "-o", out, "-j", "1")
+    assert result.exit_code == 0
+    assert "(each scan fits its own gate on it, but the collapsed stretches)" in result.output
+    assert "its 2 scans use the session's gate" in result.output
     decision = json.loads((out / "dim" / "summary.json").read_text())["session_decision"]
     session_gate = decision["collapsed"][0]["session_I_th"]
     reports = _reports(out / "dim" / "reports")
@@ -200,8 +203,9 @@ def test_the_scans_of_a_collapsed_stretch_run_with_the_sessions_gate(tmp_path):
     assert again.exit_code == 0 and "up to date 5" in again.output, again.output
     assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
     off = tmp_path / "off"
-    assert invoke(session, "-o", off, "-j", "1", "--set", "session.stretch_gate=false"
-                  ).exit_code == 0
+    result = invoke(session, "-o", off, "-j", "1", "--set", "session.stretch_gate=false")
+    assert result.exit_code == 0
+    assert "(each scan fits its own gate on it)" in result.output
     alone = _reports(off / "dim" / "reports")
     assert all("session_gate" not in r and r["config"]["aerosol"]["threshold"] is None
                for r in alone.values())

@@ -224,8 +224,10 @@ def _decision_line(decision: dict) -> str:
     if not fixed:
         return f"one decision per session: nothing fitted from {sampled} sampled scans " \
             "(no intensity, or no aerosol stage); each scan decides alone"
+    applied = any(c["applied"] for c in decision.get("collapsed", []))
     gate = f", I_th {fixed['threshold']:.4g}" if "threshold" in fixed else \
-        " (each scan fits its own gate on it)"
+        " (each scan fits its own gate on it" + (", but the collapsed stretches" if applied
+                                                 else "") + ")"
     return (f"one decision per session from {sampled} scans: intensity scale "
             f"{decision['scale']}{gate}" + "".join(
                 f"; the gate fell from I_th {c['session_I_th']:.4g} to {c['I_th']:.4g} on "
