@@ -20,13 +20,22 @@ The split holds out whole factors, not seeds (TUNING_* and HELD_OUT_* below):
   those sensors (smoke+snow, dust+haze, dust+snow), people walking through (``walkers``), one
   session with the ``legacy`` intensity model, and aerosol loads from about 1 % to 45 %. Its
   per-map tables are in docs/map_kinds.md, so it is "seen" from then on, not a result;
-* second fresh held out (FRESH2_GRID, the result), declared before any tuning of the changes
-  measured on it and run once per algorithm: seeds 60-65, six sessions crossing a sensor with a
+* second fresh held out (FRESH2_GRID), declared before any tuning of the changes measured on
+  it and run once per algorithm: seeds 60-65, six sessions crossing a sensor with a
   scene (and intensity model) in no other set (HDL-32 on the road with vehicles, VLP-32C in the
   tunnel with dark rubber objects and, with ``legacy`` intensities, in the yard, OS0-128 in the
   tunnel with walkers and on the road with walkers and dark objects, OS1-64 in the junction with
   ``velodyne`` intensities), leaves 0.05-0.4 m, every map kind at least four times (FAST-LIO and
-  first-point included), every intensity model of the simulator.
+  first-point included), every intensity model of the simulator. Its tables are in
+  docs/map_kinds.md, so it is "seen" from then on;
+* third fresh held out (FRESH3_GRID, the result), declared before any tuning of the change
+  measured on it and run once per algorithm: seeds 80-85, six sessions crossing a sensor, scene
+  and intensity model in no other set (VLP-32C in the yard with walkers and a vehicle; OS1-64
+  in the junction with walkers and dark objects; HDL-32 in the tunnel and VLP-16 in the tunnel
+  with ``ouster`` intensities, the first with dark objects, the second with walkers; OS0-128 in
+  the yard with ``legacy`` intensities, two vehicles and a drone hovering in its dust; OS1-64 on
+  the road with ``velodyne`` intensities, a walker, vehicles and dark objects), leaves
+  0.05-0.4 m (0.15, 0.25 and 0.35 m in no other set), every map kind four to six times.
 
 Each session is simulated once (SessionSpec: the drive, the aerosol, the seed) and every map of
 the grid built from it (MapSpec: kind and leaf). The aerosol load of the maps spans about 1 %
@@ -48,7 +57,7 @@ seconds of ``clean_map``; per map and pooled (counts summed).
     python scripts/bench_map_kinds.py --cache /tmp/bmk --quick    # three maps
     python scripts/bench_map_kinds.py --cache /tmp/bmk --analyse  # and why default does what
     python scripts/bench_map_kinds.py --cache /tmp/bmk --sets tuning  # only the tuning maps
-    python scripts/bench_map_kinds.py --cache /tmp/bmk --sets fresh2 --build-only  # build only
+    python scripts/bench_map_kinds.py --cache /tmp/bmk --sets fresh3 --build-only  # build only
 """
 
 from __future__ import annotations
@@ -180,6 +189,33 @@ FRESH2_GRID = [
            {"first": (0.4,), "dlo": (0.15,), "dlio": (0.25,), "liosam": (0.25,),
             "fastlio": (None,)}),
 ]
+# The third fresh set, declared before any tuning of the change measured on it (FRESH2_GRID's
+# per-map tables are in docs/map_kinds.md, so it is seen from then on); see the module docstring.
+FRESH3_SEEDS = (80, 81, 82, 83, 84, 85)
+FRESH3_GRID = [
+    *_maps(S("vlp32c", "yard", "dust+haze", 25, 3.0, 5.0, 80, walkers=2, vehicles=1),
+           {"pcl": (0.25,), "first": (0.15,), "dlo": (0.35,), "liosam": (0.15,),
+            "fastlio": (None,)}),
+    *_maps(S("os1-64", "junction", "smoke", 25, 1.2, 2.5, 81, walkers=2, dark_objects=True),
+           {"pcl": (0.1,), "first": (0.25,), "dlo": (0.1,), "dlio": (0.15,),
+            "liosam": (0.35,)}),
+    *_maps(S("hdl32", "tunnel", "smoke+dust", 30, 1.2, 2.5, 82, intensity_model="ouster",
+             dark_objects=True),
+           {"pcl": (0.35,), "first": (0.05,), "dlio": (0.25,), "liosam": (0.25,),
+            "fastlio": (None,)}),
+    *_maps(S("os0-128", "yard", "dust", 30, 0.3, 10.0, 83, intensity_model="legacy",
+             vehicles=2),
+           {"pcl": (0.15,), "dlo": (0.3,), "dlio": (0.35,), "liosam": (0.2,),
+            "fastlio": (None,)}),
+    *_maps(S("vlp16", "tunnel", "dust+haze", 20, 1.2, 2.5, 84, intensity_model="ouster",
+             walkers=2),
+           {"first": (0.35,), "dlo": (0.15,), "dlio": (0.05,), "liosam": (0.3,),
+            "fastlio": (None,)}),
+    *_maps(S("os1-64", "road", "smoke+snow", 20, 4.0, 5.0, 85, intensity_model="velodyne",
+             walkers=1, vehicles=2, dark_objects=True),
+           {"pcl": (0.4,), "first": (0.2,), "dlo": (0.2,), "dlio": (0.4,),
+            "fastlio": (None,)}),
+]
 QUICK = ("pcl_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s0",
          "dlo_0.25_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20",
          "liosam_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20")
@@ -196,7 +232,8 @@ def _check_split() -> None:
             for s in TUNING_GRID + HELD_OUT_GRID}
     crossed = {(s.session.sensor, s.session.scene, s.session.intensity_model)
                for s in TUNING_GRID + HELD_OUT_GRID}
-    for grid, seeds in ((FRESH_GRID, FRESH_SEEDS), (FRESH2_GRID, FRESH2_SEEDS)):
+    for grid, seeds in ((FRESH_GRID, FRESH_SEEDS), (FRESH2_GRID, FRESH2_SEEDS),
+                        (FRESH3_GRID, FRESH3_SEEDS)):
         for spec in grid:
             s = spec.session
             assert s.seed in seeds and (s.sensor, s.scene, s.intensity_model) not in crossed, \
@@ -207,8 +244,9 @@ def _check_split() -> None:
                  for s in grid}
         crossed |= {(s.session.sensor, s.session.scene, s.session.intensity_model)
                     for s in grid}
-    kinds = [s.kind for s in FRESH2_GRID]
-    assert all(kinds.count(kind) >= 4 for kind in ALL_MAP_KINDS), kinds
+    for grid in (FRESH2_GRID, FRESH3_GRID):
+        kinds = [s.kind for s in grid]
+        assert all(kinds.count(kind) >= 4 for kind in ALL_MAP_KINDS), kinds
 
 
 _check_split()
@@ -498,9 +536,10 @@ def main(argv=None) -> int:
     parser.add_argument("--analyse", action="store_true",
                         help="also print what default's intensity gate and geometry saw")
     parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
-    parser.add_argument("--sets", default="fresh2,fresh,seen,tuning",
-                        help="which sets to run, comma-separated: fresh2 (the second fresh "
-                             "held-out maps: the result), fresh (the first fresh set, seen "
+    parser.add_argument("--sets", default="fresh3,fresh2,fresh,seen,tuning",
+                        help="which sets to run, comma-separated: fresh3 (the third fresh "
+                             "held-out maps: the result), fresh2 (the second fresh set, seen "
+                             "since its tables were read), fresh (the first fresh set, seen "
                              "since its tables were read), seen (the held-out maps of the "
                              "analysis), tuning")
     parser.add_argument("--presets", default=",".join(PRESETS),
@@ -512,7 +551,8 @@ def main(argv=None) -> int:
                         help="build the maps and print their table; clean nothing")
     args = parser.parse_args(argv)
 
-    grids = {"fresh2": ("Second fresh held-out maps (the result)", FRESH2_GRID),
+    grids = {"fresh3": ("Third fresh held-out maps (the result)", FRESH3_GRID),
+             "fresh2": ("Second fresh held-out maps (seen, not a result)", FRESH2_GRID),
              "fresh": ("First fresh held-out maps (seen, not a result)", FRESH_GRID),
              "seen": ("Held-out maps seen in the analysis (not a result)", HELD_OUT_GRID),
              "tuning": ("Tuning maps (what may be tuned on, not a result)", TUNING_GRID)}
