@@ -193,7 +193,7 @@ FRESH2_GRID = [
 # per-map tables are in docs/map_kinds.md, so it is seen from then on); see the module docstring.
 FRESH3_SEEDS = (80, 81, 82, 83, 84, 85)
 FRESH3_GRID = [
-    *_maps(S("vlp32c", "yard", "dust+haze", 25, 3.0, 5.0, 80, walkers=2, vehicles=1),
+    *_maps(S("vlp32c", "yard", "smoke+dust", 25, 3.0, 5.0, 80, walkers=2, vehicles=1),
            {"pcl": (0.25,), "first": (0.15,), "dlo": (0.35,), "liosam": (0.15,),
             "fastlio": (None,)}),
     *_maps(S("os1-64", "junction", "smoke", 25, 1.2, 2.5, 81, walkers=2, dark_objects=True),
