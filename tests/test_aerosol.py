@@ -621,13 +621,16 @@ def test_a_maps_fit_pools_the_tiles_samples():
         "beam_spacing_rad": np.median(ratios), "min_spacing_m": _min_spacing_m(nearest, ranges),
         "surface_floor_m": np.median(floors[floor_values > reference]),
         "range_compensation": "off", "threshold": 0.5 * reference,
-        "sparse_threshold": 1.5 * reference, "volume_ratio": 0.0, "context_share": 1.0})
+        "sparse_threshold": 1.5 * reference, "volume_ratio": 0.0, "context_share": 1.0,
+        "volume_min_thickness": 0.0})
     assert _combine([], AerosolConfig()) == {
         "beam_spacing_rad": np.deg2rad(0.2), "min_spacing_m": 0.0, "surface_floor_m": 0.0,
-        "range_compensation": "off", "volume_ratio": 0.0, "context_share": 1.0}
-    bounded = _combine(parts, AerosolConfig(max_distance_m=1.0, map_context_share=0.5))
+        "range_compensation": "off", "volume_ratio": 0.0, "context_share": 1.0,
+        "volume_min_thickness": 0.0}
+    bounded = _combine(parts, AerosolConfig(max_distance_m=1.0, map_context_share=0.5,
+                                            map_volume_min_thickness=0.5))
     assert bounded["max_distance_m"] == max(1.0, 4 * _min_spacing_m(nearest, ranges))
-    assert bounded["context_share"] == 0.5
+    assert bounded["context_share"] == 0.5 and bounded["volume_min_thickness"] == 0.5
 
 
 def test_a_maps_fit_with_range_compensation_gates_and_floors_i_r_squared():
@@ -1137,6 +1140,27 @@ def test_volume_ratio_is_free_of_the_spacing_and_small_objects_are_surfaces_insi
     box += rng.normal(0, 1e-4, box.shape)
     nbr = kdtree(box).query(box, 17)[1][:, 1:]
     assert np.median(volume_ratio(box, nbr)) > np.median(volume_ratio(box, nbr, inner_k=4))
+
+
+def test_the_volume_ratio_needs_a_neighbourhood_thicker_than_half_the_spacing_floor():
+    """Dark returns repeated at the same spots of a surface (an accumulated map: 20 returns
+    within 1 cm of each of 30 spots 0.2 m apart) are round at their own scale, so the volume
+    ratio alone makes them seeds; thinner than half the 5 cm spacing floor they are not. A
+    scattered dark volume is thick enough either way."""
+    rng = np.random.default_rng(8)
+    spots = np.c_[np.repeat(np.arange(6) * 0.2, 5), np.tile(np.arange(5) * 0.2, 6),
+                  np.zeros(30)] + [3.0, -0.4, -1.0]
+    repeats = np.repeat(spots, 20, axis=0) + rng.normal(0, 0.005, (600, 3))
+    volume = rng.normal(0, 0.3, (800, 3)) + [-3.0, 0.0, 0.0]
+    points = np.r_[repeats, volume]
+    ranges = np.linalg.norm(points, axis=1)
+    intensity = np.ones(len(points))
+    common = dict(threshold=1.0, sparse_threshold=1.0, alpha_rad=1e-6, floor_m=0.001,
+                  min_spacing_m=0.05, beta=1e3, min_volume_ratio=0.45)
+    before = aerosol_seeds(points, ranges, intensity, **common).rows
+    after = aerosol_seeds(points, ranges, intensity, volume_min_thickness=0.5, **common).rows
+    assert (before < 600).sum() > 0.2 * 600 and (after < 600).sum() == 0
+    assert (after >= 600).sum() == (before >= 600).sum() > 0.9 * 800
 
 
 # --- maps: the dark context's share and the search bound of a coarse map ---------------------

@@ -17,7 +17,9 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
 * volumetric: sqrt(lambda_3) of the covariance of its ``k_nn`` nearest points exceeds
   max(thickness s(r), noise_multiple floor), or (``min_volume_ratio`` > 0: maps)
   sqrt(lambda_3 / lambda_1) exceeds it at the scales of ``k_context`` and ``k_nn`` points
-  (:func:`volume_ratio`, free of the point spacing); floor =
+  (:func:`volume_ratio`, free of the point spacing) where sqrt(lambda_3) > volume_min_thickness
+  x s_min (a neighbourhood thinner than half the spacing floor is no volume: the repeated
+  returns of a surface in an accumulated map are round at their own scale); floor =
   how thick this sensor's surfaces look (:func:`surface_floor_m`), at the candidate's range
   (:func:`floor_by_range`) or one for all; a surface has lambda_3 ~ (range noise)^2, a
   volume of scattered returns lambda_3 ~ lambda_1;
@@ -182,7 +184,8 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   context_min: float = 0.0, context_share: float = 1.0,
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
-                  min_volume_ratio: float = 0.0, isolated: bool = True,
+                  min_volume_ratio: float = 0.0, volume_min_thickness: float = 0.0,
+                  isolated: bool = True,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None, front_ratio: float = 0.0, front_k: int = 8,
                   coherent_tolerance: float = 0.0, coherent_share: float = 0.5,
@@ -227,7 +230,10 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     extent = local_extent(points, around)
     thick[rows] = extent[1] > np.maximum(thickness * spacing[tested[rows]], noise_multiple * floor)
     if min_volume_ratio:
-        thick[rows] |= volume_ratio(points, around, k_context, extent) > min_volume_ratio
+        volumetric = volume_ratio(points, around, k_context, extent) > min_volume_ratio
+        if volume_min_thickness:
+            volumetric &= extent[1] > volume_min_thickness * min_spacing_m
+        thick[rows] |= volumetric
     del around, extent
     if front_ratio:
         flat = rows[~thick[rows]]

@@ -119,6 +119,13 @@ class AerosolConfig(Section):
                                      "bound (0: off)", lo=0, hi=1)
     volume_ratio: float = option(0.0, "volume: ... or sqrt(lambda_3 / lambda_1) > this (0: "
                                  "off; maps: map_volume_ratio, fixed by the fit)", lo=0, hi=1)
+    volume_min_thickness: float = option(0.0, "volume: ... the ratio counts only where "
+                                         "sqrt(lambda_3) > this x s_min, the spacing floor "
+                                         "(0: off; maps: map_volume_min_thickness, fixed by "
+                                         "the fit)", lo=0)
+    map_volume_min_thickness: float = option(0.0, "maps: volume_min_thickness (a neighbourhood "
+                                             "thinner than this share of the spacing floor is "
+                                             "a surface at the map's own scale)", lo=0)
     dense_range_m: float = option(10.0, "the volume test runs within this range (paper: r_min "
                                   "<= 10 m)", unit="m", lo=0)
     min_component: int = option(64, "seeds in k-nn graph components smaller than this are "
@@ -305,7 +312,8 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           context_share=cfg.context_share,
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
-                          min_volume_ratio=cfg.volume_ratio, isolated=cfg.isolated,
+                          min_volume_ratio=cfg.volume_ratio,
+                          volume_min_thickness=cfg.volume_min_thickness, isolated=cfg.isolated,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
                           front_ratio=cfg.front_ratio if directions is not None else 0.0,
                           front_k=cfg.direction_k, directions=directions,
@@ -482,7 +490,8 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
     out = {"beam_spacing_rad": cfg.beam_spacing_rad or alpha, "min_spacing_m": spacing,
            "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0,
            "range_compensation": "on" if on else "off", "volume_ratio": cfg.map_volume_ratio,
-           "context_share": cfg.map_context_share}
+           "context_share": cfg.map_context_share,
+           "volume_min_thickness": cfg.map_volume_min_thickness}
     if cfg.max_distance_m is not None:
         out["max_distance_m"] = max(cfg.max_distance_m, SEARCH_SPACINGS * spacing)
     threshold, sparse, _ = _map_gate(values, shape, reference, cfg)
