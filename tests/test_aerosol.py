@@ -622,15 +622,16 @@ def test_a_maps_fit_pools_the_tiles_samples():
         "surface_floor_m": np.median(floors[floor_values > reference]),
         "range_compensation": "off", "threshold": 0.5 * reference,
         "sparse_threshold": 1.5 * reference, "volume_ratio": 0.0, "context_share": 1.0,
-        "volume_min_thickness": 0.0})
+        "volume_min_thickness": 0.0, "flat_ratio": 0.0})
     assert _combine([], AerosolConfig()) == {
         "beam_spacing_rad": np.deg2rad(0.2), "min_spacing_m": 0.0, "surface_floor_m": 0.0,
         "range_compensation": "off", "volume_ratio": 0.0, "context_share": 1.0,
-        "volume_min_thickness": 0.0}
+        "volume_min_thickness": 0.0, "flat_ratio": 0.0}
     bounded = _combine(parts, AerosolConfig(max_distance_m=1.0, map_context_share=0.5,
-                                            map_volume_min_thickness=0.5))
+                                            map_volume_min_thickness=0.5, map_flat_ratio=0.2))
     assert bounded["max_distance_m"] == max(1.0, 4 * _min_spacing_m(nearest, ranges))
     assert bounded["context_share"] == 0.5 and bounded["volume_min_thickness"] == 0.5
+    assert bounded["flat_ratio"] == 0.2
 
 
 def test_a_maps_fit_with_range_compensation_gates_and_floors_i_r_squared():
@@ -1161,6 +1162,27 @@ def test_the_volume_ratio_needs_a_neighbourhood_thicker_than_half_the_spacing_fl
     after = aerosol_seeds(points, ranges, intensity, volume_min_thickness=0.5, **common).rows
     assert (before < 600).sum() > 0.2 * 600 and (after < 600).sum() == 0
     assert (after >= 600).sum() == (before >= 600).sum() > 0.9 * 800
+
+
+def test_a_flat_neighbourhood_is_a_surface_however_thick_in_metres():
+    """A dark floor 10 cm apart with 1.2 cm of noise is thicker than the metric bound (0.8 x
+    the 1 cm spacing floor) but flat (sqrt(lambda_3 / lambda_1) about 0.1): with flat_ratio 0.2
+    it gives no seed; a scattered dark volume keeps nearly every seed it had."""
+    rng = np.random.default_rng(9)
+    g = np.arange(0, 3, 0.1)
+    fx, fy = (a.ravel() for a in np.meshgrid(g, g))
+    floor = np.c_[fx + 2.0, fy - 1.5, rng.normal(-1.0, 0.012, fx.size)]
+    volume = rng.normal(0, 0.3, (800, 3)) + [-3.0, 0.0, 0.0]
+    points = np.r_[floor, volume]
+    ranges = np.linalg.norm(points, axis=1)
+    intensity = np.ones(len(points))
+    common = dict(threshold=1.0, sparse_threshold=1.0, alpha_rad=1e-6, floor_m=0.001,
+                  min_spacing_m=0.01, beta=1e3, min_volume_ratio=0.45)
+    before = aerosol_seeds(points, ranges, intensity, **common).rows
+    after = aerosol_seeds(points, ranges, intensity, flat_ratio=0.2, **common).rows
+    n = len(floor)
+    assert (before < n).sum() > 0.8 * n and (after < n).sum() == 0
+    assert (after >= n).sum() > 0.95 * (before >= n).sum() > 0.9 * 800
 
 
 # --- maps: the dark context's share and the search bound of a coarse map ---------------------

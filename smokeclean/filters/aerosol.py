@@ -19,7 +19,9 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
   sqrt(lambda_3 / lambda_1) exceeds it at the scales of ``k_context`` and ``k_nn`` points
   (:func:`volume_ratio`, free of the point spacing) where sqrt(lambda_3) > volume_min_thickness
   x s_min (a neighbourhood thinner than half the spacing floor is no volume: the repeated
-  returns of a surface in an accumulated map are round at their own scale); floor =
+  returns of a surface in an accumulated map are round at their own scale); with
+  ``flat_ratio`` (maps) a neighbourhood whose ratio is at most flat_ratio is a surface however
+  thick it is in metres (a floor inside aerosol, a coarse voxel map's noisy wall); floor =
   how thick this sensor's surfaces look (:func:`surface_floor_m`), at the candidate's range
   (:func:`floor_by_range`) or one for all; a surface has lambda_3 ~ (range noise)^2, a
   volume of scattered returns lambda_3 ~ lambda_1;
@@ -185,6 +187,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
                   min_volume_ratio: float = 0.0, volume_min_thickness: float = 0.0,
+                  flat_ratio: float = 0.0,
                   isolated: bool = True,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None, front_ratio: float = 0.0, front_k: int = 8,
@@ -230,10 +233,13 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     extent = local_extent(points, around)
     thick[rows] = extent[1] > np.maximum(thickness * spacing[tested[rows]], noise_multiple * floor)
     if min_volume_ratio:
-        volumetric = volume_ratio(points, around, k_context, extent) > min_volume_ratio
+        ratio = volume_ratio(points, around, k_context, extent)
+        volumetric = ratio > min_volume_ratio
         if volume_min_thickness:
             volumetric &= extent[1] > volume_min_thickness * min_spacing_m
         thick[rows] |= volumetric
+        if flat_ratio:
+            thick[rows] &= ratio > flat_ratio
     del around, extent
     if front_ratio:
         flat = rows[~thick[rows]]

@@ -123,6 +123,10 @@ class AerosolConfig(Section):
                                          "sqrt(lambda_3) > this x s_min, the spacing floor "
                                          "(0: off; maps: map_volume_min_thickness, fixed by "
                                          "the fit)", lo=0)
+    flat_ratio: float = option(0.0, "volume: ... and a neighbourhood whose ratio is at most "
+                               "this is a surface, however thick in metres (0: off; maps: "
+                               "map_flat_ratio, fixed by the fit)", lo=0, hi=1)
+    map_flat_ratio: float = option(0.0, "maps: flat_ratio", lo=0, hi=1)
     map_volume_min_thickness: float = option(0.0, "maps: volume_min_thickness (a neighbourhood "
                                              "thinner than this share of the spacing floor is "
                                              "a surface at the map's own scale)", lo=0)
@@ -313,7 +317,8 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           thickness=cfg.thickness, noise_multiple=cfg.noise_multiple,
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
                           min_volume_ratio=cfg.volume_ratio,
-                          volume_min_thickness=cfg.volume_min_thickness, isolated=cfg.isolated,
+                          volume_min_thickness=cfg.volume_min_thickness,
+                          flat_ratio=cfg.flat_ratio, isolated=cfg.isolated,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
                           front_ratio=cfg.front_ratio if directions is not None else 0.0,
                           front_k=cfg.direction_k, directions=directions,
@@ -491,7 +496,8 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
            "surface_floor_m": float(np.median(floors[bright])) if bright.any() else 0.0,
            "range_compensation": "on" if on else "off", "volume_ratio": cfg.map_volume_ratio,
            "context_share": cfg.map_context_share,
-           "volume_min_thickness": cfg.map_volume_min_thickness}
+           "volume_min_thickness": cfg.map_volume_min_thickness,
+           "flat_ratio": cfg.map_flat_ratio}
     if cfg.max_distance_m is not None:
         out["max_distance_m"] = max(cfg.max_distance_m, SEARCH_SPACINGS * spacing)
     threshold, sparse, _ = _map_gate(values, shape, reference, cfg)
