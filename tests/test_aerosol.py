@@ -1143,6 +1143,21 @@ def test_volume_ratio_is_free_of_the_spacing_and_small_objects_are_surfaces_insi
     assert np.median(volume_ratio(box, nbr)) > np.median(volume_ratio(box, nbr, inner_k=4))
 
 
+def _surface_and_volume_seeds(surface: np.ndarray, min_spacing_m: float, rng, **term):
+    """(seeds among ``surface``, seeds among a scattered dark volume beside it) without and
+    with the map term ``term``: every point dark, the volume ratio's bound 0.45 (maps)."""
+    volume = rng.normal(0, 0.3, (800, 3)) + [-3.0, 0.0, 0.0]
+    points = np.r_[surface, volume]
+    ranges = np.linalg.norm(points, axis=1)
+    common = dict(threshold=1.0, sparse_threshold=1.0, alpha_rad=1e-6, floor_m=0.001,
+                  min_spacing_m=min_spacing_m, beta=1e3, min_volume_ratio=0.45)
+    out = []
+    for extra in ({}, term):
+        rows = aerosol_seeds(points, ranges, np.ones(len(points)), **common, **extra).rows
+        out.append(((rows < len(surface)).sum(), (rows >= len(surface)).sum()))
+    return out
+
+
 def test_the_volume_ratio_needs_a_neighbourhood_thicker_than_half_the_spacing_floor():
     """Dark returns repeated at the same spots of a surface (an accumulated map: 20 returns
     within 1 cm of each of 30 spots 0.2 m apart) are round at their own scale, so the volume
@@ -1152,16 +1167,10 @@ def test_the_volume_ratio_needs_a_neighbourhood_thicker_than_half_the_spacing_fl
     spots = np.c_[np.repeat(np.arange(6) * 0.2, 5), np.tile(np.arange(5) * 0.2, 6),
                   np.zeros(30)] + [3.0, -0.4, -1.0]
     repeats = np.repeat(spots, 20, axis=0) + rng.normal(0, 0.005, (600, 3))
-    volume = rng.normal(0, 0.3, (800, 3)) + [-3.0, 0.0, 0.0]
-    points = np.r_[repeats, volume]
-    ranges = np.linalg.norm(points, axis=1)
-    intensity = np.ones(len(points))
-    common = dict(threshold=1.0, sparse_threshold=1.0, alpha_rad=1e-6, floor_m=0.001,
-                  min_spacing_m=0.05, beta=1e3, min_volume_ratio=0.45)
-    before = aerosol_seeds(points, ranges, intensity, **common).rows
-    after = aerosol_seeds(points, ranges, intensity, volume_min_thickness=0.5, **common).rows
-    assert (before < 600).sum() > 0.2 * 600 and (after < 600).sum() == 0
-    assert (after >= 600).sum() == (before >= 600).sum() > 0.9 * 800
+    (surface, volume), (surface_after, volume_after) = _surface_and_volume_seeds(
+        repeats, 0.05, rng, volume_min_thickness=0.5)
+    assert surface > 0.2 * 600 and surface_after == 0
+    assert volume_after == volume > 0.9 * 800
 
 
 def test_a_flat_neighbourhood_is_a_surface_however_thick_in_metres():
@@ -1172,17 +1181,10 @@ def test_a_flat_neighbourhood_is_a_surface_however_thick_in_metres():
     g = np.arange(0, 3, 0.1)
     fx, fy = (a.ravel() for a in np.meshgrid(g, g))
     floor = np.c_[fx + 2.0, fy - 1.5, rng.normal(-1.0, 0.012, fx.size)]
-    volume = rng.normal(0, 0.3, (800, 3)) + [-3.0, 0.0, 0.0]
-    points = np.r_[floor, volume]
-    ranges = np.linalg.norm(points, axis=1)
-    intensity = np.ones(len(points))
-    common = dict(threshold=1.0, sparse_threshold=1.0, alpha_rad=1e-6, floor_m=0.001,
-                  min_spacing_m=0.01, beta=1e3, min_volume_ratio=0.45)
-    before = aerosol_seeds(points, ranges, intensity, **common).rows
-    after = aerosol_seeds(points, ranges, intensity, flat_ratio=0.2, **common).rows
-    n = len(floor)
-    assert (before < n).sum() > 0.8 * n and (after < n).sum() == 0
-    assert (after >= n).sum() > 0.95 * (before >= n).sum() > 0.9 * 800
+    (surface, volume), (surface_after, volume_after) = _surface_and_volume_seeds(
+        floor, 0.01, rng, flat_ratio=0.2)
+    assert surface > 0.8 * len(floor) and surface_after == 0
+    assert volume_after > 0.95 * volume and volume > 0.9 * 800
 
 
 # --- maps: the dark context's share and the search bound of a coarse map ---------------------
