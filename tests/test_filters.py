@@ -309,6 +309,36 @@ def test_a_tree_built_in_the_background_answers_as_the_tree_and_raises_where_it_
         set_query_threads(None)
 
 
+def test_the_threads_of_an_abandoned_query_and_build_are_waited_for():
+    """What an interrupted run leaves: scipy's query threads and a background build going on
+    after the main thread stopped waiting for them; the exit waits for both."""
+    import threading
+
+    from smokeclean.filters.neighbors import (
+        TREE_THREAD,
+        TreeInBackground,
+        kdtree,
+        wait_for_tree_threads,
+    )
+
+    points = np.random.default_rng(4).uniform(-50, 50, (400_000, 3))
+    tree = kdtree(points)
+    query = threading.Thread(target=tree.query, args=(points,), kwargs={"k": 16, "workers": 2})
+    query.start()
+
+    def tree_threads():
+        return [t.name for t in threading.enumerate()
+                if t.name == TREE_THREAD or t.name.endswith("(_thread_func)")]
+
+    seen: list[str] = []
+    while query.is_alive() and not seen:
+        seen = tree_threads()
+    assert any(name.endswith("(_thread_func)") for name in seen), "scipy renamed its threads"
+    TreeInBackground(points)
+    wait_for_tree_threads(timeout_s=120)
+    assert not tree_threads()
+    query.join()
+
 
 def _ring(radius_m: float, step_deg: float) -> np.ndarray:
     angles = np.deg2rad(np.arange(0, 360, step_deg))

@@ -153,6 +153,9 @@ def guarded(command):
         finally:
             signal.signal(signal.SIGTERM, previous)
             signal.signal(signal.SIGINT, previous_int)
+            neighbors = sys.modules.get("smokeclean.filters.neighbors")
+            if neighbors is not None:  # an interrupted query's threads finish before the exit
+                neighbors.wait_for_tree_threads()
 
     return wrapper
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -46,6 +47,20 @@ def kdtree(points: np.ndarray) -> cKDTree:
     return cKDTree(points, balanced_tree=False, compact_nodes=False)
 
 
+TREE_THREAD = "smokeclean-kdtree"  # the name of a background build's thread
+
+
+def wait_for_tree_threads(timeout_s: float = 10.0) -> None:
+    """Wait, up to ``timeout_s`` in all, for the threads still doing k-d tree work: background
+    builds and scipy's query threads (daemons named after its ``_thread_func``). When Ctrl-C or
+    SIGTERM interrupts the main thread while it waits for them, they go on; an exit that frees
+    the arrays under them crashes the process."""
+    deadline = time.monotonic() + timeout_s
+    for thread in threading.enumerate():
+        if thread.name == TREE_THREAD or thread.name.endswith("(_thread_func)"):
+            thread.join(max(0.0, deadline - time.monotonic()))
+
+
 class TreeInBackground:
     """:func:`kdtree` of ``points`` built in a thread (scipy releases the GIL while it builds)
     while the caller goes on; its attributes (``query``, ``data``, ``n``) wait for the tree."""
@@ -53,7 +68,8 @@ class TreeInBackground:
     def __init__(self, points: np.ndarray) -> None:
         self._tree: cKDTree | None = None
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._build, args=(points,), daemon=True)
+        self._thread = threading.Thread(target=self._build, args=(points,), daemon=True,
+                                        name=TREE_THREAD)
         self._thread.start()
 
     def _build(self, points: np.ndarray) -> None:
