@@ -56,9 +56,13 @@ def wait_for_tree_threads(timeout_s: float = 10.0) -> None:
     SIGTERM interrupts the main thread while it waits for them, they go on; an exit that frees
     the arrays under them crashes the process."""
     deadline = time.monotonic() + timeout_s
-    for thread in threading.enumerate():
-        if thread.name == TREE_THREAD or thread.name.endswith("(_thread_func)"):
-            thread.join(max(0.0, deadline - time.monotonic()))
+    while (threads := [t for t in threading.enumerate() if t.name == TREE_THREAD
+                       or t.name.endswith("(_thread_func)")]) and time.monotonic() < deadline:
+        for thread in threads:  # again until none is left: a query may start more
+            try:
+                thread.join(max(0.0, deadline - time.monotonic()))
+            except RuntimeError:  # started, not yet running: join refuses it for a moment
+                time.sleep(0.001)
 
 
 class TreeInBackground:
