@@ -13,7 +13,6 @@ from smokeclean.config import preset_config
 from smokeclean.pipeline import run
 from smokeclean.sessions.session_fit import (
     collapsed_stretches,
-    fit_clouds,
     fit_session,
     fixed_config,
     sample_indices,
@@ -47,12 +46,12 @@ def test_one_scale_for_a_session_whose_scans_would_each_guess_their_own():
     config = preset_config("default")
     photon, flat = _photon(0), box_tunnel_scan(seed=1, beams=16, columns=512)
     assert _compensated(run(photon, config)) and not _compensated(run(flat, config))
-    fitted = fit_clouds([_photon(2), _photon(3), flat], config)
+    fitted = fit_session([_photon(2), _photon(3), flat], config)[0]
     assert fitted == {"aerosol": {"range_compensation": "on"}}
     fixed = fixed_config(config, fitted)
     assert _compensated(run(flat, fixed)) and _compensated(run(photon, fixed))
-    assert fit_clouds([], config) == {}
-    assert fit_clouds([flat], preset_config("paper")) == {}  # no aerosol stage: nothing fixed
+    assert fit_session([], config)[0] == {}
+    assert fit_session([flat], preset_config("paper"))[0] == {}  # no aerosol stage: nothing fixed
 
 
 def test_batch_puts_every_scan_of_a_session_on_one_scale(tmp_path):
@@ -98,7 +97,7 @@ def test_each_sampled_scan_keeps_its_own_gate_on_the_sessions_scale():
         cloud.fields["intensity"] = (cloud.fields["intensity"] / 5).astype(np.float32)
         dim.append(cloud)
     fitted, gates = fit_session(clear + dim, config)
-    assert fitted == fit_clouds(clear + dim, config) and len(gates) == 5
+    assert fitted == fit_session(clear + dim, config)[0] and len(gates) == 5
     assert all(g is not None and g > 0 for g in gates)
     assert max(gates[3:]) < 0.5 * min(gates[:3])
     stretches = collapsed_stretches(["0", "1", "2", "3", "4"], gates)

@@ -45,16 +45,11 @@ def sample_indices(scans: int, sample_scans: int) -> list[int]:
                                                                            sample_scans)))})
 
 
-def fit_clouds(clouds: Iterable[Cloud], config: Config) -> dict[str, dict]:
-    """Stage name -> the option values of :data:`FIXED` fitted over ``clouds`` (a scan that
-    cannot be cleaned, or has no intensity, gives no part); {} when nothing was fitted."""
-    return fit_session(clouds, config)[0]
-
-
 def fit_session(clouds: Iterable[Cloud], config: Config
                 ) -> tuple[dict[str, dict], list[float | None]]:
-    """(:func:`fit_clouds`, each cloud's own aerosol gate I_th on the fitted scale: None for a
-    cloud that gave no part or no gate)."""
+    """(stage name -> the option values of :data:`FIXED` fitted over ``clouds``, {} when
+    nothing was fitted; each cloud's own aerosol gate I_th on the fitted scale). A scan that
+    cannot be cleaned, or has no intensity, gives no part and no gate (None)."""
     return fit_parts((cloud_parts(cloud, config) for cloud in clouds), config)
 
 
