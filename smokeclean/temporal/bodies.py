@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smokeclean.filters.neighbors import kdtree
 from smokeclean.temporal.views import (
     THROUGH,
     RangeImage,
@@ -157,9 +158,7 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
                       link_ratio=LINK_RATIO, steps=GROW_STEPS)
     fragments = inside & (size[np.maximum(group, 0)] < min_points) & ~body & ~solid
     if fragments.any() and (body | solid).any():
-        from scipy.spatial import cKDTree
-
-        distance, _ = cKDTree(world[body | solid]).query(
+        distance, _ = kdtree(world[body | solid]).query(
             world[fragments], distance_upper_bound=FRAGMENT_M, workers=1)
         solid[np.flatnonzero(fragments)[np.isfinite(distance)]] = True
     return body, solid
