@@ -16,8 +16,10 @@ from smokeclean.filters.aerosol import (
     direction_tree,
     floor_by_range,
     in_front,
+    isolation_reach_m,
     local_extent,
     local_thickness,
+    nearest_others,
     range_coherent,
     resolve_seeds,
     seen_through,
@@ -1255,3 +1257,24 @@ def test_a_coarse_maps_neighbour_search_reaches_four_spacing_floors(monkeypatch)
     assert not (removed & (label == 0)).any()
     monkeypatch.setattr(stage, "SEARCH_SPACINGS", 0.0)
     assert not clean_map(cloud, config, trajectory).smoke_mask.any()
+
+
+@pytest.mark.parametrize("max_distance_m", [np.inf, 0.3])
+def test_isolation_reach_gives_the_unbounded_isolated_test(max_distance_m):
+    """A 1-nn search within isolation_reach_m tells each query's nearest point beyond its
+    radius exactly as a search without it does, duplicates (distance 0) and radius 0
+    included."""
+    rng = np.random.default_rng(5)
+    points = rng.uniform(0, 4, (3000, 3))
+    points[100:150] = points[150:200]  # duplicates
+    queries = np.arange(0, 3000, 3)
+    radius = rng.uniform(0, 0.2, len(queries))
+    radius[:40] = 0.0
+    tree = kdtree(points)
+    near, _ = nearest_others(tree, points, queries, 1, max_distance_m)
+    bounded, _ = nearest_others(tree, points, queries, 1,
+                                isolation_reach_m(radius, max_distance_m))
+    expected = near[:, 0] > radius
+    assert 0 < expected.sum() < len(queries)
+    np.testing.assert_array_equal(bounded[:, 0] > radius, expected)
+    assert isolation_reach_m(np.zeros(0), max_distance_m) == max_distance_m

@@ -147,6 +147,17 @@ def nearest_others(tree, points: np.ndarray, queries: np.ndarray, k: int,
     return dist, index
 
 
+def isolation_reach_m(radius_m: np.ndarray, max_distance_m: float = np.inf) -> float:
+    """How far a 1-nn search must look to tell, for each query, whether its nearest point lies
+    beyond ``radius_m`` (one per query): just past the largest radius, within
+    ``max_distance_m``. A nearest point beyond it is then reported at inf, beyond its radius as
+    its distance was; within it, at its distance: the same test, with less of the tree
+    searched."""
+    if not len(radius_m):
+        return max_distance_m
+    return min(max_distance_m, float(radius_m.max()) * (1 + 1e-6) + 1e-9)
+
+
 def surface_floor_m(points: np.ndarray, bright: np.ndarray, k: int, sample: int = 500,
                     max_distance_m: float = np.inf, tree=None, min_bright: int | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -216,7 +227,8 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
     # thickness, the graph and the join. The far band is first pruned by a 1-nn query: only its
     # isolated candidates are tested.
     band = band if isolated else band[:0]
-    band_dist, _ = nearest_others(tree, points, band, 1, max_distance_m)
+    band_dist, _ = nearest_others(tree, points, band, 1, isolation_reach_m(
+        beta * spacing[band], max_distance_m))
     band_sparse = band[band_dist[:, 0] > beta * spacing[band]]
     tested = np.r_[near, band_sparse]
     dist, nbr = nearest_others(tree, points, tested, k_nn, max_distance_m)
