@@ -18,7 +18,7 @@ import numpy as np
 from smokeclean.cloud import Cloud
 from smokeclean.config import AUTO, INTENSITY_FIELDS, Config, resolve
 from smokeclean.errors import EmptyCloudError, InputError, MissingFieldError
-from smokeclean.filters.range import spherical
+from smokeclean.filters.range import range_inclination
 from smokeclean.stages import BEYOND_R_MAX, KEPT, REGISTRY, Partition, ScanView, Stage
 from smokeclean.stages.range_split import NAME as SPLIT_NAME
 from smokeclean.stages.range_split import RangeSplit, split_ranges
@@ -273,14 +273,14 @@ def _available(origins: Origins) -> set[str]:
 
 def _scan_view(cloud: Cloud, positions: np.ndarray, origins: Origins,
                intensity: np.ndarray | None) -> ScanView:
-    relative = positions
+    relative, per_point = positions, None
     if not isinstance(origins, str):
-        origins = np.asarray(origins, dtype=np.float64)
-        if origins.shape != positions.shape:
-            raise InputError(f"origins has shape {origins.shape}; expected {positions.shape}")
-        relative = positions - origins
-    ranges, inclination, azimuth = spherical(relative)
-    return ScanView(cloud, positions, ranges, inclination, azimuth, intensity)
+        per_point = np.asarray(origins, dtype=np.float64)
+        if per_point.shape != positions.shape:
+            raise InputError(f"origins has shape {per_point.shape}; expected {positions.shape}")
+        relative = positions - per_point
+    ranges, inclination = range_inclination(relative)
+    return ScanView(cloud, positions, ranges, inclination, intensity, per_point)
 
 
 def _split(ranges_m: np.ndarray, valid: np.ndarray, config: Config, have: set[str]) -> RangeSplit:

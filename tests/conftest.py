@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from smokeclean.cloud import Cloud
-from smokeclean.filters.range import spherical
+from smokeclean.filters.range import range_inclination
 from smokeclean.stages.base import ScanView
 
 
@@ -40,10 +40,9 @@ def scan_view(positions: np.ndarray, **fields: np.ndarray) -> tuple[ScanView, np
     """A stage's view of ``positions`` (with ``fields``) seen from the origin, and the index of
     every point (all candidates)."""
     positions = np.asarray(positions, dtype=np.float64)
-    r, inclination, azimuth = spherical(positions)
+    r, inclination = range_inclination(positions)
     intensity = np.asarray(fields["intensity"], np.float64) if "intensity" in fields else None
-    view = ScanView(Cloud.from_arrays(positions, **fields), positions, r, inclination, azimuth,
-                    intensity)
+    view = ScanView(Cloud.from_arrays(positions, **fields), positions, r, inclination, intensity)
     return view, np.arange(len(positions))
 
 

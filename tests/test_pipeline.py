@@ -551,3 +551,20 @@ print(" ".join(sorted(m for m in sys.modules if m in ("scipy.signal", "scipy.opt
     assert late == ""
     if preset == "default":
         assert heavy == ""
+
+
+@pytest.mark.parametrize("per_point", [False, True])
+def test_scan_view_spherical_coordinates_around_the_origins(per_point):
+    """The view's range, inclination and (computed on first use) azimuth are those of
+    ``spherical`` around each point's origin, to the last bit."""
+    from smokeclean.filters.range import spherical
+
+    rng = np.random.default_rng(3)
+    positions = rng.normal(0, 5, (500, 3))
+    origins = rng.normal(0, 1, (500, 3)) if per_point else "sensor"
+    cloud = Cloud.from_arrays(positions, intensity=rng.uniform(0, 100, 500))
+    scan = prepare(cloud, resolve("default")[1], origins).scan
+    expected = spherical(positions - origins if per_point else positions)
+    assert "azimuth_rad" not in vars(scan)
+    for got, want in zip((scan.ranges_m, scan.inclination_rad, scan.azimuth_rad), expected):
+        np.testing.assert_array_equal(got, want)

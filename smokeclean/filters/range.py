@@ -11,10 +11,19 @@ def spherical(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     rho = x^2 + y^2, r = sqrt(rho + z^2), theta = atan(sqrt(rho) / z), phi = atan(y / x)
     (quadrant-aware), as in the paper's conversion from Cartesian to spherical coordinates.
     """
+    return (*range_inclination(positions), azimuth(positions))
+
+
+def range_inclination(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(r [m], theta [rad]) of :func:`spherical`."""
     x, y, z = positions[:, 0], positions[:, 1], positions[:, 2]
     rho = x * x + y * y
-    r = np.sqrt(rho + z * z)
-    return r, np.arctan2(np.sqrt(rho), z), np.arctan2(y, x)
+    return np.sqrt(rho + z * z), np.arctan2(np.sqrt(rho), z)
+
+
+def azimuth(positions: np.ndarray) -> np.ndarray:
+    """phi [rad] of :func:`spherical`, atan2(y, x)."""
+    return np.arctan2(positions[:, 1], positions[:, 0])
 
 
 def rss_safe_distance_m(velocity_mps: float, *, response_time_s: float, accel_mps2: float,

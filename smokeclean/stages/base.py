@@ -29,15 +29,25 @@ class ScanView:
 
     ``positions`` are where the points are (neighbour searches use them); ``ranges_m``,
     ``inclination_rad`` and ``azimuth_rad`` are spherical coordinates around each point's sensor
-    origin. ``intensity`` is float64 or None when no stage needs it.
+    origin (``origins``: one per point, None: the sensor at (0, 0, 0)); the azimuth is computed
+    on first use (only the scan-line stages read it). ``intensity`` is float64 or None when no
+    stage needs it.
     """
 
     cloud: Cloud
     positions: np.ndarray
     ranges_m: np.ndarray
     inclination_rad: np.ndarray
-    azimuth_rad: np.ndarray
     intensity: np.ndarray | None
+    origins: np.ndarray | None = None
+
+    @cached_property
+    def azimuth_rad(self) -> np.ndarray:
+        """phi [rad] around each point's origin (:func:`~smokeclean.filters.range.azimuth`)."""
+        from smokeclean.filters.range import azimuth
+
+        return azimuth(self.positions if self.origins is None else
+                       self.positions - self.origins)
 
     @cached_property
     def ranges_xy_m(self) -> np.ndarray:
