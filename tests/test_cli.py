@@ -215,3 +215,24 @@ def test_demo_writes_the_outputs_and_scores_the_sample(tmp_path):
         assert (tmp_path / "demo" / f"{stem}{suffix}").exists()
     f1 = float(result.stdout.split("F1 ")[1].split()[0])
     assert f1 > 0.7
+
+
+def test_each_command_imports_only_its_own_module():
+    """The group lists every command of its table, each from the module the table names; a
+    fresh process running one command imports no other command's module."""
+    import importlib
+
+    from smokeclean.cli import COMMAND_MODULES
+
+    for name, module in COMMAND_MODULES.items():
+        declared = importlib.import_module(f"smokeclean.cli.{module}").COMMANDS
+        assert name in [c.name for c in declared]
+    every = {c.name for m in set(COMMAND_MODULES.values())
+             for c in importlib.import_module(f"smokeclean.cli.{m}").COMMANDS}
+    assert every == set(COMMAND_MODULES)
+    code = ("import sys\nfrom smokeclean.cli import cli\n"
+            "cli.main(['filter', '--help'], standalone_mode=False)\n"
+            "print(' '.join(sorted(m for m in sys.modules if m.endswith('_cmd'))))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.splitlines()[-1] == "smokeclean.cli.filter_cmd"

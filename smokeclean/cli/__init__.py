@@ -10,8 +10,35 @@ import click
 
 from smokeclean import __version__
 
+# Each command's name and the module that declares it (in ``COMMANDS``): a command's module is
+# imported when the command runs or its help is shown, so ``smokeclean filter`` imports no other
+# command's dependencies.
+COMMAND_MODULES = {"demo": "demo_cmd", "filter": "filter_cmd", "batch": "batch_cmd",
+                   "map": "map_cmd", "presets": "config_cmd", "config": "config_cmd",
+                   "eval": "eval_cmd", "apf": "apf_cmd", "sim": "sim_cmd", "view": "view_cmd"}
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+
+class LazyGroup(click.Group):
+    """A group whose commands are imported from their modules (:data:`COMMAND_MODULES`) on
+    first use, each with -q/--verbose."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMAND_MODULES)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in self.commands and name in COMMAND_MODULES:
+            import importlib
+
+            module = importlib.import_module(f"smokeclean.cli.{COMMAND_MODULES[name]}")
+            for command in module.COMMANDS:
+                if command.name not in self.commands:
+                    _add_verbosity(command)
+                    self.add_command(command)
+        return self.commands.get(name)
+
+
+@click.group(cls=LazyGroup,
+             context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, prog_name="smokeclean")
 def cli() -> None:
     """Remove smoke and dust from 3D LiDAR scans and maps.
@@ -26,27 +53,6 @@ def cli() -> None:
     """
 
 
-def _register() -> None:
-    from smokeclean.cli import (
-        apf_cmd,
-        batch_cmd,
-        config_cmd,
-        demo_cmd,
-        eval_cmd,
-        filter_cmd,
-        map_cmd,
-        sim_cmd,
-        view_cmd,
-    )
-
-    _add_verbosity(cli)  # smokeclean -q COMMAND, as well as smokeclean COMMAND -q
-    for module in (demo_cmd, filter_cmd, batch_cmd, map_cmd, config_cmd, eval_cmd, apf_cmd,
-                   sim_cmd, view_cmd):
-        for command in module.COMMANDS:
-            _add_verbosity(command)
-            cli.add_command(command)
-
-
 def _add_verbosity(command) -> None:
     """-q/--quiet and -v/--verbose on ``command`` and, for a group, on each of its commands."""
     from smokeclean.cli.common import verbosity_options
@@ -57,7 +63,7 @@ def _add_verbosity(command) -> None:
             _add_verbosity(sub)
 
 
-_register()
+_add_verbosity(cli)  # smokeclean -q COMMAND, as well as smokeclean COMMAND -q
 
 
 def main() -> None:
