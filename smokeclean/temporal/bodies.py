@@ -135,8 +135,9 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
     def moved_of(k: int) -> tuple[np.ndarray, np.ndarray]:
         if k not in moved:
             view = by_gap[k]
-            mask = (look(own, view.world, support_m=support_m, through_m=through_m)
-                    == THROUGH) & ~view.dark
+            mask = ~view.dark  # look is point by point: only the bright points are asked
+            mask[mask] = look(own, view.world[mask], support_m=support_m,
+                              through_m=through_m) == THROUGH
             labels = image_groups(view.image, mask, view.ranges_m, link_m=link_m,
                                   link_ratio=LINK_RATIO)
             mask &= labels >= 0
