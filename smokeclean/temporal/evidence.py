@@ -80,10 +80,10 @@ def scan_evidence(world: np.ndarray, ranges_m: np.ndarray, views: Iterable[Range
     its ``views``; ``ranges_m`` (N,) are the points' ranges from their own sensor (points
     farther than ``max_range_m`` are not tested)."""
     n = len(world)
-    totals = {name: np.zeros(n, dtype=np.int16) for name in
-              ("seen", "supported", "tight", "supported_removed", "through", "occluded")}
     tested = np.flatnonzero(np.asarray(ranges_m) <= max_range_m)
     points = np.asarray(world)[tested]
+    counts = {name: np.zeros(len(tested), dtype=np.int16) for name in
+              ("seen", "supported", "tight", "supported_removed", "through", "occluded")}
     for view in views:
         code = look(view, points, support_m=support_m, through_m=through_m, tight_m=tight_m,
                     smooth_ratio=smooth_ratio)
@@ -93,5 +93,9 @@ def scan_evidence(world: np.ndarray, ranges_m: np.ndarray, views: Iterable[Range
                           ("tight", (code & TIGHT) > 0),
                           ("supported_removed", (code & REMOVED) > 0),
                           ("through", verdict == THROUGH), ("occluded", verdict == OCCLUDED)):
-            totals[name][tested] += hit
+            counts[name] += hit
+    totals = {}
+    for name, count in counts.items():  # each tested point's counts, placed once
+        totals[name] = np.zeros(n, dtype=np.int16)
+        totals[name][tested] = count
     return Evidence(**totals)
