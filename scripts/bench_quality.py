@@ -11,7 +11,11 @@ many times since: it is now a seen set. FRESH was declared before the next round
 is run once per round, when the code is frozen: new sensor x scene x aerosol x intensity model
 crossings (in neither TUNING nor HELD_OUT), seeds 40 and 41, dark rubber near the sensor (two
 tyres, a mat, a hose) or people walking through the aerosol, and one scan with no aerosol but
-both. Scans with no aerosol at all (CONTROLS) measure what a clean scan loses.
+both. FRESH has been read since: it is seen too. FRESH2 was declared in the same way before the
+round of tuning it measures (seeds 60 and 61): crossings in no other set, dark rubber, walkers,
+one scan with no aerosol, and two intensity scales the simulator does not write itself: the
+``velodyne`` counts times 256 (``x256``, a 16-bit scale of integer counts) and divided by 255
+(``unit``, floats 0-1). Scans with no aerosol at all (CONTROLS) measure what a clean scan loses.
 
 Then the real labelled frames in ../shared/data/ (real-snow, real-dust) when present: every
 preset pooled over each set, ``default`` on each set's halves, and the trade-off of its main knob
@@ -20,6 +24,7 @@ for that set (KNOBS): F1 against the environment kept within 5 m, written as a P
     python scripts/bench_quality.py --cache /tmp/bq                 # about 10 minutes
     python scripts/bench_quality.py --cache /tmp/bq --plot docs/img/tradeoff.png
     python scripts/bench_quality.py --cache /tmp/bq --fresh        # FRESH only, default only
+    python scripts/bench_quality.py --cache /tmp/bq --sets fresh2  # per-variant tables, default
     python scripts/bench_quality.py --near-field                   # real snow within 5 m
 """
 
@@ -34,8 +39,9 @@ import numpy as np
 
 PRESETS = ("default", "paper", "ror", "sor", "dror", "dsor", "lior", "lidror")
 CLASSIC = ("ror", "sor", "dror", "dsor", "lior", "lidror")
-TUNING_SEEDS, HELD_OUT_SEEDS, FRESH_SEEDS = (0, 1), (20, 21), (40, 41)
-# (sensor, scene, aerosol, intensity model[, extras]); extras "dark", "walkers" or "dark+walkers"
+TUNING_SEEDS, HELD_OUT_SEEDS, FRESH_SEEDS, FRESH2_SEEDS = (0, 1), (20, 21), (40, 41), (60, 61)
+# (sensor, scene, aerosol, intensity model[, extras]); extras "+"-joined: "dark" (dark rubber),
+# "walkers", and an intensity scale "x256" or "unit" (the model's values times 256 or / 255)
 TUNING = [
     ("vlp16", "tunnel", "smoke", "legacy"), ("os1-64", "junction", "smoke+dust", "legacy"),
     ("os0-128", "tunnel", "haze", "legacy"), ("vlp16", "junction", "dust", "legacy"),
@@ -64,6 +70,24 @@ FRESH = [
     ("hdl32", "yard", "smoke+dust", "legacy", "walkers"),
     ("vlp16", "junction", "none", "velodyne", "dark+walkers"),
 ]
+FRESH2 = [
+    ("vlp16", "road", "snow", "ouster", "dark"),
+    ("hdl32", "junction", "dust", "legacy", "walkers"),
+    ("vlp32c", "yard", "snow", "velodyne", "dark+x256"),
+    ("os1-64", "road", "dust+snow", "velodyne", "walkers"),
+    ("os0-128", "tunnel", "smoke+dust", "velodyne", "dark"),
+    ("vlp16", "yard", "smoke+haze", "legacy", "walkers"),
+    ("hdl32", "road", "haze+dust", "velodyne", "dark+unit"),
+    ("vlp32c", "junction", "smoke", "velodyne", "walkers+x256"),
+    ("os1-64", "tunnel", "haze+dust", "ouster", "dark"),
+    ("os0-128", "yard", "snow", "legacy"),
+    ("vlp32c", "tunnel", "dust", "ouster", "dark+walkers"),
+    ("os1-64", "junction", "dust", "velodyne", "dark+unit"),
+    ("hdl32", "tunnel", "none", "velodyne", "dark+walkers"),
+]
+SETS = {"tuning": (TUNING, TUNING_SEEDS), "held-out": (HELD_OUT, HELD_OUT_SEEDS),
+        "fresh": (FRESH, FRESH_SEEDS), "fresh2": (FRESH2, FRESH2_SEEDS)}
+SCALES = {"x256": 256.0, "unit": 1 / 255}
 WALKERS = 3
 CONTROLS = [("vlp32c", "road", "none", "velodyne"), ("hdl32", "yard", "none", "velodyne"),
             ("vlp16", "tunnel", "none", "velodyne"), ("os1-64", "tunnel", "none", "ouster")]
@@ -93,6 +117,8 @@ def simulated(variant, seed: int, cache: Path | None):
     cloud = simulate_scan(sensor, scene, aerosol, seed=seed, intensity_model=model,
                           walkers=WALKERS if "walkers" in extras else 0,
                           dark_objects="dark" in extras)
+    for scale in set(extras) & set(SCALES):
+        cloud = cloud.with_field("intensity", cloud.column("intensity") * np.float32(SCALES[scale]))
     if path is not None:
         smokeclean.save(cloud, path)
     return cloud
@@ -321,6 +347,8 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-tuning", action="store_true")
     parser.add_argument("--fresh", action="store_true",
                         help="run only the FRESH variants, with default")
+    parser.add_argument("--sets", help="comma-separated sets of per-variant tables, with "
+                        f"default: {', '.join(SETS)}")
     parser.add_argument("--near-field", action="store_true",
                         help="only what default removes within 5 m of the real snow frames")
     args = parser.parse_args(argv)
@@ -333,11 +361,15 @@ def main(argv=None) -> int:
     if args.near_field:
         print(near_field_table(args.real, resolve("default")[1]))
         return 0
-    if args.fresh:
-        print(f"**Fresh held-out simulator variants** ({len(FRESH)} variants x seeds "
-              f"{', '.join(map(str, FRESH_SEEDS))}; default)\n")
-        print(fresh_table(FRESH, FRESH_SEEDS, resolve("default")[1], args.cache))
-        print(f"\n(benchmark took {time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    if args.fresh or args.sets:
+        for name in (args.sets or "fresh").split(","):
+            if name not in SETS:
+                parser.error(f"--sets: unknown set {name!r}; choose from {', '.join(SETS)}")
+            variants, seeds = SETS[name]
+            print(f"**{name}** ({len(variants)} variants x seeds "
+                  f"{', '.join(map(str, seeds))}; default)\n")
+            print(fresh_table(variants, seeds, resolve("default")[1], args.cache) + "\n")
+        print(f"(benchmark took {time.perf_counter() - started:.0f} s)", file=sys.stderr)
         return 0
     methods = [resolve(p) for p in PRESETS]
     table, verdicts, _ = variant_table(HELD_OUT, HELD_OUT_SEEDS, methods, args.cache)
