@@ -759,6 +759,24 @@ def test_a_dark_volume_that_no_beam_sees_past_is_kept_with_front_share():
     assert (~apply(view, index, replace(cfg, front_share=0.0), {}).keep).mean() > 0.9
 
 
+def test_a_component_of_seeds_on_one_smooth_surface_is_kept_with_surface_share():
+    """Every dark return is a seed (no thickness bound). Scattered returns 1.5-2.5 m out go
+    with surface_share; the same view filled by one dark wall 3 m out (every return at its
+    direction neighbours' range within 1 %) is a surface for it, and goes without it."""
+    cfg = AerosolConfig(threshold=2.0, sparse_threshold=4.0, beam_spacing_rad=0.0087,
+                        surface_floor_m=0.0, thickness=0.0, surface_share=0.8,
+                        surface_tolerance=0.01)
+    points, intensity, volume = _dark_volume(8.0, 1.0)
+    view, index = scan_view(points, intensity=intensity)
+    assert (~apply(view, index, cfg, {}).keep).mean() > 0.9
+    wall = points / np.linalg.norm(points, axis=1)[:, None] * 3.0
+    view, index = scan_view(wall, intensity=intensity)
+    assert apply(view, index, cfg, {}).keep.all()
+    assert (~apply(view, index, replace(cfg, surface_share=0.0), {}).keep).mean() > 0.9
+    tile = STAGE.groups.seeds(view, index, index, cfg)  # a map's tile: no range image
+    assert len(tile.rows) > 0.9 * len(index)
+
+
 def test_direction_tests_judge_each_query_by_its_own_neighbours():
     """Beams 3 and 4 at once: 4 (2 m) floats in front of beams 3 and 5; 3 does not, and is the
     farthest of beams 4 and 2 whatever 5 (8 m, not among its two nearest) reaches."""
@@ -843,6 +861,25 @@ def test_a_component_that_no_beam_sees_past_is_kept_with_front_share():
     assert resolve(0.5) == ([8], 1)
     assert resolve(1 / 3) == ([0, 1, 2, 3, 8], 4)
     assert resolve(0.0) == resolve(0.5, None) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
+
+
+def test_a_component_mostly_range_coherent_is_kept_with_surface_share():
+    """The components of the test above with min_component 1: {0, 1, 2} has two coherent seeds
+    of three, {5, 6} both, {8} none. surface_share 0.6 keeps {0, 1, 2} and {5, 6}; 1 keeps
+    {5, 6} only; without ``surface`` nothing changes."""
+    rows = np.array([0, 1, 2, 5, 6, 8])
+    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
+    surface = np.array([True, True, False, True, True, False])
+
+    def resolve(surface_share, surface=surface):
+        removed, kept = resolve_seeds(np.array([3, 4, 9]), rows, neighbours, 10,
+                                      min_component=1, join_share=0.5, k_nn=2,
+                                      surface=surface, surface_share=surface_share)
+        return np.flatnonzero(removed).tolist(), kept
+
+    assert resolve(0.6) == ([8], 1)
+    assert resolve(1.0) == ([0, 1, 2, 3, 8], 4)
+    assert resolve(0.0) == resolve(0.6, None) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
 
 
 # --- the geometry on tiny crafted clouds ------------------------------------------------------

@@ -38,7 +38,10 @@ fills a volume, its sparse edge is as coherent as a surface, so the test does no
 Then the seeds linked by their k-nn graph form components; components of fewer than
 ``min_component`` seeds are kept (a dark patch on a dark object is small, a dust cloud or a
 snowfall is not); on a scan, so are components of which fewer than ``front_share`` of the seeds
-are :func:`in_front` (a solid surface hides what is behind it, aerosol does not). A candidate
+are :func:`in_front` (a solid surface hides what is behind it, aerosol does not), and components
+of which at least ``surface_share`` of the seeds are :func:`range_coherent` within
+``surface_tolerance`` (a dark car side is one smooth surface in the range image; the front of a
+dust cloud is ragged at that scale). A candidate
 whose in-degree among the kept seeds' k-nn lists is at least join_share x k_nn joins them
 (aerosol beside aerosol whose own context failed). On a scan, a removed point that is not an
 isolated seed stays when it is a surface seen through aerosol
@@ -354,24 +357,31 @@ def seen_through(points: np.ndarray, ranges_m: np.ndarray, queries: np.ndarray, 
 def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarray,
                   n_points: int, *, min_component: int = 64, join_share: float = 0.375,
                   k_nn: int = 16, floating: np.ndarray | None = None,
-                  front_share: float = 0.0) -> tuple[np.ndarray, int]:
+                  front_share: float = 0.0, surface: np.ndarray | None = None,
+                  surface_share: float = 0.0) -> tuple[np.ndarray, int]:
     """(removed mask over the ``n_points``, kept seeds): the seeds in k-nn graph components of
     at least ``min_component`` seeds, and the candidates listed by at least join_share x k_nn of
     the kept seeds (``neighbours`` -1: no neighbour). With ``floating`` (one bool per seed: it
     floats in front of the surfaces the beams beside it reach, :func:`in_front`) and
     ``front_share`` > 0, a component of which fewer than front_share of the seeds float is kept
-    too: beams see past aerosol to the surfaces behind it, never past a solid surface."""
+    too: beams see past aerosol to the surfaces behind it, never past a solid surface. With
+    ``surface`` (one bool per seed: :func:`range_coherent`) and ``surface_share`` > 0, a
+    component of which at least surface_share of the seeds are coherent is kept: one surface
+    in the range image, not a volume of scattered returns."""
     removed = np.zeros(n_points, dtype=bool)
     if len(rows) == 0:
         return removed, 0
     keep = np.ones(len(rows), dtype=bool)
-    if min_component > 1 or front_share:
+    if min_component > 1 or front_share or surface_share:
         label = seed_components(rows, neighbours, n_points)
         size = np.bincount(label)
         keep = size[label] >= min_component
         if front_share and floating is not None:
             seen_past = np.bincount(label, weights=floating, minlength=len(size))
             keep &= (seen_past >= front_share * size)[label]
+        if surface_share and surface is not None:
+            coherent = np.bincount(label, weights=surface, minlength=len(size))
+            keep &= (coherent < surface_share * size)[label]
     kept = rows[keep]
     listed = neighbours[keep].ravel()
     indegree = np.bincount(listed[listed >= 0], minlength=n_points)

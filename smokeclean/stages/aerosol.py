@@ -24,6 +24,7 @@ from smokeclean.filters.aerosol import (
     in_front,
     local_extent,
     nearest_others,
+    range_coherent,
     resolve_seeds,
     seen_through,
     surface_floor_m,
@@ -155,6 +156,12 @@ class AerosolConfig(Section):
                                        "range within this share of it: a dark surface, not a "
                                        "flake (0: off)", lo=0, hi=1)
     coherent_share: float = option(0.5, "... this share of them", lo=0, hi=1, lo_open=True)
+    surface_share: float = option(0.0, "scans: a component of seeds is kept when at least this "
+                                  "share of them are range-coherent within surface_tolerance "
+                                  "(coherent_share of their direction_k returns): one smooth "
+                                  "surface in the range image (0: off)", lo=0, hi=1)
+    surface_tolerance: float = option(0.01, "... |r_n - r| <= this x r", lo=0, hi=1,
+                                      lo_open=True)
     through_front: float = option(0.0, "scans: a removed point that is not an isolated seed "
                                   "stays when one of its direction_k returns is nearer than "
                                   "through_front x its range ... (0: off)", lo=0, hi=1)
@@ -372,15 +379,19 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
     points, ranges = scan.positions[index], scan.ranges_m[index]
     directions = direction_tree(points, ranges, soon=True) \
         if cfg.front_ratio or cfg.through_front or cfg.coherent_tolerance or cfg.front_share \
-        else None
+        or cfg.surface_share else None
     seeds, details = seeds_of(scan, index, cfg, directions=directions)
     if seeds is None:
         return StageOutput.keep_all(len(index), UNTESTED, details)
-    floating = None
+    floating = surface = None
     if cfg.front_share:
         floating = in_front(points, ranges, seeds.rows, k=cfg.direction_k,
                             ratio=cfg.front_ratio or 0.5, tree=directions)
-    removed, kept = _resolve(seeds, len(index), cfg, floating)
+    if cfg.surface_share:
+        surface = range_coherent(points, ranges, seeds.rows, k=cfg.direction_k,
+                                 tolerance=cfg.surface_tolerance, share=cfg.coherent_share,
+                                 tree=directions)
+    removed, kept = _resolve(seeds, len(index), cfg, floating, surface)
     through = 0
     if cfg.through_front:
         tested = removed.copy()
@@ -397,10 +408,12 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
 
 
 def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig,
-             floating: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+             floating: np.ndarray | None = None, surface: np.ndarray | None = None
+             ) -> tuple[np.ndarray, int]:
     return resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, n_points,
                          min_component=cfg.min_component, join_share=cfg.join_share,
-                         k_nn=cfg.k_nn, floating=floating, front_share=cfg.front_share)
+                         k_nn=cfg.k_nn, floating=floating, front_share=cfg.front_share,
+                         surface=surface, surface_share=cfg.surface_share)
 
 
 # --- maps: fit once, seeds per tile, components over the whole map ----------------------------
@@ -521,7 +534,8 @@ def without_origin(cfg: AerosolConfig) -> AerosolConfig:
     beams."""
     return replace(cfg, beam_spacing_rad=ORIGIN_FREE_ALPHA_RAD, range_compensation="off",
                    isolated=False, dense_range_m=ORIGIN_FREE_RANGE_M, floor_bins=0,
-                   front_ratio=0.0, through_front=0.0, coherent_tolerance=0.0, front_share=0.0)
+                   front_ratio=0.0, through_front=0.0, coherent_tolerance=0.0, front_share=0.0,
+                   surface_share=0.0)
 
 
 def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
