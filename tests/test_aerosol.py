@@ -777,6 +777,22 @@ def test_a_component_of_seeds_on_one_smooth_surface_is_kept_with_surface_share()
     assert len(tile.rows) > 0.9 * len(index)
 
 
+def test_the_volume_test_reaches_dense_ratio_times_the_gate_on_scans_only():
+    """The dark volume at intensity 1 with I_th 0.8: above the gate, so only the isolated test
+    looks at it (with beta 50 none of it is isolated: nothing goes); with dense_ratio 1.5
+    (1 <= 1.2) it is tested for volume, its context still at 1.5 x 0.8, and goes. A map's tile
+    keeps the gate."""
+    cfg = AerosolConfig(threshold=0.8, sparse_threshold=1.6, beam_spacing_rad=0.0087,
+                        surface_floor_m=0.003, beta=50.0)
+    points, intensity, volume = _dark_volume(8.0, 0.7)
+    view, index = scan_view(points, intensity=intensity)
+    assert apply(view, index, cfg, {}).keep.all()
+    removed = ~apply(view, index, replace(cfg, dense_ratio=1.5), {}).keep
+    assert removed[volume].mean() > 0.9 and not removed[~volume].any()
+    tile = STAGE.groups.seeds(view, index, index, replace(cfg, dense_ratio=1.5))
+    assert len(tile.rows) == 0
+
+
 def test_direction_tests_judge_each_query_by_its_own_neighbours():
     """Beams 3 and 4 at once: 4 (2 m) floats in front of beams 3 and 5; 3 does not, and is the
     farthest of beams 4 and 2 whatever 5 (8 m, not among its two nearest) reaches."""

@@ -206,7 +206,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None, front_ratio: float = 0.0, front_k: int = 8,
                   coherent_tolerance: float = 0.0, coherent_share: float = 0.5,
-                  directions=None) -> Seeds:
+                  directions=None, dense_ratio: float = 1.0) -> Seeds:
     """The seeds among the candidates (see the module docstring); only ``queries`` (indices;
     default all points) are tested, against every point. ``floor_m``: one surface floor, or one
     per point (:func:`floor_by_range`). ``front_ratio`` > 0 (one sensor origin): a dense
@@ -223,7 +223,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
         return Seeds(wide, empty, np.zeros((0, k_nn), np.int64))
     tree = tree if tree is not None else kdtree(points)
     spacing = np.maximum(alpha_rad * ranges_m, min_spacing_m)
-    near = wide[(values[wide] <= threshold) & (ranges_m[wide] <= dense_range_m)]
+    near = wide[(values[wide] <= dense_ratio * threshold) & (ranges_m[wide] <= dense_range_m)]
     band = np.setdiff1d(wide, near, assume_unique=True)
     # One k_nn query per tested candidate serves every test: its first column is the isolated
     # test's nearest point, its first k_context columns the dark context, all of it the

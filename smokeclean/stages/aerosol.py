@@ -156,6 +156,8 @@ class AerosolConfig(Section):
                                        "range within this share of it: a dark surface, not a "
                                        "flake (0: off)", lo=0, hi=1)
     coherent_share: float = option(0.5, "... this share of them", lo=0, hi=1, lo_open=True)
+    dense_ratio: float = option(1.0, "scans: the volume test looks at I <= dense_ratio x I_th "
+                                "(its dark context stays at context_ratio x I_th)", lo=1)
     surface_share: float = option(0.0, "scans: a component of seeds is kept when at least this "
                                   "share of them are range-coherent within surface_tolerance "
                                   "(coherent_share of their direction_k returns): one smooth "
@@ -288,11 +290,11 @@ def _reference(values: np.ndarray, ranges_m: np.ndarray, share: float = 0.5) -> 
 
 
 def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None,
-             directions=None):
+             directions=None, dense_ratio: float = 1.0):
     """(Seeds with indices into ``index``, details) of the candidates among ``queries``
     (positions within ``index``; default all), or (None, details) when nothing is tested.
     ``directions``: the :func:`direction_tree` of a scan (one sensor origin) for
-    ``front_ratio``; maps have none."""
+    ``front_ratio``; maps have none. ``dense_ratio``: a scan's ``dense_ratio`` (maps: 1)."""
     ranges = scan.ranges_m[index]
     values = scan.intensity[index]
     points = scan.positions[index]
@@ -330,7 +332,8 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           front_ratio=cfg.front_ratio if directions is not None else 0.0,
                           front_k=cfg.direction_k, directions=directions,
                           coherent_tolerance=cfg.coherent_tolerance if directions is not None
-                          else 0.0, coherent_share=cfg.coherent_share)
+                          else 0.0, coherent_share=cfg.coherent_share,
+                          dense_ratio=dense_ratio)
     notes = tuple(gate.notes) + (("range-compensated: I r^2",) if compensated else ())
     details = AerosolDetails(gate.branch, threshold, sparse_threshold,
                              gate.fit if np.isfinite(threshold) else None, gate.mode_edge, alpha,
@@ -380,7 +383,8 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
     directions = direction_tree(points, ranges, soon=True) \
         if cfg.front_ratio or cfg.through_front or cfg.coherent_tolerance or cfg.front_share \
         or cfg.surface_share else None
-    seeds, details = seeds_of(scan, index, cfg, directions=directions)
+    seeds, details = seeds_of(scan, index, cfg, directions=directions,
+                              dense_ratio=cfg.dense_ratio)
     if seeds is None:
         return StageOutput.keep_all(len(index), UNTESTED, details)
     floating = surface = None
