@@ -96,6 +96,7 @@ DEFAULT = {
                 "context_mode": True, "floor_bins": 5, "noise_multiple": 1.5,
                 "front_ratio": 0.5, "through_front": 0.7, "coherent_tolerance": 0.05,
                 "reference_share": 0.25, "surface_share": 0.8, "dense_ratio": 1.5,
+                "snowfall_share": 0.9,
                 "map_gate": "geometry", "map_volume_ratio": 0.45,
                 "map_context_share": 0.5, "map_volume_min_thickness": 0.5,
                 "map_flat_ratio": 0.2},

@@ -898,6 +898,27 @@ def test_a_component_mostly_range_coherent_is_kept_with_surface_share():
     assert resolve(0.0) == resolve(0.6, None) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
 
 
+def test_a_coherent_dense_seed_among_isolated_ones_is_kept_with_snowfall_share():
+    """The components above, min_component 1: in {0, 1, 2} seeds 0 and 2 are isolated (2/3),
+    1 is dense and range-coherent; in {5, 6} 5 is isolated, 6 dense and coherent (1/2).
+    snowfall_share 0.6 keeps seed 1 only (and its join, candidate 3, listed by seed 2 alone,
+    stays: one of two lists); 0.5 keeps 1 and 6; a dense seed off the surface always goes."""
+    rows = np.array([0, 1, 2, 5, 6, 8])
+    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
+    isolated = np.array([True, False, True, True, False, True])
+    surface = np.array([False, True, False, False, True, False])
+
+    def resolve(share, surface=surface):
+        removed, kept = resolve_seeds(np.array([3, 4, 9]), rows, neighbours, 10,
+                                      min_component=1, join_share=0.5, k_nn=2,
+                                      surface=surface, isolated=isolated, snowfall_share=share)
+        return np.flatnonzero(removed).tolist(), kept
+
+    assert resolve(0.6) == ([0, 2, 3, 5, 6, 8, 9], 5)
+    assert resolve(0.5) == ([0, 2, 3, 5, 8], 4)
+    assert resolve(0.5, surface & False) == resolve(0.0) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
+
+
 # --- the geometry on tiny crafted clouds ------------------------------------------------------
 
 

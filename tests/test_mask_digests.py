@@ -45,7 +45,7 @@ PINNED = {
         "lior": ("4f992ebad165c77f", 189), "lidror": ("442a6871eeba4c60", 1035),
     },
     "data/vlp32c_road_snow.pcd": {
-        "default": ("d4519bd6e4592138", 3839), "paper": ("48d7ec742782c463", 26872),
+        "default": ("0c924c4b1f7574c3", 3790), "paper": ("48d7ec742782c463", 26872),
         "ror": ("15cf01034fa70401", 27934), "sor": ("5db1d6d93f94908b", 1243),
         "dror": ("fc168c76ee8c99d2", 5456), "dsor": ("ae712c926e5a20ee", 12451),
         "lior": ("35371f3eede57e65", 4796), "lidror": ("fd50582eb35504f8", 4036),

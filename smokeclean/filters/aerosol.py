@@ -41,7 +41,9 @@ snowfall is not); on a scan, so are components of which fewer than ``front_share
 are :func:`in_front` (a solid surface hides what is behind it, aerosol does not), and components
 of which at least ``surface_share`` of the seeds are :func:`range_coherent` within
 ``surface_tolerance`` (a dark car side is one smooth surface in the range image; the front of a
-dust cloud is ragged at that scale). A candidate
+dust cloud is ragged at that scale), and, in a component of which at least ``snowfall_share``
+of the seeds are isolated (a snowfall holds no volume), the dense seeds that are range-coherent
+(a dark tyre or car body among the flakes). A candidate
 whose in-degree among the kept seeds' k-nn lists is at least join_share x k_nn joins them
 (aerosol beside aerosol whose own context failed). On a scan, a removed point that is not an
 isolated seed stays when it is a surface seen through aerosol
@@ -358,7 +360,8 @@ def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarr
                   n_points: int, *, min_component: int = 64, join_share: float = 0.375,
                   k_nn: int = 16, floating: np.ndarray | None = None,
                   front_share: float = 0.0, surface: np.ndarray | None = None,
-                  surface_share: float = 0.0) -> tuple[np.ndarray, int]:
+                  surface_share: float = 0.0, isolated: np.ndarray | None = None,
+                  snowfall_share: float = 0.0) -> tuple[np.ndarray, int]:
     """(removed mask over the ``n_points``, kept seeds): the seeds in k-nn graph components of
     at least ``min_component`` seeds, and the candidates listed by at least join_share x k_nn of
     the kept seeds (``neighbours`` -1: no neighbour). With ``floating`` (one bool per seed: it
@@ -367,12 +370,15 @@ def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarr
     too: beams see past aerosol to the surfaces behind it, never past a solid surface. With
     ``surface`` (one bool per seed: :func:`range_coherent`) and ``surface_share`` > 0, a
     component of which at least surface_share of the seeds are coherent is kept: one surface
-    in the range image, not a volume of scattered returns."""
+    in the range image, not a volume of scattered returns. With ``isolated`` (one bool per
+    seed: found by the isolated test) and ``snowfall_share`` > 0, in a component of which at
+    least snowfall_share of the seeds are isolated (a snowfall), a seed that is neither
+    isolated nor off the surface (``surface``) is kept: a dark surface among the flakes."""
     removed = np.zeros(n_points, dtype=bool)
     if len(rows) == 0:
         return removed, 0
     keep = np.ones(len(rows), dtype=bool)
-    if min_component > 1 or front_share or surface_share:
+    if min_component > 1 or front_share or surface_share or snowfall_share:
         label = seed_components(rows, neighbours, n_points)
         size = np.bincount(label)
         keep = size[label] >= min_component
@@ -382,6 +388,9 @@ def resolve_seeds(candidates: np.ndarray, rows: np.ndarray, neighbours: np.ndarr
         if surface_share and surface is not None:
             coherent = np.bincount(label, weights=surface, minlength=len(size))
             keep &= (coherent < surface_share * size)[label]
+        if snowfall_share and surface is not None and isolated is not None:
+            lone = np.bincount(label, weights=isolated, minlength=len(size))
+            keep &= ~((lone >= snowfall_share * size)[label] & surface & ~isolated)
     kept = rows[keep]
     listed = neighbours[keep].ravel()
     indegree = np.bincount(listed[listed >= 0], minlength=n_points)

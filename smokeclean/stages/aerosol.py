@@ -162,6 +162,11 @@ class AerosolConfig(Section):
                                   "share of them are range-coherent within surface_tolerance "
                                   "(coherent_share of their direction_k returns): one smooth "
                                   "surface in the range image (0: off)", lo=0, hi=1)
+    snowfall_share: float = option(0.0, "scans: in a component of which at least this share "
+                                   "of the seeds are isolated (a snowfall), the seeds that are "
+                                   "not isolated but range-coherent within surface_tolerance "
+                                   "are kept: a dark surface among the flakes (0: off)", lo=0,
+                                   hi=1)
     surface_tolerance: float = option(0.01, "... |r_n - r| <= this x r", lo=0, hi=1,
                                       lo_open=True)
     through_front: float = option(0.0, "scans: a removed point that is not an isolated seed "
@@ -382,7 +387,7 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
     points, ranges = scan.positions[index], scan.ranges_m[index]
     directions = direction_tree(points, ranges, soon=True) \
         if cfg.front_ratio or cfg.through_front or cfg.coherent_tolerance or cfg.front_share \
-        or cfg.surface_share else None
+        or cfg.surface_share or cfg.snowfall_share else None
     seeds, details = seeds_of(scan, index, cfg, directions=directions,
                               dense_ratio=cfg.dense_ratio)
     if seeds is None:
@@ -391,7 +396,7 @@ def apply(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, earlier) -> Sta
     if cfg.front_share:
         floating = in_front(points, ranges, seeds.rows, k=cfg.direction_k,
                             ratio=cfg.front_ratio or 0.5, tree=directions)
-    if cfg.surface_share:
+    if cfg.surface_share or cfg.snowfall_share:
         surface = range_coherent(points, ranges, seeds.rows, k=cfg.direction_k,
                                  tolerance=cfg.surface_tolerance, share=cfg.coherent_share,
                                  tree=directions)
@@ -417,7 +422,8 @@ def _resolve(seeds: Seeds, n_points: int, cfg: AerosolConfig,
     return resolve_seeds(seeds.candidates, seeds.rows, seeds.neighbours, n_points,
                          min_component=cfg.min_component, join_share=cfg.join_share,
                          k_nn=cfg.k_nn, floating=floating, front_share=cfg.front_share,
-                         surface=surface, surface_share=cfg.surface_share)
+                         surface=surface, surface_share=cfg.surface_share,
+                         isolated=seeds.isolated, snowfall_share=cfg.snowfall_share)
 
 
 # --- maps: fit once, seeds per tile, components over the whole map ----------------------------
@@ -539,7 +545,7 @@ def without_origin(cfg: AerosolConfig) -> AerosolConfig:
     return replace(cfg, beam_spacing_rad=ORIGIN_FREE_ALPHA_RAD, range_compensation="off",
                    isolated=False, dense_range_m=ORIGIN_FREE_RANGE_M, floor_bins=0,
                    front_ratio=0.0, through_front=0.0, coherent_tolerance=0.0, front_share=0.0,
-                   surface_share=0.0)
+                   surface_share=0.0, snowfall_share=0.0)
 
 
 def _tile_seeds(scan: ScanView, index: np.ndarray, queries: np.ndarray,
