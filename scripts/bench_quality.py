@@ -349,6 +349,9 @@ def main(argv=None) -> int:
                         help="run only the FRESH variants, with default")
     parser.add_argument("--sets", help="comma-separated sets of per-variant tables, with "
                         f"default: {', '.join(SETS)}")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.OPTION=VALUE",
+                        help="with --sets: change an option of default (repeatable), e.g. "
+                        "aerosol.dense_ratio=1")
     parser.add_argument("--near-field", action="store_true",
                         help="only what default removes within 5 m of the real snow frames")
     args = parser.parse_args(argv)
@@ -362,13 +365,16 @@ def main(argv=None) -> int:
         print(near_field_table(args.real, resolve("default")[1]))
         return 0
     if args.fresh or args.sets:
+        from smokeclean.cli.common import parse_sets
+
+        config = resolve("default", overrides=parse_sets(tuple(args.set)))[1]
         for name in (args.sets or "fresh").split(","):
             if name not in SETS:
                 parser.error(f"--sets: unknown set {name!r}; choose from {', '.join(SETS)}")
             variants, seeds = SETS[name]
             print(f"**{name}** ({len(variants)} variants x seeds "
                   f"{', '.join(map(str, seeds))}; default)\n")
-            print(fresh_table(variants, seeds, resolve("default")[1], args.cache) + "\n")
+            print(fresh_table(variants, seeds, config, args.cache) + "\n")
         print(f"(benchmark took {time.perf_counter() - started:.0f} s)", file=sys.stderr)
         return 0
     methods = [resolve(p) for p in PRESETS]
