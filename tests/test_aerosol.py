@@ -860,42 +860,36 @@ def test_seeds_resolve_into_components_and_join_the_listed_candidates():
     assert resolve(1, rows[:0], neighbours[:0]) == ([], 0)
 
 
+def _resolve_six(**options):
+    """(removed, kept seeds) of the seeds of the test above with min_component 1 (components
+    {0, 1, 2}, {5, 6} and {8}; candidates 3, 4 and 9), with the component options given."""
+    rows = np.array([0, 1, 2, 5, 6, 8])
+    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
+    removed, kept = resolve_seeds(np.array([3, 4, 9]), rows, neighbours, 10, min_component=1,
+                                  join_share=0.5, k_nn=2, **options)
+    return np.flatnonzero(removed).tolist(), kept
+
+
 def test_a_component_that_no_beam_sees_past_is_kept_with_front_share():
     """The components of the test above with min_component 1: {0, 1, 2} has one seed of three
     floating in front of a surface, {5, 6} none, {8} its one seed. front_share 0.5 keeps {0, 1,
     2} (1/3 < 0.5) and {5, 6}; 1/3 keeps {5, 6} only; without ``floating`` nothing changes."""
-    rows = np.array([0, 1, 2, 5, 6, 8])
-    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
     floating = np.array([False, True, False, False, False, True])
-
-    def resolve(front_share, floating=floating):
-        removed, kept = resolve_seeds(np.array([3, 4, 9]), rows, neighbours, 10,
-                                      min_component=1, join_share=0.5, k_nn=2,
-                                      floating=floating, front_share=front_share)
-        return np.flatnonzero(removed).tolist(), kept
-
-    assert resolve(0.5) == ([8], 1)
-    assert resolve(1 / 3) == ([0, 1, 2, 3, 8], 4)
-    assert resolve(0.0) == resolve(0.5, None) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
+    assert _resolve_six(floating=floating, front_share=0.5) == ([8], 1)
+    assert _resolve_six(floating=floating, front_share=1 / 3) == ([0, 1, 2, 3, 8], 4)
+    assert _resolve_six(floating=floating, front_share=0.0) == _resolve_six(
+        front_share=0.5) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
 
 
 def test_a_component_mostly_range_coherent_is_kept_with_surface_share():
     """The components of the test above with min_component 1: {0, 1, 2} has two coherent seeds
     of three, {5, 6} both, {8} none. surface_share 0.6 keeps {0, 1, 2} and {5, 6}; 1 keeps
     {5, 6} only; without ``surface`` nothing changes."""
-    rows = np.array([0, 1, 2, 5, 6, 8])
-    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
     surface = np.array([True, True, False, True, True, False])
-
-    def resolve(surface_share, surface=surface):
-        removed, kept = resolve_seeds(np.array([3, 4, 9]), rows, neighbours, 10,
-                                      min_component=1, join_share=0.5, k_nn=2,
-                                      surface=surface, surface_share=surface_share)
-        return np.flatnonzero(removed).tolist(), kept
-
-    assert resolve(0.6) == ([8], 1)
-    assert resolve(1.0) == ([0, 1, 2, 3, 8], 4)
-    assert resolve(0.0) == resolve(0.6, None) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
+    assert _resolve_six(surface=surface, surface_share=0.6) == ([8], 1)
+    assert _resolve_six(surface=surface, surface_share=1.0) == ([0, 1, 2, 3, 8], 4)
+    assert _resolve_six(surface=surface, surface_share=0.0) == _resolve_six(
+        surface_share=0.6) == ([0, 1, 2, 3, 5, 6, 8, 9], 6)
 
 
 def test_a_coherent_dense_seed_among_isolated_ones_is_kept_with_snowfall_share():
@@ -903,16 +897,11 @@ def test_a_coherent_dense_seed_among_isolated_ones_is_kept_with_snowfall_share()
     1 is dense and range-coherent; in {5, 6} 5 is isolated, 6 dense and coherent (1/2).
     snowfall_share 0.6 keeps seed 1 only (and its join, candidate 3, listed by seed 2 alone,
     stays: one of two lists); 0.5 keeps 1 and 6; a dense seed off the surface always goes."""
-    rows = np.array([0, 1, 2, 5, 6, 8])
-    neighbours = np.array([[-1, -1], [0, 3], [1, 3], [6, -1], [5, 9], [-1, -1]])
     isolated = np.array([True, False, True, True, False, True])
     surface = np.array([False, True, False, False, True, False])
 
     def resolve(share, surface=surface):
-        removed, kept = resolve_seeds(np.array([3, 4, 9]), rows, neighbours, 10,
-                                      min_component=1, join_share=0.5, k_nn=2,
-                                      surface=surface, isolated=isolated, snowfall_share=share)
-        return np.flatnonzero(removed).tolist(), kept
+        return _resolve_six(surface=surface, isolated=isolated, snowfall_share=share)
 
     assert resolve(0.6) == ([0, 2, 3, 5, 6, 8, 9], 5)
     assert resolve(0.5) == ([0, 2, 3, 5, 8], 4)
