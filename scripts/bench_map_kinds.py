@@ -28,14 +28,24 @@ The split holds out whole factors, not seeds (TUNING_* and HELD_OUT_* below):
   ``velodyne`` intensities), leaves 0.05-0.4 m, every map kind at least four times (FAST-LIO and
   first-point included), every intensity model of the simulator. Its tables are in
   docs/map_kinds.md, so it is "seen" from then on;
-* third fresh held out (FRESH3_GRID, the result), declared before any tuning of the change
+* third fresh held out (FRESH3_GRID), declared before any tuning of the change
   measured on it and run once per algorithm: seeds 80-85, six sessions crossing a sensor, scene
   and intensity model in no other set (VLP-32C in the yard with walkers and a vehicle; OS1-64
   in the junction with walkers and dark objects; HDL-32 in the tunnel and VLP-16 in the tunnel
   with ``ouster`` intensities, the first with dark objects, the second with walkers; OS0-128 in
   the yard with ``legacy`` intensities, two vehicles and a drone hovering in its dust; OS1-64 on
   the road with ``velodyne`` intensities, a walker, vehicles and dark objects), leaves
-  0.05-0.4 m (0.15, 0.25 and 0.35 m in no other set), every map kind four to six times.
+  0.05-0.4 m (0.15, 0.25 and 0.35 m in no other set), every map kind four to six times. Its
+  tables are in docs/map_kinds.md, so it is "seen" from then on;
+* fourth fresh held out (FRESH4_GRID, the result), declared before any tuning of the change
+  measured on it and run once per algorithm: seeds 100-105, six sessions crossing a sensor,
+  scene and intensity model in no other set (HDL-32 in the junction with ``legacy``
+  intensities, walkers and a vehicle; VLP-32C on the road with ``ouster`` intensities, a walker
+  and dark objects; OS0-128 in the junction with ``velodyne`` intensities and walkers; OS1-64
+  in the tunnel with ``legacy`` intensities, dark objects and a drone hovering in its dust;
+  VLP-16 in the junction with ``ouster`` intensities, a vehicle and dark objects; OS1-64 in
+  the yard with ``velodyne`` intensities, walkers and a vehicle), leaves 0.05-0.4 m (0.12,
+  0.18, 0.22 and 0.28 m in no other set), every map kind four or five times.
 
 Each session is simulated once (SessionSpec: the drive, the aerosol, the seed) and every map of
 the grid built from it (MapSpec: kind and leaf). The aerosol load of the maps spans about 1 %
@@ -57,7 +67,7 @@ seconds of ``clean_map``; per map and pooled (counts summed).
     python scripts/bench_map_kinds.py --cache /tmp/bmk --quick    # three maps
     python scripts/bench_map_kinds.py --cache /tmp/bmk --analyse  # and why default does what
     python scripts/bench_map_kinds.py --cache /tmp/bmk --sets tuning  # only the tuning maps
-    python scripts/bench_map_kinds.py --cache /tmp/bmk --sets fresh3 --build-only  # build only
+    python scripts/bench_map_kinds.py --cache /tmp/bmk --sets fresh4 --build-only  # build only
 """
 
 from __future__ import annotations
@@ -216,6 +226,34 @@ FRESH3_GRID = [
            {"pcl": (0.4,), "first": (0.2,), "dlo": (0.2,), "dlio": (0.4,),
             "fastlio": (None,)}),
 ]
+# The fourth fresh set, declared before any tuning of the change measured on it (FRESH3_GRID's
+# per-map tables are in docs/map_kinds.md, so it is seen from then on); see the module docstring.
+FRESH4_SEEDS = (100, 101, 102, 103, 104, 105)
+FRESH4_GRID = [
+    *_maps(S("hdl32", "junction", "dust+haze", 25, 1.2, 2.5, 100, intensity_model="legacy",
+             walkers=2, vehicles=1),
+           {"pcl": (0.12,), "first": (0.2,), "dlo": (0.2,), "dlio": (0.3,),
+            "fastlio": (None,)}),
+    *_maps(S("vlp32c", "road", "smoke", 20, 4.0, 5.0, 101, intensity_model="ouster",
+             walkers=1, dark_objects=True),
+           {"pcl": (0.3,), "first": (0.1,), "dlio": (0.18,), "liosam": (0.12,),
+            "fastlio": (None,)}),
+    *_maps(S("os0-128", "junction", "smoke+dust", 20, 1.2, 2.5, 102,
+             intensity_model="velodyne", walkers=2),
+           {"pcl": (0.22,), "first": (0.4,), "dlo": (0.12,), "dlio": (0.1,),
+            "liosam": (0.28,)}),
+    *_maps(S("os1-64", "tunnel", "dust", 30, 0.3, 10.0, 103, intensity_model="legacy",
+             dark_objects=True),
+           {"pcl": (0.05,), "first": (0.12,), "dlo": (0.28,), "liosam": (0.18,),
+            "fastlio": (None,)}),
+    *_maps(S("vlp16", "junction", "smoke+snow", 25, 1.2, 2.5, 104, intensity_model="ouster",
+             vehicles=1, dark_objects=True),
+           {"first": (0.28,), "dlo": (0.4,), "dlio": (0.22,), "liosam": (0.05,),
+            "fastlio": (None,)}),
+    *_maps(S("os1-64", "yard", "smoke+haze", 20, 3.0, 5.0, 105, intensity_model="velodyne",
+             walkers=3, vehicles=1),
+           {"pcl": (0.18,), "dlo": (0.05,), "dlio": (0.28,), "liosam": (0.22,)}),
+]
 QUICK = ("pcl_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s0",
          "dlo_0.25_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20",
          "liosam_0.2_vlp16_tunnel_smoke+dust_f30_v1.2_r2.5_s20")
@@ -233,7 +271,7 @@ def _check_split() -> None:
     crossed = {(s.session.sensor, s.session.scene, s.session.intensity_model)
                for s in TUNING_GRID + HELD_OUT_GRID}
     for grid, seeds in ((FRESH_GRID, FRESH_SEEDS), (FRESH2_GRID, FRESH2_SEEDS),
-                        (FRESH3_GRID, FRESH3_SEEDS)):
+                        (FRESH3_GRID, FRESH3_SEEDS), (FRESH4_GRID, FRESH4_SEEDS)):
         for spec in grid:
             s = spec.session
             assert s.seed in seeds and (s.sensor, s.scene, s.intensity_model) not in crossed, \
@@ -244,7 +282,7 @@ def _check_split() -> None:
                  for s in grid}
         crossed |= {(s.session.sensor, s.session.scene, s.session.intensity_model)
                     for s in grid}
-    for grid in (FRESH2_GRID, FRESH3_GRID):
+    for grid in (FRESH2_GRID, FRESH3_GRID, FRESH4_GRID):
         kinds = [s.kind for s in grid]
         assert all(kinds.count(kind) >= 4 for kind in ALL_MAP_KINDS), kinds
 
@@ -536,9 +574,10 @@ def main(argv=None) -> int:
     parser.add_argument("--analyse", action="store_true",
                         help="also print what default's intensity gate and geometry saw")
     parser.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
-    parser.add_argument("--sets", default="fresh3,fresh2,fresh,seen,tuning",
-                        help="which sets to run, comma-separated: fresh3 (the third fresh "
-                             "held-out maps: the result), fresh2 (the second fresh set, seen "
+    parser.add_argument("--sets", default="fresh4,fresh3,fresh2,fresh,seen,tuning",
+                        help="which sets to run, comma-separated: fresh4 (the fourth fresh "
+                             "held-out maps: the result), fresh3 (the third fresh set, seen "
+                             "since its tables were read), fresh2 (the second fresh set, seen "
                              "since its tables were read), fresh (the first fresh set, seen "
                              "since its tables were read), seen (the held-out maps of the "
                              "analysis), tuning")
@@ -551,7 +590,8 @@ def main(argv=None) -> int:
                         help="build the maps and print their table; clean nothing")
     args = parser.parse_args(argv)
 
-    grids = {"fresh3": ("Third fresh held-out maps (the result)", FRESH3_GRID),
+    grids = {"fresh4": ("Fourth fresh held-out maps (the result)", FRESH4_GRID),
+             "fresh3": ("Third fresh held-out maps (seen, not a result)", FRESH3_GRID),
              "fresh2": ("Second fresh held-out maps (seen, not a result)", FRESH2_GRID),
              "fresh": ("First fresh held-out maps (seen, not a result)", FRESH_GRID),
              "seen": ("Held-out maps seen in the analysis (not a result)", HELD_OUT_GRID),
