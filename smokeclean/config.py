@@ -99,7 +99,7 @@ DEFAULT = {
                 "snowfall_share": 0.9,
                 "map_gate": "geometry", "map_volume_ratio": 0.45,
                 "map_context_share": 0.5, "map_volume_min_thickness": 0.5,
-                "map_flat_ratio": 0.2},
+                "map_flat_ratio": 0.2, "map_wide_ratio": 0.4},
     "intensity": {"enabled": False},
     "doscor": {"enabled": False},
     "sg": {"enabled": False},

@@ -624,11 +624,11 @@ def test_a_maps_fit_pools_the_tiles_samples():
         "surface_floor_m": np.median(floors[floor_values > reference]),
         "range_compensation": "off", "threshold": 0.5 * reference,
         "sparse_threshold": 1.5 * reference, "volume_ratio": 0.0, "context_share": 1.0,
-        "volume_min_thickness": 0.0, "flat_ratio": 0.0})
+        "volume_min_thickness": 0.0, "flat_ratio": 0.0, "wide_ratio": 0.0})
     assert _combine([], AerosolConfig()) == {
         "beam_spacing_rad": np.deg2rad(0.2), "min_spacing_m": 0.0, "surface_floor_m": 0.0,
         "range_compensation": "off", "volume_ratio": 0.0, "context_share": 1.0,
-        "volume_min_thickness": 0.0, "flat_ratio": 0.0}
+        "volume_min_thickness": 0.0, "flat_ratio": 0.0, "wide_ratio": 0.0}
     bounded = _combine(parts, AerosolConfig(max_distance_m=1.0, map_context_share=0.5,
                                             map_volume_min_thickness=0.5, map_flat_ratio=0.2))
     assert bounded["max_distance_m"] == max(1.0, 4 * _min_spacing_m(nearest, ranges))
@@ -1249,6 +1249,23 @@ def test_a_flat_neighbourhood_is_a_surface_however_thick_in_metres():
     (surface, volume), (surface_after, volume_after) = _surface_and_volume_seeds(
         floor, 0.01, rng, flat_ratio=0.2)
     assert surface > 0.8 * len(floor) and surface_after == 0
+
+
+def test_a_neighbourhood_flat_over_its_64_nearest_points_is_a_surface():
+    """Dark returns clumped in 3 cm balls of 16, the balls 0.3 m apart on a floor (an
+    accumulated map's dark object seen from many scans) are round over their 8 and 16 nearest
+    points, so the volume ratio makes them seeds; over their 64 nearest (four balls) they are
+    flat, and with wide_ratio 0.4 they give no seed. A scattered dark volume is a volume at
+    every scale and keeps nearly every seed it had."""
+    rng = np.random.default_rng(10)
+    g = np.arange(0, 3, 0.3)
+    fx, fy = (a.ravel() for a in np.meshgrid(g, g))
+    spots = np.c_[fx + 2.0, fy - 1.5, np.full(fx.size, -1.0)]
+    clumps = np.repeat(spots, 16, axis=0) + rng.normal(0, 0.015, (16 * len(spots), 3))
+    (surface, volume), (surface_after, volume_after) = _surface_and_volume_seeds(
+        clumps, 0.01, rng, wide_ratio=0.4)
+    assert surface > 0.8 * len(clumps) and surface_after < 0.02 * len(clumps)
+    assert volume_after > 0.95 * volume and volume > 0.9 * 800
     assert volume_after > 0.95 * volume and volume > 0.9 * 800
 
 

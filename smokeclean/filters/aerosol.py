@@ -21,7 +21,10 @@ Per candidate (intensity at or below the sparse gate), from its k nearest points
   x s_min (a neighbourhood thinner than half the spacing floor is no volume: the repeated
   returns of a surface in an accumulated map are round at their own scale); with
   ``flat_ratio`` (maps) a neighbourhood whose ratio is at most flat_ratio is a surface however
-  thick it is in metres (a floor inside aerosol, a coarse voxel map's noisy wall); floor =
+  thick it is in metres (a floor inside aerosol, a coarse voxel map's noisy wall), and with
+  ``wide_ratio`` (maps) so is one whose ratio over its ``wide_k`` nearest points is at most
+  wide_ratio (a dark object or floor looks round over 16 points of an accumulated map, flat
+  over 64; aerosol is a volume at every scale); floor =
   how thick this sensor's surfaces look (:func:`surface_floor_m`), at the candidate's range
   (:func:`floor_by_range`) or one for all; a surface has lambda_3 ~ (range noise)^2, a
   volume of scattered returns lambda_3 ~ lambda_1;
@@ -203,7 +206,7 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
                   beta: float = 3.0, thickness: float = 0.8, noise_multiple: float = 3.0,
                   dense_range_m: float = 10.0, geometry_only: bool = False,
                   min_volume_ratio: float = 0.0, volume_min_thickness: float = 0.0,
-                  flat_ratio: float = 0.0,
+                  flat_ratio: float = 0.0, wide_ratio: float = 0.0, wide_k: int = 64,
                   isolated: bool = True,
                   max_distance_m: float = np.inf, queries: np.ndarray | None = None,
                   tree=None, front_ratio: float = 0.0, front_k: int = 8,
@@ -258,6 +261,10 @@ def aerosol_seeds(points: np.ndarray, ranges_m: np.ndarray, intensity: np.ndarra
         if flat_ratio:
             thick[rows] &= ratio > flat_ratio
     del around, extent
+    if wide_ratio:  # flat over its wide_k nearest points: a surface (a tyre, a floor), no seed
+        volume = rows[thick[rows]]
+        _, widest = nearest_others(tree, points, tested[volume], wide_k, max_distance_m)
+        thick[volume] = volume_ratio(points, widest) > wide_ratio
     if front_ratio:
         flat = rows[~thick[rows]]
         thick[flat] = in_front(points, ranges_m, tested[flat], k=front_k, ratio=front_ratio,

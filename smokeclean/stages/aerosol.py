@@ -128,6 +128,12 @@ class AerosolConfig(Section):
                                "this is a surface, however thick in metres (0: off; maps: "
                                "map_flat_ratio, fixed by the fit)", lo=0, hi=1)
     map_flat_ratio: float = option(0.0, "maps: flat_ratio", lo=0, hi=1)
+    wide_ratio: float = option(0.0, "volume: ... and so is one whose ratio over its wide_k "
+                               "nearest points is at most this (0: off; maps: "
+                               "map_wide_ratio, fixed by the fit)", lo=0, hi=1)
+    map_wide_ratio: float = option(0.0, "maps: wide_ratio", lo=0, hi=1)
+    wide_k: int = option(64, "volume: the wide scale of wide_ratio", unit="points", lo=3,
+                         hi=256)
     map_volume_min_thickness: float = option(0.0, "maps: volume_min_thickness (a neighbourhood "
                                              "thinner than this share of the spacing floor is "
                                              "a surface at the map's own scale)", lo=0)
@@ -332,7 +338,8 @@ def seeds_of(scan: ScanView, index: np.ndarray, cfg: AerosolConfig, queries=None
                           dense_range_m=cfg.dense_range_m, geometry_only=geometry,
                           min_volume_ratio=cfg.volume_ratio,
                           volume_min_thickness=cfg.volume_min_thickness,
-                          flat_ratio=cfg.flat_ratio, isolated=cfg.isolated,
+                          flat_ratio=cfg.flat_ratio, wide_ratio=cfg.wide_ratio,
+                          wide_k=cfg.wide_k, isolated=cfg.isolated,
                           max_distance_m=_bound(cfg), queries=queries, tree=tree,
                           front_ratio=cfg.front_ratio if directions is not None else 0.0,
                           front_k=cfg.direction_k, directions=directions,
@@ -520,7 +527,7 @@ def _combine(parts: list, cfg: AerosolConfig) -> dict:
            "range_compensation": "on" if on else "off", "volume_ratio": cfg.map_volume_ratio,
            "context_share": cfg.map_context_share,
            "volume_min_thickness": cfg.map_volume_min_thickness,
-           "flat_ratio": cfg.map_flat_ratio}
+           "flat_ratio": cfg.map_flat_ratio, "wide_ratio": cfg.map_wide_ratio}
     if cfg.max_distance_m is not None:
         out["max_distance_m"] = max(cfg.max_distance_m, SEARCH_SPACINGS * spacing)
     threshold, sparse, _ = _map_gate(values, shape, reference, cfg)
