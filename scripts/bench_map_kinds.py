@@ -250,7 +250,7 @@ FRESH4_GRID = [
              vehicles=1, dark_objects=True),
            {"first": (0.28,), "dlo": (0.4,), "dlio": (0.22,), "liosam": (0.05,),
             "fastlio": (None,)}),
-    *_maps(S("os1-64", "yard", "smoke+haze", 20, 3.0, 5.0, 105, intensity_model="velodyne",
+    *_maps(S("os1-64", "yard", "dust+snow", 20, 3.0, 5.0, 105, intensity_model="velodyne",
              walkers=3, vehicles=1),
            {"pcl": (0.18,), "dlo": (0.05,), "dlio": (0.28,), "liosam": (0.22,)}),
 ]
