@@ -4,27 +4,33 @@ today) against temporal evidence (:mod:`smokeclean.temporal`), pooled per sessio
 
 THE SPLIT (whole factors held out, each set fixed before the tuning it guards). TUNING uses
 only the VLP-16 and HDL-32 sensors, the tunnel and yard scenes, and smoke, dust and snow. SEEN
-holds the three earlier held-out sets, each read while the temporal and session-level work was
+holds the four earlier held-out sets, each read while the temporal and session-level work was
 written, so they are tuning data now and reported only for reference: the first (seeds 200 and
 up: the OS1-64 or VLP-32C sensor, the OS1-64's photon signal, the junction or road scene, haze),
 the second (seeds 300 and up: the OS0-128, an OS1-64 with calibrated counts, a 20 Hz session, a
-robot at 2.5 m/s) and the third (seeds 400 and up: a session with no aerosol, a 15 Hz session,
+robot at 2.5 m/s), the third (seeds 400 and up: a session with no aerosol, a 15 Hz session,
 robots at 0.6 and 1.8 m/s, the legacy intensity model on a VLP-32C, the OS0-128 in a smoky
-tunnel, the HDL-32 inside smoke and dust from its first scan). HELD_OUT is the fourth set,
-declared before the work on per-stretch decisions, smoke the sensor is inside and close walkers
-was tuned: new seeds (500 and up) and crossings of sensor x scene x aerosol in no other split,
-with movers, rates and speeds crossed anew: an HDL-32 driving at 2 m/s into junction smoke and
-a VLP-32C driving into tunnel smoke (aerosol 1 and 4 % of the first scan's returns, 48 and 45 %
-of the last's), an OS1-64 at 0.6 m/s inside junction smoke and drone dust from its first scan
-(30 % of its returns aerosol within 2 m), a VLP-32C junction with no aerosol, walkers passing
-the sensor 1.0 and 1.3 m away (HDL-32 and VLP-32C junctions), a 20 Hz OS1-64 in haze, the
-OS0-128 on a snowy road, a 15 Hz HDL-32 in drone dust with dark objects, the OS1-64 with
-calibrated counts in yard smoke and the legacy intensity model on a VLP-16 in haze and dust;
-12 to 30 scans each so that the set runs in about ten minutes. Walkers and vehicles move
-through every split; dark objects (tyres, a mat, a hose of reflectivity 0.03-0.035) lie near
-the start of several sessions of each. Every sensor reports with its own intensity model unless
-the variant names one; the robot drives at 1.2 m/s, 10 scans per second, unless it says
-otherwise.
+tunnel, the HDL-32 inside smoke and dust from its first scan) and the fourth (seeds 500 and up:
+an HDL-32 driving at 2 m/s into junction smoke and a VLP-32C into tunnel smoke, an OS1-64 at
+0.6 m/s inside junction smoke and drone dust from its first scan, a VLP-32C junction with no
+aerosol, walkers passing the sensor 1.0 and 1.3 m away, a 20 Hz OS1-64 in haze, the OS0-128 on
+a snowy road, a 15 Hz HDL-32 in drone dust with dark objects, the OS1-64 with calibrated counts
+in yard smoke, the legacy model on a VLP-16 in haze and dust). HELD_OUT is the fifth set,
+declared before the work on stretch tests that follow a gate drifting down, walkers and static
+objects missed, and smoke the sensor is inside was tuned: new seeds (600 and up) and crossings
+of sensor x scene x aerosol in no other split, with movers, rates and speeds crossed anew: a
+VLP-32C driving at 2.2 m/s into junction smoke and a VLP-16 at 2.5 m/s into yard smoke (the
+gradual drives into smoke), a VLP-16 at 0.8 m/s in tunnel smoke and haze with three walkers
+(close walkers in aerosol), an HDL-32 junction in drone dust with dark objects and a car, an
+OS0-128 yard with no aerosol, an HDL-32 on a road in smoke and snow reporting the photon signal
+(the ``ouster`` intensity model on a Velodyne-type sensor, a model no tuning session uses), a
+15 Hz OS1-64 in junction haze and dust, an OS1-64 at 1.8 m/s in yard dust and snow, a VLP-32C
+tunnel in smoke and haze with dark objects and a VLP-32C road in smoke and dust with two walkers
+and two vehicles; 12 to 30 scans each so that the set runs in about ten minutes. Walkers and
+vehicles move through every split; dark objects (tyres, a mat, a hose of reflectivity
+0.03-0.035) lie near the start of several sessions of each. Every sensor reports with its own
+intensity model unless the variant names one; the robot drives at 1.2 m/s, 10 scans per
+second, unless it says otherwise.
 
 Single-scan: ``pipeline.run`` on every scan with its velocity from the poses (central
 differences, smoothed over a second) and, for presets with an adaptive r_min, r_min chosen once
@@ -152,8 +158,7 @@ SEEN = (
     Variant("vlp32c", "yard", "dust+snow", 3, 1, False, 20, 407, intensity_model="legacy"),
     Variant("os1-64", "road", "dust", 3, 1, False, 20, 408),
     Variant("hdl32", "tunnel", "smoke+dust", 3, 1, False, 20, 409, speed_mps=0.6),
-)
-HELD_OUT = (
+    # the fourth held-out set, seen since its results were read
     Variant("hdl32", "junction", "smoke", 3, 0, True, 30, 500, speed_mps=2.0),
     Variant("os1-64", "junction", "smoke+dust", 2, 0, False, 20, 501, speed_mps=0.6),
     Variant("vlp32c", "tunnel", "smoke", 3, 0, False, 30, 502),
@@ -164,6 +169,18 @@ HELD_OUT = (
     Variant("hdl32", "tunnel", "dust", 3, 1, True, 20, 507, rate_hz=15.0),
     Variant("os1-64", "yard", "smoke", 2, 1, False, 20, 508, intensity_model="velodyne"),
     Variant("vlp16", "junction", "haze+dust", 3, 0, True, 20, 509, intensity_model="legacy"),
+)
+HELD_OUT = (
+    Variant("vlp32c", "junction", "smoke", 3, 0, False, 30, 600, speed_mps=2.2),
+    Variant("vlp16", "tunnel", "smoke+haze", 3, 0, False, 20, 601, speed_mps=0.8),
+    Variant("hdl32", "junction", "dust", 0, 1, True, 20, 602),
+    Variant("os0-128", "yard", "none", 3, 1, False, 12, 603),
+    Variant("hdl32", "road", "smoke+snow", 3, 1, False, 20, 604, intensity_model="ouster"),
+    Variant("os1-64", "junction", "haze+dust", 3, 0, False, 20, 605, rate_hz=15.0),
+    Variant("os1-64", "yard", "dust+snow", 2, 1, False, 20, 606, speed_mps=1.8),
+    Variant("vlp32c", "tunnel", "smoke+haze", 0, 0, True, 20, 607),
+    Variant("vlp32c", "road", "smoke+dust", 2, 2, False, 20, 608),
+    Variant("vlp16", "yard", "smoke", 2, 0, False, 30, 609, speed_mps=2.5),
 )
 
 
