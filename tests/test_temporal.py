@@ -25,6 +25,7 @@ from smokeclean.temporal import (
     session_windows,
     sliding,
 )
+from smokeclean.temporal.bodies import SHELL_M
 from smokeclean.temporal.views import OCCLUDED, SUPPORTED, THROUGH, UNSEEN, VERDICT
 
 ELEVATIONS_DEG = np.linspace(-15.0, 15.0, 16)
@@ -309,23 +310,48 @@ def test_a_dark_static_box_removed_by_its_own_scan_stays():
     assert result.changes()["kept"] == tyre.sum()
 
 
-def test_a_dark_static_box_every_scan_removed_stays_removed():
-    """With no view keeping it there is nothing to rescue it with: the vote stays removed."""
+def test_a_dark_surface_every_scan_removed_is_kept_and_a_volume_there_is_not():
+    """A dark tyre that every scan's own cleaning removed: no view kept it, but its returns lie
+    on one smooth surface of its own scan, so it is an object, not aerosol: kept. The same
+    place filled with scattered returns (aerosol, as every scan removed it) stays removed."""
     scans = [cast(x, [TYRE]) for x in XS]
     owns = [own(s, in_box(s, x, TYRE)) for s, x in zip(scans, XS)]
     result = judged(scans, XS, TIMES, 2, owns)
     tyre = in_box(scans[2], XS[2], TYRE)
-    assert np.all(result.stage[tyre] == AEROSOL_CODE)
+    assert tyre.sum() > CFG.body_points and np.all(result.stage[tyre] == KEPT)
+    assert result.changes()["kept"] == tyre.sum()
+    volume = Box(TYRE.lo, TYRE.hi, DARK, scattered=True)
+    scans = [cast(x, [volume]) for x in XS]
+    owns = [own(s, in_box(s, x, volume)) for s, x in zip(scans, XS)]
+    result = judged(scans, XS, TIMES, 2, owns)
+    assert np.all(result.stage[in_box(scans[2], XS[2], volume)] == AEROSOL_CODE)
+
+
+# A dark box round scan 2's sensor, nearer than SHELL_M: where the shell of aerosol round a
+# sensor inside it lies, no surface is looked for.
+NEAR = Box((XS[2] + 0.8, -0.4, 0.4), (XS[2] + 1.0, 0.4, 1.2), DARK)
+
+
+def test_a_dark_surface_every_scan_removed_within_the_shell_stays_removed():
+    """Nearer than SHELL_M there is nothing to rescue it with: the vote stays removed."""
+    scans = [cast(x, [NEAR]) for x in XS]
+    owns = [own(s, in_box(s, x, NEAR)) for s, x in zip(scans, XS)]
+    result = judged(scans, XS, TIMES, 2, owns)
+    near = in_box(scans[2], XS[2], NEAR)
+    assert near.sum() > CFG.body_points
+    assert np.linalg.norm(scans[2].positions[near], axis=1).max() < SHELL_M
+    assert np.all(result.stage[near] == AEROSOL_CODE)
 
 
 def test_the_vote_removes_what_most_views_removed_on_the_same_surface():
-    """A dark surface that scan 2 kept but the four other scans removed as aerosol."""
-    scans = [cast(x, [TYRE]) for x in XS]
-    owns = [own(s, in_box(s, x, TYRE) if k != 2 else None) for k, (s, x) in
+    """A dark surface that scan 2 kept but the four other scans removed as aerosol (within the
+    shell, where no surface is looked for)."""
+    scans = [cast(x, [NEAR]) for x in XS]
+    owns = [own(s, in_box(s, x, NEAR) if k != 2 else None) for k, (s, x) in
             enumerate(zip(scans, XS))]
-    tyre = in_box(scans[2], XS[2], TYRE)
+    near = in_box(scans[2], XS[2], NEAR)
     result = judged(scans, XS, TIMES, 2, owns)
-    assert (result.stage[tyre] == TEMPORAL).mean() > 0.9
+    assert (result.stage[near] == TEMPORAL).mean() > 0.9
     without = judged(scans, XS, TIMES, 2, owns, cfg=TemporalConfig(vote=False))
     assert np.all(without.stage == KEPT)
 

@@ -67,6 +67,10 @@ SOLID_SHARE = 0.5
 # A group of fewer than min_points candidates within this distance (m) of a body or a solid
 # group is solid too: the glass, tyres and dark clothes a mover's returns break up into.
 FRAGMENT_M = 0.6
+# Removed points nearer than this (m) are not tested for a surface: the shell of aerosol round
+# a sensor inside it lies at the sensor's minimum range (0.3 to 1 m), its returns a centimetre
+# apart like a surface's.
+SHELL_M = 1.5
 
 
 @dataclass(frozen=True)
@@ -109,6 +113,54 @@ def _moved(body: np.ndarray, moved: np.ndarray, group: np.ndarray, dt_s: float, 
     return False
 
 
+def surface_groups(own: RangeImage, members: np.ndarray, ranges_m: np.ndarray, *,
+                   link_m: float, min_points: int, surface_ratio: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(group per point, -1 outside; size per group; whether each group is a surface): the
+    ``members`` on neighbouring beams of ``own`` at nearly the same range, and the groups of at
+    least ``min_points`` whose neighbouring returns' ranges differ by a median of at most
+    ``surface_ratio`` of their range (:func:`image_groups_roughness`)."""
+    group, roughness = image_groups_roughness(own, members, ranges_m, link_m=link_m,
+                                              link_ratio=LINK_RATIO)
+    size = np.bincount(group[group >= 0], minlength=len(roughness))
+    return group, size, (size >= min_points) & (roughness <= surface_ratio)
+
+
+def with_fragments(world: np.ndarray, group: np.ndarray, size: np.ndarray,
+                   solid: np.ndarray, min_points: int) -> np.ndarray:
+    """``solid`` (N,) bool with the points of the groups of fewer than ``min_points`` that lie
+    within FRAGMENT_M of a solid point: the glass, tyres and dark clothes a mover's or an
+    object's returns break up into."""
+    if not solid.any():
+        return solid
+    fragments = (group >= 0) & (size[np.maximum(group, 0)] < min_points) & ~solid
+    if not fragments.any():
+        return solid
+    distance, _ = kdtree(world[solid]).query(world[fragments], distance_upper_bound=FRAGMENT_M,
+                                             workers=1)
+    solid = solid.copy()
+    solid[np.flatnonzero(fragments)[np.isfinite(distance)]] = True
+    return solid
+
+
+def removed_surfaces(world: np.ndarray, own: RangeImage, removed: np.ndarray,
+                     ranges_m: np.ndarray, *, link_m: float, min_points: int,
+                     surface_ratio: float) -> np.ndarray:
+    """(N,) bool: the ``removed`` points that lie in a surface of their own scan
+    (:func:`surface_groups` of the removed points farther than SHELL_M), and the fragments of
+    fewer points next to one (:func:`with_fragments`): a person or a dark object in the smoke,
+    its returns attenuated to the aerosol's intensities, whose neighbouring returns still lie
+    on one smooth surface (a walker at 4 m: 0.3 to 1 % of the range apart), where aerosol's
+    lie wherever each echo crossed the threshold (2 to 8 %)."""
+    out = np.zeros(len(removed), dtype=bool)
+    group, size, surface = surface_groups(own, removed & (ranges_m >= SHELL_M), ranges_m,
+                                          link_m=link_m, min_points=min_points,
+                                          surface_ratio=surface_ratio)
+    inside = group >= 0
+    out[inside] = surface[group[inside]]
+    return with_fragments(world, group, size, out, min_points)
+
+
 def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarray,
                   dark: np.ndarray, growable: np.ndarray, own: RangeImage, time_s: float,
                   views: list[View], *, link_m: float, min_points: int, max_speed_mps: float,
@@ -122,11 +174,9 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
     body = np.zeros(len(world), dtype=bool)
     if candidates.sum() < min_points or not views:
         return body, body.copy()
-    group, roughness = image_groups_roughness(own, candidates, ranges_m, link_m=link_m,
-                                              link_ratio=LINK_RATIO)
+    group, size, surface = surface_groups(own, candidates, ranges_m, link_m=link_m,
+                                          min_points=min_points, surface_ratio=surface_ratio)
     inside = group >= 0
-    size = np.bincount(group[inside])
-    surface = (size >= min_points) & (roughness <= surface_ratio)
     bright_count = np.bincount(group[inside], ~dark[inside], minlength=len(size))
     by_gap = sorted((v for v in views if abs(v.time_s - time_s) <= MOTION_WINDOW_S),
                     key=lambda v: abs(v.time_s - time_s))
@@ -157,9 +207,5 @@ def moving_bodies(world: np.ndarray, ranges_m: np.ndarray, candidates: np.ndarra
                      )[group[inside]]
     body = image_grow(own, body, growable & ~body, ranges_m, link_m=link_m,
                       link_ratio=LINK_RATIO, steps=GROW_STEPS)
-    fragments = inside & (size[np.maximum(group, 0)] < min_points) & ~body & ~solid
-    if fragments.any() and (body | solid).any():
-        distance, _ = kdtree(world[body | solid]).query(
-            world[fragments], distance_upper_bound=FRAGMENT_M, workers=1)
-        solid[np.flatnonzero(fragments)[np.isfinite(distance)]] = True
+    solid = with_fragments(world, group, size, body | solid, min_points) & ~body
     return body, solid

@@ -24,7 +24,7 @@ from smokeclean.filters.intensity_gate import (
 )
 from smokeclean.stages import BEYOND_R_MAX, KEPT, MOVING, TEMPORAL, Partition
 from smokeclean.stages.temporal import TemporalConfig
-from smokeclean.temporal.bodies import View, moving_bodies
+from smokeclean.temporal.bodies import View, moving_bodies, removed_surfaces
 from smokeclean.temporal.decide import decide
 from smokeclean.temporal.evidence import Evidence, scan_evidence
 from smokeclean.temporal.views import range_image, transform
@@ -141,6 +141,14 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
     # no aerosol seen: no point is dark aerosol, so neither the transient rule nor the vote
     # removes one
     stage = decide(scan.stage, evidence, dark & aerosol_seen, body, cfg, solid)
+    # what is still removed, within reach of the window, and lies on a surface of its own scan
+    # is a person or an object in the smoke, not a volume: kept
+    ranges = scan.ranges_m
+    removed = (stage != KEPT) & (stage != BEYOND_R_MAX) & (stage != MOVING) & \
+        (ranges <= cfg.max_range_m)
+    stage[removed_surfaces(world, scan.view.image, removed, scan.ranges_m,
+                           link_m=cfg.body_link_m, min_points=cfg.body_points,
+                           surface_ratio=cfg.surface_ratio)] = KEPT
     return TemporalResult(scan.cloud, stage, scan.stage, evidence, body, tuple(views),
                           scan.milliseconds + (time.perf_counter() - started) * 1000,
                           aerosol_seen)
