@@ -25,7 +25,8 @@ from smokeclean.temporal import (
     session_windows,
     sliding,
 )
-from smokeclean.temporal.bodies import SHELL_M
+from smokeclean.temporal.decide import decide
+from smokeclean.temporal.evidence import Evidence
 from smokeclean.temporal.views import OCCLUDED, SUPPORTED, THROUGH, UNSEEN, VERDICT
 
 ELEVATIONS_DEG = np.linspace(-15.0, 15.0, 16)
@@ -327,19 +328,19 @@ def test_a_dark_surface_every_scan_removed_is_kept_and_a_volume_there_is_not():
     assert np.all(result.stage[in_box(scans[2], XS[2], volume)] == AEROSOL_CODE)
 
 
-# A dark box round scan 2's sensor, nearer than SHELL_M: where the shell of aerosol round a
+# A dark box round scan 2's sensor, nearer than shell_m: where the shell of aerosol round a
 # sensor inside it lies, no surface is looked for.
 NEAR = Box((XS[2] + 0.8, -0.4, 0.4), (XS[2] + 1.0, 0.4, 1.2), DARK)
 
 
 def test_a_dark_surface_every_scan_removed_within_the_shell_stays_removed():
-    """Nearer than SHELL_M there is nothing to rescue it with: the vote stays removed."""
+    """Nearer than shell_m there is nothing to rescue it with: the vote stays removed."""
     scans = [cast(x, [NEAR]) for x in XS]
     owns = [own(s, in_box(s, x, NEAR)) for s, x in zip(scans, XS)]
     result = judged(scans, XS, TIMES, 2, owns)
     near = in_box(scans[2], XS[2], NEAR)
     assert near.sum() > CFG.body_points
-    assert np.linalg.norm(scans[2].positions[near], axis=1).max() < SHELL_M
+    assert np.linalg.norm(scans[2].positions[near], axis=1).max() < CFG.shell_m
     assert np.all(result.stage[near] == AEROSOL_CODE)
 
 
@@ -510,3 +511,26 @@ def test_movers_are_deterministic_and_leave_runs_without_them_unchanged(moving_s
         np.testing.assert_array_equal(plain.fields[name], explicit.fields[name])
     with pytest.raises(ConfigError, match="walkers"):
         simulate_scan("vlp16", "tunnel", "none", walkers=-1)
+
+
+def test_the_shell_round_the_sensor_known_answers():
+    """A dark point nearer than shell_m that at least 3 views saw unhidden, none supported
+    tightly and at most one supported, is aerosol (TEMPORAL); one supported by two views, one
+    supported tightly, one only two views saw (or one hid), one beyond the shell, a bright one,
+    and any without ranges, keep their own verdict."""
+    def counts(*values):
+        return np.array(values, dtype=np.int16)
+
+    evidence = Evidence(seen=counts(4, 4, 4, 4, 2, 4, 4, 4),
+                        supported=counts(1, 0, 2, 1, 0, 0, 0, 0),
+                        tight=counts(0, 0, 0, 1, 0, 0, 0, 0), supported_removed=counts(*[0] * 8),
+                        through=counts(*[0] * 8), occluded=counts(0, 0, 0, 0, 0, 2, 0, 0))
+    ranges = np.array([1.0, 1.4, 1.0, 1.0, 1.0, 1.0, 2.0, 1.0])
+    dark = np.array([True] * 7 + [False])
+    stage = np.zeros(8, dtype=np.uint8)
+    nobody = np.zeros(8, dtype=bool)
+    out = decide(stage, evidence, dark, nobody, CFG, None, ranges)
+    assert list(out) == [TEMPORAL, TEMPORAL, KEPT, KEPT, KEPT, KEPT, KEPT, KEPT]
+    assert np.all(decide(stage, evidence, dark, nobody, CFG) == KEPT)
+    wider = decide(stage, evidence, dark, nobody, TemporalConfig(shell_m=2.5), None, ranges)
+    assert wider[6] == TEMPORAL

@@ -63,6 +63,12 @@ class TemporalConfig(Section):
     surface_ratio: float = option(0.012, "a group of at least body_points candidates is a "
                                   "surface of its own scan (solid, kept as its own cleaning "
                                   "left it) when its neighbouring returns' ranges differ by a "
-                                  "median of at most this share of their range", lo=0)
+                                  "median of at most this share of their range; a group "
+                                  "of removed points beyond shell_m that is one is kept", lo=0)
+    shell_m: float = option(1.5, "the shell round the sensor: a dark point nearer than this "
+                            "that at least 3 views saw unhidden, none supported tightly and at "
+                            "most one supported is aerosol round a sensor inside it; removed "
+                            "points nearer than this are not tested for a surface", unit="m",
+                            lo=0)
     moving: str = option("keep", "moving bodies: keep (a robot must see people and vehicles) "
                          "or remove (map building; stage code 15)", choices=("keep", "remove"))

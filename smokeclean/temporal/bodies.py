@@ -67,10 +67,6 @@ SOLID_SHARE = 0.5
 # A group of fewer than min_points candidates within this distance (m) of a body or a solid
 # group is solid too: the glass, tyres and dark clothes a mover's returns break up into.
 FRAGMENT_M = 0.6
-# Removed points nearer than this (m) are not tested for a surface: the shell of aerosol round
-# a sensor inside it lies at the sensor's minimum range (0.3 to 1 m), its returns a centimetre
-# apart like a surface's.
-SHELL_M = 1.5
 
 
 @dataclass(frozen=True)
@@ -145,15 +141,17 @@ def with_fragments(world: np.ndarray, group: np.ndarray, size: np.ndarray,
 
 def removed_surfaces(world: np.ndarray, own: RangeImage, removed: np.ndarray,
                      ranges_m: np.ndarray, *, link_m: float, min_points: int,
-                     surface_ratio: float) -> np.ndarray:
+                     surface_ratio: float, shell_m: float) -> np.ndarray:
     """(N,) bool: the ``removed`` points that lie in a surface of their own scan
-    (:func:`surface_groups` of the removed points farther than SHELL_M), and the fragments of
-    fewer points next to one (:func:`with_fragments`): a person or a dark object in the smoke,
-    its returns attenuated to the aerosol's intensities, whose neighbouring returns still lie
-    on one smooth surface (a walker at 4 m: 0.3 to 1 % of the range apart), where aerosol's
-    lie wherever each echo crossed the threshold (2 to 8 %)."""
+    (:func:`surface_groups` of the removed points at least ``shell_m`` away), and the fragments
+    of fewer points next to one (:func:`with_fragments`): a person or a dark object in the
+    smoke, its returns attenuated to the aerosol's intensities, whose neighbouring returns
+    still lie on one smooth surface (a walker at 4 m: 0.3 to 1 % of the range apart), where
+    aerosol's lie wherever each echo crossed the threshold (2 to 8 %). Nearer than
+    ``shell_m`` no surface is looked for: the shell of aerosol round a sensor inside it lies at
+    the sensor's minimum range (0.3 to 1 m), its returns a centimetre apart like a surface's."""
     out = np.zeros(len(removed), dtype=bool)
-    group, size, surface = surface_groups(own, removed & (ranges_m >= SHELL_M), ranges_m,
+    group, size, surface = surface_groups(own, removed & (ranges_m >= shell_m), ranges_m,
                                           link_m=link_m, min_points=min_points,
                                           surface_ratio=surface_ratio)
     inside = group >= 0

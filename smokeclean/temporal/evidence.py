@@ -72,6 +72,12 @@ class Evidence:
         return (self.tight >= min_views) & (self.tight >= share * open_views) & \
             (self.through == 0) & (self.supported - self.supported_removed >= min_kept)
 
+    def unsupported(self, min_views: int, max_supported: int) -> np.ndarray:
+        """Seen unhidden by at least ``min_views`` views, supported tightly by none and by at
+        most ``max_supported``: where a surface would have been seen again."""
+        return (self.seen - self.occluded >= min_views) & (self.tight == 0) & \
+            (self.supported <= max_supported)
+
 
 def scan_evidence(world: np.ndarray, ranges_m: np.ndarray, views: Iterable[RangeImage], *,
                   support_m: float, tight_m: float, through_m: float, max_range_m: float,

@@ -140,15 +140,15 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
     aerosol_seen = scan.removed_any or any(v.removed_any for v in views.values())
     # no aerosol seen: no point is dark aerosol, so neither the transient rule nor the vote
     # removes one
-    stage = decide(scan.stage, evidence, dark & aerosol_seen, body, cfg, solid)
+    stage = decide(scan.stage, evidence, dark & aerosol_seen, body, cfg, solid,
+                   scan.ranges_m)
     # what is still removed, within reach of the window, and lies on a surface of its own scan
     # is a person or an object in the smoke, not a volume: kept
-    ranges = scan.ranges_m
     removed = (stage != KEPT) & (stage != BEYOND_R_MAX) & (stage != MOVING) & \
-        (ranges <= cfg.max_range_m)
+        (scan.ranges_m <= cfg.max_range_m)
     stage[removed_surfaces(world, scan.view.image, removed, scan.ranges_m,
                            link_m=cfg.body_link_m, min_points=cfg.body_points,
-                           surface_ratio=cfg.surface_ratio)] = KEPT
+                           surface_ratio=cfg.surface_ratio, shell_m=cfg.shell_m)] = KEPT
     return TemporalResult(scan.cloud, stage, scan.stage, evidence, body, tuple(views),
                           scan.milliseconds + (time.perf_counter() - started) * 1000,
                           aerosol_seen)
