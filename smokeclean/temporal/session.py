@@ -129,7 +129,8 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
     dark = scan.view.dark
     static = evidence.persistent(cfg.persist_views, cfg.persist_share, cfg.persist_kept)
     candidates = (evidence.through >= 1) & ~static
-    doubtful = ~static & ((scan.stage != KEPT) | dark)  # what a body may take in beyond it
+    # what a body may take in beyond it (not the shell round the sensor)
+    doubtful = ~static & ((scan.stage != KEPT) | dark) & (scan.ranges_m >= cfg.shell_m)
     body, solid = moving_bodies(world, scan.ranges_m, candidates, dark, doubtful,
                                 scan.view.image, scan.view.time_s,
                                 [v.view for v in views.values()], link_m=cfg.body_link_m,
