@@ -67,6 +67,8 @@ SOLID_SHARE = 0.5
 # A group of fewer than min_points candidates within this distance (m) of a body or a solid
 # group is solid too: the glass, tyres and dark clothes a mover's returns break up into.
 FRAGMENT_M = 0.6
+# A surface of removed points is an object when at most this share of its points is transient.
+TRANSIENT_SHARE = 0.75
 
 
 @dataclass(frozen=True)
@@ -140,8 +142,8 @@ def with_fragments(world: np.ndarray, group: np.ndarray, size: np.ndarray,
 
 
 def removed_surfaces(world: np.ndarray, own: RangeImage, removed: np.ndarray,
-                     ranges_m: np.ndarray, *, link_m: float, min_points: int,
-                     surface_ratio: float, shell_m: float) -> np.ndarray:
+                     ranges_m: np.ndarray, transient: np.ndarray, *, link_m: float,
+                     min_points: int, surface_ratio: float, shell_m: float) -> np.ndarray:
     """(N,) bool: the ``removed`` points that lie in a surface of their own scan
     (:func:`surface_groups` of the removed points at least ``shell_m`` away), and the fragments
     of fewer points next to one (:func:`with_fragments`): a person or a dark object in the
@@ -149,12 +151,16 @@ def removed_surfaces(world: np.ndarray, own: RangeImage, removed: np.ndarray,
     still lie on one smooth surface (a walker at 4 m: 0.3 to 1 % of the range apart), where
     aerosol's lie wherever each echo crossed the threshold (2 to 8 %). Nearer than
     ``shell_m`` no surface is looked for: the shell of aerosol round a sensor inside it lies at
-    the sensor's minimum range (0.3 to 1 m), its returns a centimetre apart like a surface's."""
+    the sensor's minimum range (0.3 to 1 m), its returns a centimetre apart like a surface's.
+    A surface most of whose points are ``transient`` (seen through: gone in the other views) is
+    a plume of dust that happened to look smooth, not an object."""
     out = np.zeros(len(removed), dtype=bool)
     group, size, surface = surface_groups(own, removed & (ranges_m >= shell_m), ranges_m,
                                           link_m=link_m, min_points=min_points,
                                           surface_ratio=surface_ratio)
     inside = group >= 0
+    gone = np.bincount(group[inside], transient[inside], minlength=len(size))
+    surface &= gone <= TRANSIENT_SHARE * size
     out[inside] = surface[group[inside]]
     return with_fragments(world, group, size, out, min_points)
 

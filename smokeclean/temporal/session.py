@@ -147,7 +147,8 @@ def judge(scan: Prepared, views: dict[int, Prepared], cfg: TemporalConfig) -> Te
     # is a person or an object in the smoke, not a volume: kept
     removed = (stage != KEPT) & (stage != BEYOND_R_MAX) & (stage != MOVING) & \
         (scan.ranges_m <= cfg.max_range_m)
-    stage[removed_surfaces(world, scan.view.image, removed, scan.ranges_m,
+    transient = evidence.transient(cfg.min_through, cfg.through_ratio)
+    stage[removed_surfaces(world, scan.view.image, removed, scan.ranges_m, transient,
                            link_m=cfg.body_link_m, min_points=cfg.body_points,
                            surface_ratio=cfg.surface_ratio, shell_m=cfg.shell_m)] = KEPT
     return TemporalResult(scan.cloud, stage, scan.stage, evidence, body, tuple(views),
