@@ -314,7 +314,8 @@ def test_a_dark_static_box_removed_by_its_own_scan_stays():
 def test_a_dark_surface_every_scan_removed_is_kept_and_a_volume_there_is_not():
     """A dark tyre that every scan's own cleaning removed: no view kept it, but its returns lie
     on one smooth surface of its own scan, so it is an object, not aerosol: kept. The same
-    place filled with scattered returns (aerosol, as every scan removed it) stays removed."""
+    place filled with scattered returns (aerosol, as every scan removed it) stays removed, and
+    so does the smooth box when it is in one scan only (gone in the others: a plume)."""
     scans = [cast(x, [TYRE]) for x in XS]
     owns = [own(s, in_box(s, x, TYRE)) for s, x in zip(scans, XS)]
     result = judged(scans, XS, TIMES, 2, owns)
@@ -326,6 +327,14 @@ def test_a_dark_surface_every_scan_removed_is_kept_and_a_volume_there_is_not():
     owns = [own(s, in_box(s, x, volume)) for s, x in zip(scans, XS)]
     result = judged(scans, XS, TIMES, 2, owns)
     assert np.all(result.stage[in_box(scans[2], XS[2], volume)] == AEROSOL_CODE)
+    # smooth but in scan 2 alone, the other views seeing through its place: a plume, removed
+    smooth = Box(BLOB.lo, BLOB.hi, DARK)
+    scans = [cast(x, [smooth] if k == 2 else []) for k, x in enumerate(XS)]
+    owns = [own(s, in_box(s, x, smooth)) for s, x in zip(scans, XS)]
+    result = judged(scans, XS, TIMES, 2, owns)
+    plume = in_box(scans[2], XS[2], smooth)
+    assert plume.sum() > CFG.body_points and np.all(result.evidence.through[plume] >= 2)
+    assert np.all(result.stage[plume] == AEROSOL_CODE)
 
 
 # A dark box round scan 2's sensor, nearer than shell_m: where the shell of aerosol round a
