@@ -196,6 +196,7 @@ def session_decision(session, config: Config, ledger: Path, config_sha256: str,
     refs = [session.scans[i] for i in sample_indices(len(session.scans),
                                                      config.session.sample_scans)]
     names = [ref.name for ref in refs]
+    every_name = [ref.name for ref in session.scans]
     made_from = {"config_sha256": config_sha256,
                  "sampled": [session.identity(ref) for ref in refs]}
     try:
@@ -216,7 +217,7 @@ def session_decision(session, config: Config, ledger: Path, config_sha256: str,
         gates = dict(zip((name for name, _ in read), own))
         collapsed = collapsed_stretches(names, [gates.get(name) for name in names])
         for stretch in collapsed:
-            stretch["scans"] = len(stretch_names([ref.name for ref in session.scans], stretch))
+            stretch["scans"] = len(stretch_names(every_name, stretch))
             stretch["applied"] = config.session.stretch_gate
         ledger.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(ledger) as tmp:
@@ -226,5 +227,4 @@ def session_decision(session, config: Config, ledger: Path, config_sha256: str,
     record = {"sampled_scans": names, "fixed": fitted, "scale": scale_of(fitted),
               "gates": gates, "collapsed": collapsed}
     decided = fixed_config(config, fitted)
-    return decided, record, stretch_configs(decided, [ref.name for ref in session.scans],
-                                            collapsed)
+    return decided, record, stretch_configs(decided, every_name, collapsed)
